@@ -1,0 +1,7 @@
+//! Pneumatic UAV catapult with a pneumatic end-of-stroke damper: the coupled solver
+//! (lumped and axisymmetric gas models), optimisation studies, and the service.
+
+pub mod case;
+pub mod dashboard;
+pub mod optimise;
+pub mod solver;

@@ -1,0 +1,119 @@
+//! `catapult`: the command line — run a case, optimise a study, serve the API and dashboard.
+
+use anyhow::Context;
+use catapult::case::{Case, CaseError, Fidelity, REFERENCE_CASE_JSON};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "catapult",
+    version,
+    about = "Pneumatic UAV catapult damper: solver, optimiser and service"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one case and print the result JSON on stdout.
+    Run {
+        /// Case document (JSON); `-` reads stdin.
+        case: PathBuf,
+        /// Override `solver.fidelity`.
+        #[arg(long)]
+        fidelity: Option<Fidelity>,
+        /// Write the time series as CSV to this file.
+        #[arg(long)]
+        series: Option<PathBuf>,
+        /// Write the field frames (axisymmetric runs) as JSON to this file.
+        #[arg(long)]
+        frames: Option<PathBuf>,
+    },
+    /// Print the reference case (the paper's arrangement) on stdout.
+    Example,
+}
+
+fn read_input(path: &PathBuf) -> anyhow::Result<String> {
+    if path.as_os_str() == "-" {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut std::io::stdin(), &mut s)?;
+        Ok(s)
+    } else {
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+    }
+}
+
+fn load_case(
+    path: &PathBuf,
+    fidelity: Option<Fidelity>,
+) -> anyhow::Result<Result<Case, CaseError>> {
+    let text = read_input(path)?;
+    let mut value: serde_json::Value = match serde_json::from_str(&text) {
+        Ok(v) => v,
+        Err(e) => return Ok(Err(CaseError::Syntax(e.to_string()))),
+    };
+    if let Some(f) = fidelity {
+        if let Some(obj) = value.as_object_mut() {
+            let solver = obj.entry("solver").or_insert_with(|| serde_json::json!({}));
+            if let Some(s) = solver.as_object_mut() {
+                s.insert("fidelity".into(), serde_json::json!(f.as_str()));
+            }
+        }
+    }
+    Ok(Case::from_value(value, &Default::default()))
+}
+
+fn run_case(
+    case_path: &PathBuf,
+    fidelity: Option<Fidelity>,
+    series: Option<PathBuf>,
+    frames: Option<PathBuf>,
+) -> anyhow::Result<ExitCode> {
+    let case = match load_case(case_path, fidelity)? {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("invalid case {}:\n{e}", case_path.display());
+            return Ok(ExitCode::from(2));
+        }
+    };
+    let output = match catapult::solver::run(&case, &Default::default()) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("run failed: {e}");
+            return Ok(ExitCode::from(1));
+        }
+    };
+    if let Some(path) = series {
+        std::fs::write(&path, output.series.to_csv())
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = frames {
+        let frames = output.frames.as_ref().context(
+            "--frames needs an axisymmetric run (solver.fidelity = \"axisymmetric\" or --fidelity axisymmetric)",
+        )?;
+        std::fs::write(&path, serde_json::to_vec(frames)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    println!("{}", serde_json::to_string_pretty(&output.result)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> anyhow::Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run {
+            case,
+            fidelity,
+            series,
+            frames,
+        } => run_case(&case, fidelity, series, frames),
+        Command::Example => {
+            print!("{REFERENCE_CASE_JSON}");
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

@@ -1,0 +1,157 @@
+//! Optimisation studies over the solver: Nelder–Mead (argmin), finite-difference gradient
+//! search with a line search, and sweeps (grid / Latin hypercube). Knows nothing of HTTP
+//! or SQL: evaluations go through an [`Evaluator`], which the CLI backs with the solver
+//! directly and the service with its result cache and worker pool.
+//!
+//! (Skeleton: the types are the contract between `optimise`, the service and the CLI.)
+
+use crate::case::{Case, Fidelity};
+use crate::solver::{Metrics, RunResult};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::AtomicBool;
+
+/// One design variable: a numeric case field by dot path, with bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variable {
+    pub path: String,
+    pub lower: f64,
+    pub upper: f64,
+    /// Start value; defaults to the case's own value.
+    #[serde(default)]
+    pub initial: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sense {
+    Minimize,
+    Maximize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Objective {
+    /// A metric name of physics.md.
+    pub metric: String,
+    pub sense: Sense,
+}
+
+/// `metric ≤ max` and/or `metric ≥ min`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConstraintSpec {
+    pub metric: String,
+    #[serde(default)]
+    pub max: Option<f64>,
+    #[serde(default)]
+    pub min: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    NelderMead,
+    Gradient,
+    Sweep,
+}
+
+/// A study document (case-format.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Study {
+    #[serde(default)]
+    pub name: String,
+    pub case: Case,
+    pub variables: Vec<Variable>,
+    pub objective: Objective,
+    /// Defaults to the case's `limits`.
+    #[serde(default)]
+    pub constraints: Option<Vec<ConstraintSpec>>,
+    pub method: Method,
+    /// Sweep sample count.
+    #[serde(default)]
+    pub samples: Option<usize>,
+    #[serde(default = "default_max_evaluations")]
+    pub max_evaluations: usize,
+    /// Re-run the best design at this fidelity and report both (multi-fidelity).
+    #[serde(default)]
+    pub verify_fidelity: Option<Fidelity>,
+}
+
+fn default_max_evaluations() -> usize {
+    300
+}
+
+/// One evaluated design.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// Order of evaluation, from 0.
+    pub index: usize,
+    /// Variable values, in the order of `Study::variables`.
+    pub variables: Vec<f64>,
+    pub case_hash: String,
+    /// None when the run failed.
+    pub metrics: Option<Metrics>,
+    /// Objective value (in its own sense), if the run succeeded.
+    pub objective: Option<f64>,
+    pub feasible: bool,
+    /// Σ of constraint violations (0 when feasible); +∞ for a failed run.
+    pub violation: f64,
+    /// Why the run failed.
+    pub error: Option<String>,
+}
+
+/// The best design of a study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BestDesign {
+    pub evaluation: Evaluation,
+    /// The full case that reproduces it.
+    pub case: Case,
+    /// The re-run at `verify_fidelity`, when asked for.
+    pub verification: Option<RunResult>,
+}
+
+/// What a study ends with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StudyResult {
+    pub evaluations: Vec<Evaluation>,
+    /// Best feasible design; None when none was found.
+    pub best: Option<BestDesign>,
+    /// The least-violating design when none is feasible (how close the study came).
+    pub closest: Option<Evaluation>,
+    pub message: String,
+}
+
+/// Runs cases for a study. Implementations may cache by canonical hash and run a batch in
+/// parallel; results come back in the order of `cases`.
+pub trait Evaluator: Sync {
+    fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>>;
+}
+
+/// Callbacks into a running study.
+#[derive(Default, Clone, Copy)]
+pub struct StudyHooks<'a> {
+    /// Called as each evaluation finishes.
+    pub on_evaluation: Option<&'a (dyn Fn(&Evaluation) + Sync)>,
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StudyError {
+    #[error("invalid study: {0}")]
+    Invalid(crate::case::ValidationErrors),
+    #[error("cancelled after {evaluations} evaluations")]
+    Cancelled { evaluations: usize },
+    #[error("optimiser failed: {0}")]
+    Optimiser(String),
+}
+
+/// Run a study to completion.
+pub fn run_study(
+    _study: &Study,
+    _evaluator: &dyn Evaluator,
+    _hooks: &StudyHooks,
+) -> Result<StudyResult, StudyError> {
+    Err(StudyError::Optimiser("not implemented yet".into()))
+}

@@ -1,0 +1,404 @@
+//! Adaptive Dormand–Prince 5(4) integration with dense output and event location.
+//!
+//! Written here rather than taken from a crate because the launcher needs three things
+//! together that the maintained ODE crates do not offer in one piece: a fixed-size state
+//! with no allocation per step, steps that stop exactly on known breakpoints (valve
+//! motion kinks), and root-finding of state events on the continuous extension so that
+//! events are located to 1e-10 s inside a step (physics.md asks for 1e-7 s).
+
+/// A first-order system y' = f(t, y) of fixed size.
+pub trait System<const N: usize> {
+    fn rhs(&self, t: f64, y: &[f64; N], dy: &mut [f64; N]);
+}
+
+/// Tolerances and limits of the integrator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    /// Relative tolerance (–).
+    pub rtol: f64,
+    /// Absolute tolerance per component (units of that component).
+    pub atol: [f64; 32],
+    /// Largest step (s).
+    pub max_step: f64,
+    /// Smallest step before giving up (s).
+    pub min_step: f64,
+}
+
+// Dormand–Prince coefficients.
+const C2: f64 = 1.0 / 5.0;
+const C3: f64 = 3.0 / 10.0;
+const C4: f64 = 4.0 / 5.0;
+const C5: f64 = 8.0 / 9.0;
+const A21: f64 = 1.0 / 5.0;
+const A31: f64 = 3.0 / 40.0;
+const A32: f64 = 9.0 / 40.0;
+const A41: f64 = 44.0 / 45.0;
+const A42: f64 = -56.0 / 15.0;
+const A43: f64 = 32.0 / 9.0;
+const A51: f64 = 19372.0 / 6561.0;
+const A52: f64 = -25360.0 / 2187.0;
+const A53: f64 = 64448.0 / 6561.0;
+const A54: f64 = -212.0 / 729.0;
+const A61: f64 = 9017.0 / 3168.0;
+const A62: f64 = -355.0 / 33.0;
+const A63: f64 = 46732.0 / 5247.0;
+const A64: f64 = 49.0 / 176.0;
+const A65: f64 = -5103.0 / 18656.0;
+const A71: f64 = 35.0 / 384.0;
+const A73: f64 = 500.0 / 1113.0;
+const A74: f64 = 125.0 / 192.0;
+const A75: f64 = -2187.0 / 6784.0;
+const A76: f64 = 11.0 / 84.0;
+// Error coefficients (5th − 4th order).
+const E1: f64 = 71.0 / 57600.0;
+const E3: f64 = -71.0 / 16695.0;
+const E4: f64 = 71.0 / 1920.0;
+const E5: f64 = -17253.0 / 339200.0;
+const E6: f64 = 22.0 / 525.0;
+const E7: f64 = -1.0 / 40.0;
+// Dense output (Hairer's contd5).
+const D1: f64 = -12715105075.0 / 11282082432.0;
+const D3: f64 = 87487479700.0 / 32700410799.0;
+const D4: f64 = -10690763975.0 / 1880347072.0;
+const D5: f64 = 701980252875.0 / 199316789632.0;
+const D6: f64 = -1453857185.0 / 822651844.0;
+const D7: f64 = 69997945.0 / 29380423.0;
+
+/// The continuous extension of one accepted step, valid on [t0, t0 + h].
+#[derive(Debug, Clone, Copy)]
+pub struct Dense<const N: usize> {
+    pub t0: f64,
+    pub h: f64,
+    r: [[f64; N]; 5],
+}
+
+impl<const N: usize> Dense<N> {
+    /// The interpolated state at `t` in [t0, t0 + h].
+    pub fn at(&self, t: f64, out: &mut [f64; N]) {
+        let s = ((t - self.t0) / self.h).clamp(0.0, 1.0);
+        let s1 = 1.0 - s;
+        for i in 0..N {
+            let r = &self.r;
+            out[i] = r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])));
+        }
+    }
+
+    /// One component at `t`.
+    pub fn component(&self, t: f64, i: usize) -> f64 {
+        let s = ((t - self.t0) / self.h).clamp(0.0, 1.0);
+        let s1 = 1.0 - s;
+        let r = &self.r;
+        r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])))
+    }
+
+    pub fn t1(&self) -> f64 {
+        self.t0 + self.h
+    }
+}
+
+/// Why a step could not be taken.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepError {
+    /// The step size fell below `min_step` at time `t`.
+    Underflow { t: f64, h: f64 },
+    /// The right-hand side produced a non-finite value at time `t`.
+    NonFinite { t: f64 },
+}
+
+/// The integrator's running state: time, solution, the derivative there (FSAL) and the
+/// next step size.
+#[derive(Debug, Clone)]
+pub struct Integrator<const N: usize> {
+    pub t: f64,
+    pub y: [f64; N],
+    dy: [f64; N],
+    h: f64,
+    pub tol: Tolerances,
+    /// Accepted steps so far.
+    pub steps: u64,
+    /// Right-hand-side evaluations so far.
+    pub evaluations: u64,
+}
+
+impl<const N: usize> Integrator<N> {
+    pub fn new<S: System<N>>(sys: &S, t: f64, y: [f64; N], tol: Tolerances) -> Self {
+        let mut me = Integrator {
+            t,
+            y,
+            dy: [0.0; N],
+            h: 0.0,
+            tol,
+            steps: 0,
+            evaluations: 0,
+        };
+        me.restart(sys, t, y);
+        me
+    }
+
+    /// Restart from a new state (after a discontinuity): re-evaluate the derivative and
+    /// guess a fresh initial step.
+    pub fn restart<S: System<N>>(&mut self, sys: &S, t: f64, y: [f64; N]) {
+        self.t = t;
+        self.y = y;
+        sys.rhs(t, &self.y, &mut self.dy);
+        self.evaluations += 1;
+        self.h = self.initial_step(sys);
+    }
+
+    fn scale(&self, i: usize, a: f64, b: f64) -> f64 {
+        self.tol.atol[i] + self.tol.rtol * a.abs().max(b.abs())
+    }
+
+    fn initial_step<S: System<N>>(&mut self, sys: &S) -> f64 {
+        // Hairer, Nørsett & Wanner, II.4 (the standard starting-step heuristic).
+        let mut d0 = 0.0;
+        let mut d1 = 0.0;
+        for i in 0..N {
+            let sc = self.scale(i, self.y[i], self.y[i]);
+            d0 += (self.y[i] / sc).powi(2);
+            d1 += (self.dy[i] / sc).powi(2);
+        }
+        let (d0, d1) = ((d0 / N as f64).sqrt(), (d1 / N as f64).sqrt());
+        let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+            1e-6
+        } else {
+            0.01 * d0 / d1
+        };
+        let h0 = h0.min(self.tol.max_step);
+        let mut y1 = [0.0; N];
+        for i in 0..N {
+            y1[i] = self.y[i] + h0 * self.dy[i];
+        }
+        let mut f1 = [0.0; N];
+        sys.rhs(self.t + h0, &y1, &mut f1);
+        self.evaluations += 1;
+        let mut d2 = 0.0;
+        for i in 0..N {
+            let sc = self.scale(i, self.y[i], self.y[i]);
+            d2 += ((f1[i] - self.dy[i]) / sc).powi(2);
+        }
+        let d2 = (d2 / N as f64).sqrt() / h0;
+        let h1 = if d1.max(d2) <= 1e-15 {
+            (h0 * 1e-3).max(1e-6)
+        } else {
+            (0.01 / d1.max(d2)).powf(1.0 / 5.0)
+        };
+        (100.0 * h0)
+            .min(h1)
+            .min(self.tol.max_step)
+            .max(self.tol.min_step)
+    }
+
+    /// Take one accepted step, not past `t_stop`. Returns the step's continuous extension;
+    /// `self.t`, `self.y` are then at its end.
+    pub fn step<S: System<N>>(&mut self, sys: &S, t_stop: f64) -> Result<Dense<N>, StepError> {
+        let mut k2 = [0.0; N];
+        let mut k3 = [0.0; N];
+        let mut k4 = [0.0; N];
+        let mut k5 = [0.0; N];
+        let mut k6 = [0.0; N];
+        let mut k7 = [0.0; N];
+        let mut ys = [0.0; N];
+        let mut y_new = [0.0; N];
+        loop {
+            let remaining = t_stop - self.t;
+            let mut h = self.h.min(self.tol.max_step);
+            let lands = h >= remaining * (1.0 - 1e-12);
+            if lands {
+                h = remaining;
+            } else if h > 0.5 * remaining {
+                // Avoid a sliver of a last step before a stop.
+                h = 0.5 * remaining;
+            }
+            if h < self.tol.min_step && !lands {
+                return Err(StepError::Underflow { t: self.t, h });
+            }
+            let (t, y, k1) = (self.t, &self.y, &self.dy);
+            for i in 0..N {
+                ys[i] = y[i] + h * A21 * k1[i];
+            }
+            sys.rhs(t + C2 * h, &ys, &mut k2);
+            for i in 0..N {
+                ys[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i]);
+            }
+            sys.rhs(t + C3 * h, &ys, &mut k3);
+            for i in 0..N {
+                ys[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
+            }
+            sys.rhs(t + C4 * h, &ys, &mut k4);
+            for i in 0..N {
+                ys[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+            }
+            sys.rhs(t + C5 * h, &ys, &mut k5);
+            for i in 0..N {
+                ys[i] = y[i]
+                    + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
+            }
+            sys.rhs(t + h, &ys, &mut k6);
+            for i in 0..N {
+                y_new[i] = y[i]
+                    + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
+            }
+            let t_new = if lands { t_stop } else { t + h };
+            sys.rhs(t_new, &y_new, &mut k7);
+            self.evaluations += 6;
+            let mut err = 0.0;
+            let mut finite = true;
+            for i in 0..N {
+                let e = h
+                    * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+                let sc = self.scale(i, y[i], y_new[i]);
+                err += (e / sc).powi(2);
+                finite &= y_new[i].is_finite() && k7[i].is_finite();
+            }
+            let err = (err / N as f64).sqrt();
+            if !finite || !err.is_finite() {
+                // Retry smaller; a NaN that persists at tiny steps is the model's.
+                self.h = h * 0.1;
+                if self.h < self.tol.min_step {
+                    return Err(StepError::NonFinite { t });
+                }
+                continue;
+            }
+            let factor = if err == 0.0 {
+                5.0
+            } else {
+                (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+            };
+            if err <= 1.0 {
+                let mut r = [[0.0; N]; 5];
+                for i in 0..N {
+                    let dy = y_new[i] - y[i];
+                    let bspl = h * k1[i] - dy;
+                    r[0][i] = y[i];
+                    r[1][i] = dy;
+                    r[2][i] = bspl;
+                    r[3][i] = dy - h * k7[i] - bspl;
+                    r[4][i] = h
+                        * (D1 * k1[i]
+                            + D3 * k3[i]
+                            + D4 * k4[i]
+                            + D5 * k5[i]
+                            + D6 * k6[i]
+                            + D7 * k7[i]);
+                }
+                self.t = t_new;
+                self.y = y_new;
+                self.dy = k7;
+                self.h = h * factor;
+                self.steps += 1;
+                return Ok(Dense { t0: t, h, r });
+            }
+            self.h = h * factor.min(1.0);
+        }
+    }
+}
+
+/// Find t in [a, b] where `g` changes sign (g(a)·g(b) ≤ 0), to within `tol` (s): the
+/// Illinois variant of regula falsi, which converges superlinearly and never leaves the
+/// bracket. Returns the right end of the final bracket, so the event has happened there.
+pub fn locate_root(
+    mut g: impl FnMut(f64) -> f64,
+    a: f64,
+    b: f64,
+    ga: f64,
+    gb: f64,
+    tol: f64,
+) -> f64 {
+    let (mut a, mut b, mut ga, mut gb) = (a, b, ga, gb);
+    let mut side = 0;
+    for _ in 0..200 {
+        if (b - a).abs() <= tol {
+            break;
+        }
+        let mut c = (a * gb - b * ga) / (gb - ga);
+        if !c.is_finite() || c <= a || c >= b {
+            c = 0.5 * (a + b);
+        }
+        let gc = g(c);
+        if gc == 0.0 {
+            return c;
+        }
+        if (gc > 0.0) == (gb > 0.0) {
+            b = c;
+            gb = gc;
+            if side == 1 {
+                ga *= 0.5;
+            }
+            side = 1;
+        } else {
+            a = c;
+            ga = gc;
+            if side == -1 {
+                gb *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Oscillator;
+    impl System<2> for Oscillator {
+        fn rhs(&self, _t: f64, y: &[f64; 2], dy: &mut [f64; 2]) {
+            dy[0] = y[1];
+            dy[1] = -y[0];
+        }
+    }
+
+    fn tol(rtol: f64) -> Tolerances {
+        Tolerances {
+            rtol,
+            atol: [rtol; 32],
+            max_step: 1.0,
+            min_step: 1e-14,
+        }
+    }
+
+    #[test]
+    fn harmonic_oscillator_to_tolerance() {
+        // y = cos t: after 10 periods the error is within a few × rtol.
+        let mut it = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol(1e-10));
+        let t_end = 20.0 * std::f64::consts::PI;
+        while it.t < t_end {
+            it.step(&Oscillator, t_end).unwrap();
+        }
+        assert!((it.y[0] - 1.0).abs() < 1e-8, "{}", it.y[0]);
+        assert!(it.y[1].abs() < 1e-8);
+    }
+
+    #[test]
+    fn dense_output_is_accurate_inside_steps() {
+        let mut it = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol(1e-9));
+        let mut worst: f64 = 0.0;
+        while it.t < 5.0 {
+            let d = it.step(&Oscillator, 5.0).unwrap();
+            let mut y = [0.0; 2];
+            for k in 0..=10 {
+                let t = d.t0 + d.h * k as f64 / 10.0;
+                d.at(t, &mut y);
+                worst = worst.max((y[0] - t.cos()).abs());
+            }
+        }
+        assert!(worst < 1e-7, "{worst}");
+    }
+
+    #[test]
+    fn root_location() {
+        let r = locate_root(|t: f64| t.cos(), 0.0, 3.0, 1.0, 3f64.cos(), 1e-12);
+        assert!((r - std::f64::consts::FRAC_PI_2).abs() < 1e-11);
+    }
+
+    #[test]
+    fn lands_exactly_on_stop() {
+        let mut it = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol(1e-6));
+        while it.t < 0.123 {
+            it.step(&Oscillator, 0.123).unwrap();
+        }
+        assert_eq!(it.t, 0.123);
+    }
+}

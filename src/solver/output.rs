@@ -1,0 +1,383 @@
+//! What a run produces: the result summary (case-format.md), the time series and, for
+//! axisymmetric runs, the field frames.
+
+use crate::case::Fidelity;
+use serde::{Deserialize, Serialize};
+
+/// The metrics of physics.md, with their exact names. SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Metrics {
+    /// Cart speed at release (m/s); null if never released.
+    pub uav_exit_speed: Option<f64>,
+    /// Time of release (s).
+    pub release_time: Option<f64>,
+    /// Time of the reed switch (s).
+    pub switch_time: Option<f64>,
+    /// Max piston speed over the run (m/s).
+    pub peak_rod_speed: f64,
+    /// Max piston speed at the onset of any end-stop contact (m/s); 0 if none.
+    pub impact_speed: f64,
+    /// Largest reverse piston travel after the first stop following the switch (m).
+    pub bounce_back: f64,
+    /// Max cart overload before release (g).
+    pub peak_overload_launch_g: f64,
+    /// Max cart overload after release (g).
+    pub peak_overload_after_release_g: f64,
+    /// Most negative cart overload (g).
+    pub min_overload_g: f64,
+    /// Max cushion pressure (Pa): chamber (lumped) or max cell pressure (axisymmetric).
+    pub peak_cushion_pressure: f64,
+    /// Min drive pressure after the switch (Pa); null if no switch.
+    pub min_drive_pressure_after_switch: Option<f64>,
+    /// Piston position at t_end (m).
+    pub final_position: f64,
+    /// Mass drawn from the receiver (kg).
+    pub air_used: f64,
+    /// Relative closure of the mass balance (–).
+    pub mass_balance_error: f64,
+    /// Relative closure of the energy balance (–).
+    pub energy_balance_error: f64,
+}
+
+impl Metrics {
+    /// A metric by its physics.md name (for study objectives and constraints).
+    pub fn get(&self, name: &str) -> Option<f64> {
+        Some(match name {
+            "uav_exit_speed" => self.uav_exit_speed?,
+            "release_time" => self.release_time?,
+            "switch_time" => self.switch_time?,
+            "peak_rod_speed" => self.peak_rod_speed,
+            "impact_speed" => self.impact_speed,
+            "bounce_back" => self.bounce_back,
+            "peak_overload_launch_g" => self.peak_overload_launch_g,
+            "peak_overload_after_release_g" => self.peak_overload_after_release_g,
+            "min_overload_g" => self.min_overload_g,
+            "peak_cushion_pressure" => self.peak_cushion_pressure,
+            "min_drive_pressure_after_switch" => self.min_drive_pressure_after_switch?,
+            "final_position" => self.final_position,
+            "air_used" => self.air_used,
+            "mass_balance_error" => self.mass_balance_error,
+            "energy_balance_error" => self.energy_balance_error,
+            _ => return None,
+        })
+    }
+
+    /// Every metric name [`Metrics::get`] knows.
+    pub const NAMES: [&'static str; 15] = [
+        "uav_exit_speed",
+        "release_time",
+        "switch_time",
+        "peak_rod_speed",
+        "impact_speed",
+        "bounce_back",
+        "peak_overload_launch_g",
+        "peak_overload_after_release_g",
+        "min_overload_g",
+        "peak_cushion_pressure",
+        "min_drive_pressure_after_switch",
+        "final_position",
+        "air_used",
+        "mass_balance_error",
+        "energy_balance_error",
+    ];
+}
+
+/// One constraint's verdict.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Verdict {
+    pub value: f64,
+    pub limit: f64,
+    pub ok: bool,
+}
+
+impl Verdict {
+    pub fn at_most(value: f64, limit: f64) -> Verdict {
+        Verdict {
+            value,
+            limit,
+            ok: value <= limit,
+        }
+    }
+}
+
+/// The mission's constraints (physics.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Constraints {
+    pub impact_speed: Verdict,
+    pub bounce_back: Verdict,
+    /// Present when `limits.max_pressure` is set: peak cushion pressure ≤ rating.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub max_pressure: Option<Verdict>,
+}
+
+impl Constraints {
+    pub fn all_ok(&self) -> bool {
+        self.impact_speed.ok
+            && self.bounce_back.ok
+            && self.max_pressure.as_ref().is_none_or(|v| v.ok)
+    }
+}
+
+/// What happened at an event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// The lock let the piston go (`control.lock_release_pressure`).
+    Unlock,
+    /// The UAV left the guide.
+    Release,
+    /// The reed switch closed: supply close, RV1 open, RV2 close commanded.
+    Switch,
+    /// A valve command (`detail` names the valve and the target).
+    Valve,
+    /// The piston first came to rest after the switch.
+    Stop,
+    /// RV2 re-open commanded.
+    Reopen,
+    /// Onset of contact with an end stop (`detail` names the cover, `value` the speed).
+    Contact,
+}
+
+/// One located event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// Time (s).
+    pub t: f64,
+    pub kind: EventKind,
+    /// Human-readable detail (`rv2 open`, `cushion cover`).
+    pub detail: String,
+    /// Piston position at the event (m).
+    pub x: f64,
+    /// Piston speed at the event (m/s).
+    pub v: f64,
+}
+
+/// Cost of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Stats {
+    /// Accepted time steps.
+    pub steps: u64,
+    /// Σ cells updated over all steps (0 for lumped runs).
+    pub cell_updates: u64,
+    /// Wall-clock time of the solve (s).
+    pub wall_time_s: f64,
+}
+
+/// The result summary of a finished case (case-format.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    pub case_hash: String,
+    pub fidelity: Fidelity,
+    pub metrics: Metrics,
+    pub constraints: Constraints,
+    pub feasible: bool,
+    pub events: Vec<Event>,
+    pub stats: Stats,
+}
+
+/// The time series, column by column (SI). Rows at `solver.series_interval` plus one row
+/// at each event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[allow(non_snake_case)]
+pub struct Series {
+    /// Time (s).
+    pub t: Vec<f64>,
+    /// Piston position (m).
+    pub x: Vec<f64>,
+    /// Piston speed (m/s).
+    pub v: Vec<f64>,
+    /// Cart overload (g).
+    pub a_cart_g: Vec<f64>,
+    /// Drive chamber pressure (Pa) (axisymmetric: mean over the piston face).
+    pub p_drive: Vec<f64>,
+    /// Cushion chamber pressure (Pa) (axisymmetric: mean over the piston face).
+    pub p_cushion: Vec<f64>,
+    /// Receiver pressure (Pa).
+    pub p_receiver: Vec<f64>,
+    /// Supply valve open fraction (–).
+    pub f_supply: Vec<f64>,
+    /// RV1 open fraction (–).
+    pub f_rv1: Vec<f64>,
+    /// RV2 open fraction (–).
+    pub f_rv2: Vec<f64>,
+    /// Drive chamber temperature (K).
+    pub T_drive: Vec<f64>,
+    /// Cushion chamber temperature (K).
+    pub T_cushion: Vec<f64>,
+    /// Mass flow receiver → drive (kg/s).
+    pub mdot_supply: Vec<f64>,
+    /// Mass flow drive → atmosphere through RV1 (kg/s).
+    pub mdot_rv1: Vec<f64>,
+    /// Mass flow cushion → atmosphere through RV2 (kg/s).
+    pub mdot_rv2: Vec<f64>,
+    /// Receiver temperature (K).
+    pub T_receiver: Vec<f64>,
+}
+
+/// One row of the series.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    pub t: f64,
+    pub x: f64,
+    pub v: f64,
+    pub a_cart_g: f64,
+    pub p_drive: f64,
+    pub p_cushion: f64,
+    pub p_receiver: f64,
+    pub f_supply: f64,
+    pub f_rv1: f64,
+    pub f_rv2: f64,
+    pub t_drive: f64,
+    pub t_cushion: f64,
+    pub mdot_supply: f64,
+    pub mdot_rv1: f64,
+    pub mdot_rv2: f64,
+    pub t_receiver: f64,
+}
+
+impl Series {
+    /// The CSV header; the first twelve columns are the documented contract.
+    pub const COLUMNS: [&'static str; 16] = [
+        "t",
+        "x",
+        "v",
+        "a_cart_g",
+        "p_drive",
+        "p_cushion",
+        "p_receiver",
+        "f_supply",
+        "f_rv1",
+        "f_rv2",
+        "T_drive",
+        "T_cushion",
+        "mdot_supply",
+        "mdot_rv1",
+        "mdot_rv2",
+        "T_receiver",
+    ];
+
+    fn columns(&self) -> [&Vec<f64>; 16] {
+        [
+            &self.t,
+            &self.x,
+            &self.v,
+            &self.a_cart_g,
+            &self.p_drive,
+            &self.p_cushion,
+            &self.p_receiver,
+            &self.f_supply,
+            &self.f_rv1,
+            &self.f_rv2,
+            &self.T_drive,
+            &self.T_cushion,
+            &self.mdot_supply,
+            &self.mdot_rv1,
+            &self.mdot_rv2,
+            &self.T_receiver,
+        ]
+    }
+
+    pub fn push(&mut self, s: &Sample) {
+        self.t.push(s.t);
+        self.x.push(s.x);
+        self.v.push(s.v);
+        self.a_cart_g.push(s.a_cart_g);
+        self.p_drive.push(s.p_drive);
+        self.p_cushion.push(s.p_cushion);
+        self.p_receiver.push(s.p_receiver);
+        self.f_supply.push(s.f_supply);
+        self.f_rv1.push(s.f_rv1);
+        self.f_rv2.push(s.f_rv2);
+        self.T_drive.push(s.t_drive);
+        self.T_cushion.push(s.t_cushion);
+        self.mdot_supply.push(s.mdot_supply);
+        self.mdot_rv1.push(s.mdot_rv1);
+        self.mdot_rv2.push(s.mdot_rv2);
+        self.T_receiver.push(s.t_receiver);
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// The series as CSV with a header row.
+    pub fn to_csv(&self) -> String {
+        use std::fmt::Write;
+        let cols = self.columns();
+        let mut out = Self::COLUMNS.join(",");
+        out.push('\n');
+        for row in 0..self.len() {
+            for (i, col) in cols.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                let _ = write!(out, "{}", col[row]);
+            }
+            out.push('\n');
+        }
+        out
+    }
+}
+
+/// The field of one chamber at one instant, on its (r, z) grid. Cell values are stored
+/// z-major: index = iz · nr + ir.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChamberField {
+    /// `drive` or `cushion`.
+    pub chamber: String,
+    /// Radial cell faces (m), nr + 1 values, from the inner wall (rod or axis) to the bore.
+    pub r_faces: Vec<f64>,
+    /// Axial cell faces (m), nz + 1 values, in cylinder coordinates: the piston is at
+    /// z = x; a chamber's dead volume extends it beyond its cover (z < 0 for the drive
+    /// chamber, z > stroke for the cushion).
+    pub z_faces: Vec<f64>,
+    /// Pressure (Pa).
+    pub p: Vec<f64>,
+    /// Density (kg/m³).
+    pub rho: Vec<f64>,
+    /// Temperature (K).
+    #[serde(rename = "T")]
+    pub temperature: Vec<f64>,
+    /// Radial velocity (m/s).
+    pub u_r: Vec<f64>,
+    /// Axial velocity (m/s), positive in the direction of piston travel.
+    pub u_z: Vec<f64>,
+}
+
+/// One snapshot of both chambers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FieldFrame {
+    /// Time (s).
+    pub t: f64,
+    /// Piston position (m).
+    pub piston_position: f64,
+    pub drive: ChamberField,
+    pub cushion: ChamberField,
+}
+
+/// The field frames of an axisymmetric run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct FieldFrames {
+    /// Bore radius (m).
+    pub bore_radius: f64,
+    /// Rod radius (m).
+    pub rod_radius: f64,
+    /// Stroke (m).
+    pub stroke: f64,
+    /// `rod` or `cap`: which chamber holds the rod.
+    pub drive_side: String,
+    pub frames: Vec<FieldFrame>,
+}
+
+/// Everything a run produces.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunOutput {
+    pub result: RunResult,
+    pub series: Series,
+    /// Present for axisymmetric runs.
+    pub frames: Option<FieldFrames>,
+}

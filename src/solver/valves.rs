@@ -1,0 +1,320 @@
+//! Valves: orifice mass flow (Saint-Venant–Wantzel nozzle or ISO 6358) and the actuator
+//! (command delay, constant-rate stroke). Shared by both gas models.
+
+use crate::case::{Gas, Valve};
+
+/// Above this pressure ratio the flow is linearised to zero at r = 1 (a laminar zone), so
+/// dṁ/dr stays finite and the integrator does not chatter as two volumes equalise.
+pub const LAMINAR_RATIO: f64 = 0.999;
+
+/// ISO 6358 reference density (kg/m³) and temperature (K).
+pub const ISO_RHO0: f64 = 1.185;
+pub const ISO_T0: f64 = 293.15;
+
+/// Properties of the ideal gas, derived once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GasProps {
+    /// γ (–).
+    pub gamma: f64,
+    /// R (J/(kg·K)).
+    pub r: f64,
+    /// c_v = R/(γ−1) (J/(kg·K)).
+    pub cv: f64,
+    /// c_p = γR/(γ−1) (J/(kg·K)).
+    pub cp: f64,
+    /// Critical pressure ratio r* = (2/(γ+1))^(γ/(γ−1)).
+    pub critical_ratio: f64,
+    /// sqrt(2γ/((γ−1)R)).
+    nozzle_coef: f64,
+}
+
+impl GasProps {
+    pub fn new(gas: &Gas) -> GasProps {
+        let g = gas.gamma;
+        let r = gas.gas_constant;
+        GasProps {
+            gamma: g,
+            r,
+            cv: r / (g - 1.0),
+            cp: g * r / (g - 1.0),
+            critical_ratio: (2.0 / (g + 1.0)).powf(g / (g - 1.0)),
+            nozzle_coef: (2.0 * g / ((g - 1.0) * r)).sqrt(),
+        }
+    }
+
+    /// ψ(r) = sqrt(r^(2/γ) − r^((γ+1)/γ)) for r* ≤ r ≤ 1, with one `powf`.
+    fn psi(&self, ratio: f64) -> f64 {
+        let s = ratio.powf(1.0 / self.gamma);
+        (s * s - ratio * s).max(0.0).sqrt()
+    }
+}
+
+/// How a valve's flow is given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Orifice {
+    /// Nozzle of effective area C_d·πd²/4 (m²) when fully open.
+    Nozzle { area: f64 },
+    /// ISO 6358 sonic conductance C (m³/(s·Pa)) and critical ratio b.
+    Iso6358 {
+        conductance: f64,
+        critical_ratio: f64,
+    },
+}
+
+impl Orifice {
+    pub fn from_valve(v: &Valve) -> Orifice {
+        match (v.diameter, v.sonic_conductance) {
+            (_, Some(conductance)) => Orifice::Iso6358 {
+                conductance,
+                critical_ratio: v.critical_ratio.unwrap_or(0.5),
+            },
+            (d, None) => {
+                let d = d.unwrap_or(0.0);
+                Orifice::Nozzle {
+                    area: v.discharge_coefficient * std::f64::consts::PI * d * d / 4.0,
+                }
+            }
+        }
+    }
+
+    /// Mass flow (kg/s, ≥ 0) from upstream (`p_up` Pa, `t_up` K) to downstream `p_down`
+    /// at open fraction `f`. Zero when `p_down ≥ p_up`.
+    pub fn mass_flow(&self, gas: &GasProps, f: f64, p_up: f64, t_up: f64, p_down: f64) -> f64 {
+        if f <= 0.0 || p_up <= 0.0 || p_down >= p_up {
+            return 0.0;
+        }
+        let ratio = (p_down / p_up).max(0.0);
+        if ratio > LAMINAR_RATIO {
+            // Linear in (1 − r) from the value at the laminar-zone edge.
+            let edge = self.turbulent_flow(gas, f, p_up, t_up, LAMINAR_RATIO);
+            return edge * (1.0 - ratio) / (1.0 - LAMINAR_RATIO);
+        }
+        self.turbulent_flow(gas, f, p_up, t_up, ratio)
+    }
+
+    fn turbulent_flow(&self, gas: &GasProps, f: f64, p_up: f64, t_up: f64, ratio: f64) -> f64 {
+        match *self {
+            Orifice::Nozzle { area } => {
+                let r = ratio.max(gas.critical_ratio);
+                f * area * p_up * gas.nozzle_coef / t_up.sqrt() * gas.psi(r)
+            }
+            Orifice::Iso6358 {
+                conductance,
+                critical_ratio: b,
+            } => {
+                let choked = f * conductance * ISO_RHO0 * p_up * (ISO_T0 / t_up).sqrt();
+                if ratio <= b {
+                    choked
+                } else {
+                    let q = (ratio - b) / (1.0 - b);
+                    choked * (1.0 - q * q).max(0.0).sqrt()
+                }
+            }
+        }
+    }
+
+    /// Signed mass flow (kg/s) from side a to side b, either way (a valve to atmosphere).
+    pub fn exchange(&self, gas: &GasProps, f: f64, p_a: f64, t_a: f64, p_b: f64, t_b: f64) -> f64 {
+        if p_a >= p_b {
+            self.mass_flow(gas, f, p_a, t_a, p_b)
+        } else {
+            -self.mass_flow(gas, f, p_b, t_b, p_a)
+        }
+    }
+}
+
+/// A valve's actuator: the open fraction starts moving `delay` after a command and moves
+/// at 1/`stroke_time` toward the last commanded target.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Actuator {
+    delay: f64,
+    stroke_time: f64,
+    initial: f64,
+    /// (time the motion starts = command time + delay, target), in command order.
+    moves: Vec<(f64, f64)>,
+}
+
+impl Actuator {
+    pub fn new(valve: &Valve, initial: f64) -> Actuator {
+        Actuator {
+            delay: valve.delay,
+            stroke_time: valve.stroke_time,
+            initial,
+            moves: Vec::new(),
+        }
+    }
+
+    /// Command the valve at time `t` toward `target` (0 closed, 1 open).
+    pub fn command(&mut self, t: f64, target: f64) {
+        self.moves.push((t + self.delay, target));
+    }
+
+    /// Open fraction at `t`.
+    pub fn fraction(&self, t: f64) -> f64 {
+        let mut f = self.initial;
+        for (i, &(start, target)) in self.moves.iter().enumerate() {
+            if t <= start {
+                break;
+            }
+            let end = self.moves.get(i + 1).map_or(t, |m| m.0.min(t));
+            f = self.approach(f, target, end - start);
+        }
+        f
+    }
+
+    fn approach(&self, f: f64, target: f64, elapsed: f64) -> f64 {
+        if self.stroke_time <= 0.0 {
+            return target;
+        }
+        let travel = elapsed / self.stroke_time;
+        if target > f {
+            (f + travel).min(target)
+        } else {
+            (f - travel).max(target)
+        }
+    }
+
+    /// The times after `t` at which the fraction's motion starts or stops (kinks of the
+    /// flow law): the integrator steps exactly onto them.
+    pub fn breakpoints(&self, t: f64, out: &mut Vec<f64>) {
+        for (i, &(start, target)) in self.moves.iter().enumerate() {
+            if start > t {
+                out.push(start);
+            }
+            let f0 = self.fraction(start);
+            let finish = start + (target - f0).abs() * self.stroke_time;
+            let next = self.moves.get(i + 1).map_or(f64::INFINITY, |m| m.0);
+            if finish > t && finish < next && finish > start {
+                out.push(finish);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn air() -> GasProps {
+        GasProps::new(&Gas::default())
+    }
+
+    fn valve(d: f64) -> Valve {
+        Valve {
+            diameter: Some(d),
+            discharge_coefficient: 0.8,
+            sonic_conductance: None,
+            critical_ratio: None,
+            delay: 0.01,
+            stroke_time: 0.005,
+            port_radius: 0.0,
+        }
+    }
+
+    /// Choked flow: ṁ = C_d A p₀ sqrt(γ/(R T₀)) (2/(γ+1))^((γ+1)/(2(γ−1))) — the textbook
+    /// form, independent of the ψ-based code path (tolerance 1e-12 relative).
+    #[test]
+    fn choked_flow_matches_textbook() {
+        let g = air();
+        let o = Orifice::from_valve(&valve(0.01));
+        let area = 0.8 * std::f64::consts::PI * 1e-4 / 4.0;
+        let (p0, t0) = (1e6, 300.0);
+        let gm = 1.4_f64;
+        let want = area
+            * p0
+            * (gm / (287.05 * t0)).sqrt()
+            * (2.0 / (gm + 1.0)).powf((gm + 1.0) / (2.0 * (gm - 1.0)));
+        for p_down in [1e5, 3e5, 0.5e6] {
+            let got = o.mass_flow(&g, 1.0, p0, t0, p_down);
+            assert!((got / want - 1.0).abs() < 1e-12, "{got} vs {want}");
+        }
+    }
+
+    /// Subsonic: ṁ = C_d A p₀ sqrt(2γ/((γ−1) R T₀) (r^(2/γ) − r^((γ+1)/γ))), evaluated with
+    /// two independent `powf`s (tolerance 1e-12 relative).
+    #[test]
+    fn subsonic_flow_matches_formula() {
+        let g = air();
+        let o = Orifice::from_valve(&valve(0.02));
+        let area = 0.8 * std::f64::consts::PI * 4e-4 / 4.0;
+        let (p0, t0, r) = (2e5, 293.15, 0.8_f64);
+        let gm = 1.4_f64;
+        let want = area
+            * p0
+            * (2.0 * gm / ((gm - 1.0) * 287.05 * t0)
+                * (r.powf(2.0 / gm) - r.powf((gm + 1.0) / gm)))
+            .sqrt();
+        let got = o.mass_flow(&g, 1.0, p0, t0, r * p0);
+        assert!((got / want - 1.0).abs() < 1e-12);
+        assert_eq!(o.mass_flow(&g, 1.0, p0, t0, p0), 0.0);
+        assert_eq!(o.mass_flow(&g, 1.0, p0, t0, 1.1 * p0), 0.0);
+        assert!((o.mass_flow(&g, 0.25, p0, t0, r * p0) / want - 0.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn laminar_zone_is_continuous_and_linear() {
+        let g = air();
+        let o = Orifice::from_valve(&valve(0.02));
+        let p0 = 2e5;
+        let edge = o.mass_flow(&g, 1.0, p0, 293.15, LAMINAR_RATIO * p0);
+        let just_in = o.mass_flow(&g, 1.0, p0, 293.15, (LAMINAR_RATIO + 1e-12) * p0);
+        assert!((edge - just_in).abs() / edge < 1e-6);
+        let half = o.mass_flow(&g, 1.0, p0, 293.15, (1.0 + LAMINAR_RATIO) / 2.0 * p0);
+        assert!((half / edge - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn iso6358_choked_and_subsonic() {
+        let g = air();
+        let o = Orifice::Iso6358 {
+            conductance: 1e-8,
+            critical_ratio: 0.3,
+        };
+        let choked = 1e-8 * ISO_RHO0 * 6e5 * (ISO_T0 / 293.15_f64).sqrt();
+        assert!((o.mass_flow(&g, 1.0, 6e5, 293.15, 1e5) / choked - 1.0).abs() < 1e-12);
+        let r = 0.65_f64;
+        let q = (r - 0.3) / 0.7;
+        let want = choked * (1.0 - q * q).sqrt();
+        assert!((o.mass_flow(&g, 1.0, 6e5, 293.15, r * 6e5) / want - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn exchange_is_antisymmetric() {
+        let g = air();
+        let o = Orifice::from_valve(&valve(0.03));
+        let a = o.exchange(&g, 1.0, 3e5, 300.0, 1e5, 290.0);
+        let b = o.exchange(&g, 1.0, 1e5, 290.0, 3e5, 300.0);
+        assert!(a > 0.0);
+        assert_eq!(a, -b);
+    }
+
+    #[test]
+    fn actuator_delay_and_stroke() {
+        let mut a = Actuator::new(&valve(0.01), 0.0);
+        a.command(0.0, 1.0);
+        assert_eq!(a.fraction(0.005), 0.0);
+        assert!((a.fraction(0.0125) - 0.5).abs() < 1e-12);
+        assert_eq!(a.fraction(0.02), 1.0);
+        a.command(0.1, 0.0);
+        assert_eq!(a.fraction(0.11), 1.0);
+        assert!((a.fraction(0.112) - 0.6).abs() < 1e-12);
+        assert_eq!(a.fraction(0.2), 0.0);
+        let mut bp = Vec::new();
+        a.breakpoints(0.0, &mut bp);
+        let want = [0.01, 0.015, 0.11, 0.115];
+        assert_eq!(bp.len(), 4);
+        for (g, w) in bp.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{bp:?}");
+        }
+    }
+
+    #[test]
+    fn actuator_reversal_mid_stroke() {
+        let mut a = Actuator::new(&valve(0.01), 0.0);
+        a.command(0.0, 1.0); // moves from 0.01
+        a.command(0.002, 0.0); // reverses at 0.012 (f = 0.4)
+        assert!((a.fraction(0.012) - 0.4).abs() < 1e-12);
+        assert!((a.fraction(0.013) - 0.2).abs() < 1e-12);
+        assert_eq!(a.fraction(0.02), 0.0);
+    }
+}

@@ -5,3 +5,6 @@ pub mod case;
 pub mod dashboard;
 pub mod optimise;
 pub mod solver;
+pub mod http;
+pub mod service;
+pub mod store;

@@ -35,6 +35,8 @@ enum Command {
     },
     /// Print the reference case (the paper's arrangement) on stdout.
     Example,
+    /// Serve the REST API and the dashboard (default http://127.0.0.1:8080).
+    Serve(catapult::service::ServiceConfig),
 }
 
 fn read_input(path: &PathBuf) -> anyhow::Result<String> {
@@ -102,6 +104,55 @@ fn run_case(
     Ok(ExitCode::SUCCESS)
 }
 
+/// `catapult serve`: log with `tracing` (`RUST_LOG`), print the address, run until
+/// SIGTERM or Ctrl-C.
+fn serve(config: catapult::service::ServiceConfig) -> anyhow::Result<ExitCode> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "catapult=info,tower_http=info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(config.bind)
+            .await
+            .with_context(|| format!("binding {}", config.bind))?;
+        let url = format!("http://{}", listener.local_addr()?);
+        println!("catapult listening on {url}");
+        tracing::info!(%url, database = %config.database, workers = config.worker_count(), "serving");
+        if config.open {
+            // Best effort: no browser is not an error.
+            let _ = std::process::Command::new("xdg-open").arg(&url).spawn();
+        }
+        catapult::service::serve(config, listener, shutdown_signal()).await?;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = terminate => {}
+    }
+}
+
 fn main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
@@ -111,6 +162,7 @@ fn main() -> anyhow::Result<ExitCode> {
             series,
             frames,
         } => run_case(&case, fidelity, series, frames),
+        Command::Serve(config) => serve(config),
         Command::Example => {
             print!("{REFERENCE_CASE_JSON}");
             Ok(ExitCode::SUCCESS)

@@ -1,0 +1,228 @@
+//! The REST API (`/api/v1/…`), server-sent events, `/healthz`, and the dashboard, as one
+//! axum [`Router`]. Errors are `application/problem+json` ([`ApiError`]).
+
+mod cases;
+mod error;
+mod events;
+mod studies;
+mod system;
+
+pub use error::ApiError;
+
+use crate::service::ServiceState;
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::handler::Handler;
+use axum::http::{header, Method, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{on, MethodFilter, MethodRouter};
+use axum::Router;
+use std::ops::Deref;
+use std::sync::Arc;
+use tower_http::trace::TraceLayer;
+
+/// The state every handler gets.
+#[derive(Clone)]
+pub struct AppState(pub Arc<ServiceState>);
+
+impl Deref for AppState {
+    type Target = ServiceState;
+    fn deref(&self) -> &ServiceState {
+        &self.0
+    }
+}
+
+/// The HTTP methods the API uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Verb {
+    Get,
+    Post,
+}
+
+impl Verb {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verb::Get => "get",
+            Verb::Post => "post",
+        }
+    }
+    fn filter(self) -> MethodFilter {
+        match self {
+            Verb::Get => MethodFilter::GET,
+            Verb::Post => MethodFilter::POST,
+        }
+    }
+}
+
+struct Route {
+    verb: Verb,
+    path: &'static str,
+    handler: MethodRouter<AppState>,
+}
+
+fn route<H, T>(verb: Verb, path: &'static str, handler: H) -> Route
+where
+    H: Handler<T, AppState>,
+    T: 'static,
+{
+    Route {
+        verb,
+        path,
+        handler: on(verb.filter(), handler),
+    }
+}
+
+/// The API's routes: the single table the router is built from.
+fn api_routes() -> Vec<Route> {
+    use Verb::{Get, Post};
+    vec![
+        route(Get, "/healthz", system::health),
+        route(Get, "/api/v1/example", system::example),
+        route(Post, "/api/v1/cases", cases::submit),
+        route(Get, "/api/v1/cases", cases::list),
+        route(Get, "/api/v1/cases/{id}", cases::get_one),
+        route(Post, "/api/v1/cases/{id}/cancel", cases::cancel),
+        route(Get, "/api/v1/cases/{id}/series", cases::series),
+        route(Get, "/api/v1/cases/{id}/frames", cases::frames),
+        route(Post, "/api/v1/studies", studies::submit),
+        route(Get, "/api/v1/studies", studies::list),
+        route(Get, "/api/v1/studies/{id}", studies::get_one),
+        route(Get, "/api/v1/studies/{id}/evaluations", studies::evaluations),
+        route(Post, "/api/v1/studies/{id}/cancel", studies::cancel),
+        route(Get, "/api/v1/events", events::stream),
+    ]
+}
+
+/// The dashboard's routes (served by [`crate::dashboard::router`]).
+const DASHBOARD_ROUTES: [(Verb, &str); 2] = [(Verb::Get, "/"), (Verb::Get, "/assets/{*path}")];
+
+/// Every (method, path template) the app serves, in axum's syntax (`{id}`, `{*path}`).
+pub fn routes() -> Vec<(Verb, &'static str)> {
+    api_routes()
+        .into_iter()
+        .map(|r| (r.verb, r.path))
+        .chain(DASHBOARD_ROUTES)
+        .collect()
+}
+
+/// The whole app: API, events, health and dashboard, with body limit, bearer-token
+/// check on every POST, problem+json for unknown routes and tracing.
+pub fn app(state: AppState) -> Router {
+    let mut api = Router::new();
+    for r in api_routes() {
+        api = api.route(r.path, r.handler);
+    }
+    let limit = state.config.max_body_bytes;
+    api.merge(crate::dashboard::router())
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(middleware::from_fn_with_state(state.clone(), require_token))
+        .layer(DefaultBodyLimit::max(limit))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+async fn not_found(method: Method, uri: axum::http::Uri) -> ApiError {
+    ApiError::NotFound(format!("no route {method} {}", uri.path()))
+}
+
+async fn method_not_allowed(method: Method, uri: axum::http::Uri) -> ApiError {
+    ApiError::MethodNotAllowed(format!("{method} is not allowed on {}", uri.path()))
+}
+
+/// Every mutating request (POST) needs the bearer token when one is configured.
+async fn require_token(State(state): State<AppState>, request: Request, next: Next) -> Response {
+    if let (Some(token), &Method::POST) = (&state.config.token, request.method()) {
+        let presented = request
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        if !presented.is_some_and(|p| token.matches(p)) {
+            return ApiError::Unauthorized.into_response();
+        }
+    }
+    next.run(request).await
+}
+
+/// The body of a POST as JSON: 413 past the limit, 400 when it is not JSON.
+fn json_body(
+    state: &AppState,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<serde_json::Value, ApiError> {
+    let bytes = body.map_err(|rejection| {
+        if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::PayloadTooLarge(state.config.max_body_bytes)
+        } else {
+            ApiError::BadRequest(rejection.body_text())
+        }
+    })?;
+    serde_json::from_slice(&bytes).map_err(|e| ApiError::MalformedJson(e.to_string()))
+}
+
+/// Paging and status filter of the list routes.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ListQuery {
+    status: Option<String>,
+    limit: Option<i64>,
+    offset: Option<i64>,
+}
+
+/// Largest page of a list route.
+const MAX_LIMIT: i64 = 500;
+
+impl ListQuery {
+    /// (status filter, limit, offset), checked.
+    fn checked(self) -> Result<(Option<crate::store::JobStatus>, i64, i64), ApiError> {
+        let status = self
+            .status
+            .filter(|s| !s.is_empty())
+            .map(|s| s.parse().map_err(ApiError::BadRequest))
+            .transpose()?;
+        let limit = self.limit.unwrap_or(50);
+        if !(1..=MAX_LIMIT).contains(&limit) {
+            return Err(ApiError::BadRequest(format!(
+                "limit must be in 1..={MAX_LIMIT}, got {limit}"
+            )));
+        }
+        let offset = self.offset.unwrap_or(0);
+        if offset < 0 {
+            return Err(ApiError::BadRequest(format!(
+                "offset must be ≥ 0, got {offset}"
+            )));
+        }
+        Ok((status, limit, offset))
+    }
+}
+
+/// A query string, or 400 naming what is wrong with it.
+fn query<T: serde::de::DeserializeOwned>(
+    q: Result<axum::extract::Query<T>, axum::extract::rejection::QueryRejection>,
+) -> Result<T, ApiError> {
+    q.map(|axum::extract::Query(v)| v)
+        .map_err(|e| ApiError::BadRequest(e.body_text()))
+}
+
+/// RFC 3339 of an optional stored time.
+fn time(ms: Option<i64>) -> serde_json::Value {
+    ms.map(crate::store::rfc3339).into()
+}
+
+/// A stored JSON text as a value (null when absent or unreadable).
+fn stored_json(text: Option<&str>) -> serde_json::Value {
+    text.and_then(|t| serde_json::from_str(t).ok())
+        .unwrap_or(serde_json::Value::Null)
+}
+
+/// `202 Accepted` with `Location` and a JSON body.
+fn accepted(location: String, body: serde_json::Value) -> Response {
+    (
+        StatusCode::ACCEPTED,
+        [(header::LOCATION, location)],
+        axum::Json(body),
+    )
+        .into_response()
+}

@@ -1,0 +1,192 @@
+//! The service: configuration, the solver worker pool, the job loops that claim cases
+//! and studies from the store's queue (with leases), and start-up / shutdown.
+
+pub mod config;
+pub mod events;
+mod jobs;
+pub mod pool;
+pub mod study;
+
+pub use config::{BearerToken, ServiceConfig};
+pub use events::{Events, ServerEvent};
+
+use crate::store::{JobKind, Store, StoreError};
+use pool::SolverPool;
+use std::collections::HashMap;
+use std::future::Future;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::net::TcpListener;
+use tokio::sync::{watch, Notify};
+use tokio::task::JoinSet;
+
+/// Why the service could not start or run.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("worker pool: {0}")]
+    Pool(#[from] rayon::ThreadPoolBuildError),
+    #[error("listener: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Cancel flags of the jobs running in this process, by job id.
+#[derive(Default)]
+pub struct RunningJobs(Mutex<HashMap<String, Arc<AtomicBool>>>);
+
+impl RunningJobs {
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Arc<AtomicBool>>> {
+        self.0.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+
+    pub fn register(&self, id: &str) -> Arc<AtomicBool> {
+        let flag = Arc::new(AtomicBool::new(false));
+        self.lock().insert(id.to_string(), flag.clone());
+        flag
+    }
+
+    pub fn remove(&self, id: &str) {
+        self.lock().remove(id);
+    }
+
+    /// Raise the cancel flag of `id` if it runs here.
+    pub fn cancel(&self, id: &str) -> bool {
+        self.lock()
+            .get(id)
+            .map(|f| f.store(true, Ordering::Relaxed))
+            .is_some()
+    }
+
+    fn cancel_all(&self) {
+        for flag in self.lock().values() {
+            flag.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Everything the HTTP layer and the job loops share.
+pub struct ServiceState {
+    pub store: Store,
+    pub events: Events,
+    pub config: ServiceConfig,
+    pub running: RunningJobs,
+    pub pool: SolverPool,
+    /// Woken when a job is queued.
+    pub wake: Notify,
+    /// Identity of this process as a lease owner.
+    pub owner: String,
+    shutdown: watch::Receiver<bool>,
+}
+
+impl ServiceState {
+    /// Whether shutdown has begun.
+    pub fn shutting_down(&self) -> bool {
+        *self.shutdown.borrow()
+    }
+
+    /// Resolves when shutdown begins.
+    pub fn on_shutdown(&self) -> impl Future<Output = ()> + Send + 'static {
+        let mut rx = self.shutdown.clone();
+        async move {
+            let _ = rx.wait_for(|stop| *stop).await;
+        }
+    }
+}
+
+/// A started service: the state and its job loops.
+pub struct Service {
+    state: Arc<ServiceState>,
+    stop: watch::Sender<bool>,
+    tasks: JoinSet<()>,
+}
+
+impl Service {
+    /// Open the store, take back jobs left running by a previous process, start the
+    /// solver pool, the case and study loops and the lease reaper.
+    pub async fn start(config: ServiceConfig) -> Result<Service, ServiceError> {
+        let store = Store::open(&config.database).await?;
+        for kind in [JobKind::Case, JobKind::Study] {
+            let n = store.requeue_stale(kind, true).await?;
+            if n > 0 {
+                tracing::info!(?kind, jobs = n, "re-queued jobs left running");
+            }
+        }
+        let pool = SolverPool::new(config.worker_count())?;
+        let (stop, shutdown) = watch::channel(false);
+        let state = Arc::new(ServiceState {
+            store,
+            events: Events::default(),
+            running: RunningJobs::default(),
+            wake: Notify::new(),
+            owner: format!("catapult-{}", uuid::Uuid::new_v4()),
+            pool,
+            shutdown,
+            config,
+        });
+        let mut tasks = JoinSet::new();
+        for _ in 0..state.pool.workers() {
+            tasks.spawn(jobs::job_loop(state.clone(), JobKind::Case));
+        }
+        for _ in 0..state.config.study_runners.max(1) {
+            tasks.spawn(jobs::job_loop(state.clone(), JobKind::Study));
+        }
+        tasks.spawn(jobs::reaper(state.clone()));
+        Ok(Service { state, stop, tasks })
+    }
+
+    pub fn state(&self) -> Arc<ServiceState> {
+        self.state.clone()
+    }
+
+    /// Begin shutdown: the loops stop claiming and running jobs are asked to stop.
+    pub fn begin_shutdown(&self) {
+        let _ = self.stop.send(true);
+        self.state.running.cancel_all();
+    }
+
+    /// Stop: wait (up to 10 s) for the loops, then put this process's running jobs back
+    /// into the queue.
+    pub async fn shutdown(mut self) {
+        self.begin_shutdown();
+        let joined = tokio::time::timeout(Duration::from_secs(10), async {
+            while self.tasks.join_next().await.is_some() {}
+        })
+        .await;
+        if joined.is_err() {
+            tracing::warn!("job loops did not stop in 10 s");
+        }
+        for kind in [JobKind::Case, JobKind::Study] {
+            match self.state.store.release_owned(kind, &self.state.owner).await {
+                Ok(n) if n > 0 => tracing::info!(?kind, jobs = n, "returned running jobs to the queue"),
+                Ok(_) => {}
+                Err(e) => tracing::error!(error = %e, "could not return running jobs to the queue"),
+            }
+        }
+    }
+}
+
+/// Serve the API and dashboard on `listener` until `stop` resolves, then shut down
+/// gracefully (open event streams end, running jobs go back to the queue).
+pub async fn serve(
+    config: ServiceConfig,
+    listener: TcpListener,
+    stop: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServiceError> {
+    let service = Service::start(config).await?;
+    let app = crate::http::app(crate::http::AppState(service.state()));
+    let state = service.state();
+    let stop_tx = service.stop.clone();
+    let graceful = async move {
+        stop.await;
+        tracing::info!("shutting down");
+        let _ = stop_tx.send(true);
+        state.running.cancel_all();
+    };
+    let served = axum::serve(listener, app)
+        .with_graceful_shutdown(graceful)
+        .await;
+    service.shutdown().await;
+    Ok(served?)
+}

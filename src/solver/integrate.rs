@@ -6,6 +6,8 @@
 //! motion kinks), and root-finding of state events on the continuous extension so that
 //! events are located to 1e-10 s inside a step (physics.md asks for 1e-7 s).
 
+#![allow(clippy::needless_range_loop)] // stage loops index several arrays at once
+
 /// A first-order system y' = f(t, y) of fixed size.
 pub trait System<const N: usize> {
     fn rhs(&self, t: f64, y: &[f64; N], dy: &mut [f64; N]);

@@ -6,8 +6,13 @@
 //! chambers ([`lumped`]) and the axisymmetric finite-volume chambers ([`axisym`]).
 
 pub mod chambers;
+pub mod control;
+pub mod driver;
 pub mod integrate;
+pub mod launcher;
+pub mod lumped;
 pub mod mechanics;
+pub mod metrics;
 pub mod output;
 pub mod valves;
 
@@ -64,10 +69,9 @@ impl RunHooks<'_> {
 /// Run a validated case to `solver.t_end` at its `solver.fidelity`.
 pub fn run(case: &Case, hooks: &RunHooks) -> Result<RunOutput, SolverError> {
     match case.solver.fidelity {
-        Fidelity::Lumped | Fidelity::Axisymmetric => Err(SolverError::Unsupported(format!(
-            "{} solver not built yet",
-            case.solver.fidelity.as_str()
-        ))),
+        Fidelity::Lumped => driver::simulate(case, driver::Chambers::Lumped, hooks),
+        Fidelity::Axisymmetric => Err(SolverError::Unsupported(
+            "the axisymmetric gas model is not built yet".into(),
+        )),
     }
-    .inspect(|_| hooks.report(1.0))
 }

@@ -1,0 +1,482 @@
+//! The run loop shared by both gas models: integrate the launcher, locate and act on
+//! events, sample the series, track the metrics, close the balances.
+//!
+//! Lumped chambers are part of the ODE. A field model ([`FieldChambers`]) is advanced in
+//! lock-step: each of its steps freezes a view of the chambers, integrates the launcher
+//! over the step (events may shorten it) and hands the model the piston motion and the
+//! ports' deliveries.
+
+use super::chambers::{Delivery, FieldChambers, PistonMotion, PortDeliveries};
+use super::control::{Controller, Trigger};
+use super::integrate::{locate_root, Dense, Integrator, StepError, Tolerances};
+use super::launcher::{ix, Launcher, Snapshot, N};
+use super::metrics::{Phase, Recorder};
+use super::output::{
+    Constraints, FieldFrames, Metrics, RunOutput, RunResult, Sample, Series, Stats, Verdict,
+};
+use super::{RunHooks, SolverError};
+use crate::case::{Case, DriveSide};
+use std::time::Instant;
+
+/// Events are located to this time tolerance (s); physics.md asks for 1e-7.
+const EVENT_TOLERANCE: f64 = 1e-10;
+
+/// Where the chambers' gas lives.
+pub enum Chambers {
+    Lumped,
+    Field(Box<dyn FieldChambers>),
+}
+
+struct Run<'a> {
+    case: &'a Case,
+    launcher: Launcher,
+    control: Controller,
+    recorder: Recorder,
+    series: Series,
+    next_sample: f64,
+    breakpoints: Vec<f64>,
+    triggers: Vec<Trigger>,
+    initial_mass: f64,
+    initial_energy: f64,
+    cell_updates: u64,
+}
+
+fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N]) -> Tolerances {
+    let mut atol = [0.0; 32];
+    let rtol = case.solver.rtol;
+    let mass = y0[ix::RECEIVER_MASS] + y0[ix::DRIVE_MASS] + y0[ix::CUSHION_MASS];
+    let energy = launcher.receiver_energy(y0[ix::RECEIVER_MASS]);
+    atol[ix::X] = rtol * case.cylinder.stroke;
+    atol[ix::V] = rtol * 10.0;
+    for i in [
+        ix::RECEIVER_MASS,
+        ix::SUPPLY_MASS,
+        ix::RV1_MASS,
+        ix::RV2_MASS,
+    ] {
+        atol[i] = rtol * mass;
+    }
+    // Chamber masses are small next to the receiver's: scale them to the chamber.
+    atol[ix::DRIVE_MASS] = rtol * y0[ix::DRIVE_MASS].max(1e-9);
+    atol[ix::CUSHION_MASS] = rtol * y0[ix::CUSHION_MASS].max(1e-9);
+    atol[ix::DRIVE_ENERGY] = rtol * y0[ix::DRIVE_ENERGY].max(1e-6);
+    atol[ix::CUSHION_ENERGY] = rtol * y0[ix::CUSHION_ENERGY].max(1e-6);
+    for i in [
+        ix::SUPPLY_ENERGY,
+        ix::RV1_ENERGY,
+        ix::RV2_ENERGY,
+        ix::ATMOSPHERE_WORK,
+        ix::DISSIPATED,
+        ix::STOP_WORK,
+        ix::WALL_HEAT,
+    ] {
+        atol[i] = rtol * energy;
+    }
+    Tolerances {
+        rtol,
+        atol,
+        max_step: 1e-3_f64.min(case.solver.t_end / 20.0),
+        min_step: 1e-13,
+    }
+}
+
+fn sample(s: &Snapshot, t: f64, tackle_ratio: f64) -> Sample {
+    Sample {
+        t,
+        x: s.x,
+        v: s.v,
+        a_cart_g: tackle_ratio * s.acceleration / super::mechanics::G,
+        p_drive: s.drive.p,
+        p_cushion: s.cushion.p,
+        p_receiver: s.receiver.p,
+        f_supply: s.f_supply,
+        f_rv1: s.f_rv1,
+        f_rv2: s.f_rv2,
+        t_drive: s.drive.t,
+        t_cushion: s.cushion.t,
+        mdot_supply: s.mdot_supply,
+        mdot_rv1: -s.mdot_rv1,
+        mdot_rv2: -s.mdot_rv2,
+        t_receiver: s.receiver.t,
+    }
+}
+
+impl<'a> Run<'a> {
+    fn phase(&self) -> Phase {
+        Phase {
+            released: self.launcher.mode.released,
+            switched: self.control.switch_time.is_some(),
+            stop_position: self.control.stop.map(|s| s.1),
+        }
+    }
+
+    fn check_physical(&self, t: f64, s: &Snapshot) -> Result<(), SolverError> {
+        let bad = |location: &str, what: &str, value: f64| SolverError::NonPhysical {
+            t,
+            location: location.to_string(),
+            detail: format!("{what} = {value:e}"),
+        };
+        for (location, gas) in [
+            ("drive chamber", s.drive),
+            ("cushion chamber", s.cushion),
+            ("receiver", s.receiver),
+        ] {
+            if !(gas.p > 0.0 && gas.p.is_finite()) {
+                return Err(bad(location, "pressure (Pa)", gas.p));
+            }
+            if !(gas.t > 0.0 && gas.t.is_finite()) {
+                return Err(bad(location, "temperature (K)", gas.t));
+            }
+        }
+        if !(s.x.is_finite() && s.v.is_finite() && s.acceleration.is_finite()) {
+            return Err(bad("piston", "position (m)", s.x));
+        }
+        Ok(())
+    }
+
+    /// The time the next step must not pass: the next valve kink, time event, or `t_end`.
+    fn next_stop(&mut self, t: f64) -> f64 {
+        self.breakpoints.clear();
+        let v = &self.launcher.valves;
+        v.supply.1.breakpoints(t, &mut self.breakpoints);
+        v.rv1.1.breakpoints(t, &mut self.breakpoints);
+        v.rv2.1.breakpoints(t, &mut self.breakpoints);
+        let mut stop = self.case.solver.t_end;
+        for &b in &self.breakpoints {
+            if b > t + 1e-15 {
+                stop = stop.min(b);
+            }
+        }
+        if let Some(te) = self.control.next_time_event(t) {
+            stop = stop.min(te);
+        }
+        stop
+    }
+
+    /// Series rows at the sample times in (t0, end] of the step.
+    fn emit_samples(&mut self, dense: &Dense<N>, end: f64) {
+        let interval = self.case.solver.series_interval;
+        let n = self.launcher.mechanics.tackle_ratio;
+        let mut y = [0.0; N];
+        while self.next_sample <= end + 1e-15 {
+            let t = self.next_sample;
+            dense.at(t, &mut y);
+            let s = self.launcher.snapshot(t, &y);
+            self.series.push(&sample(&s, t, n));
+            self.next_sample = (self.series.len() as f64) * interval;
+        }
+    }
+
+    /// The earliest state event inside the step, if any: (time, trigger).
+    fn earliest_event(&mut self, dense: &Dense<N>, y0: &[f64; N]) -> Option<(f64, Trigger)> {
+        self.control.active(&self.launcher, &mut self.triggers);
+        let (t0, t1) = (dense.t0, dense.t1());
+        let mut y1 = [0.0; N];
+        dense.at(t1, &mut y1);
+        let mut best: Option<(f64, Trigger)> = None;
+        for &trig in &self.triggers {
+            let g0 = self.control.g(trig, &self.launcher, t0, y0);
+            let g1 = self.control.g(trig, &self.launcher, t1, &y1);
+            if g0 > 0.0 || g1 <= 0.0 {
+                continue;
+            }
+            let mut y = [0.0; N];
+            let (control, launcher) = (&self.control, &self.launcher);
+            let te = locate_root(
+                |t| {
+                    dense.at(t, &mut y);
+                    control.g(trig, launcher, t, &y)
+                },
+                t0,
+                t1,
+                g0,
+                g1,
+                EVENT_TOLERANCE,
+            );
+            if best.is_none_or(|(tb, _)| te < tb) {
+                best = Some((te, trig));
+            }
+        }
+        best
+    }
+
+    /// Fire `first` and every other trigger already positive at (t, y); log a series row.
+    fn fire_events(&mut self, first: Option<Trigger>, t: f64, y: &[f64; N]) {
+        if let Some(trig) = first {
+            self.control.fire(trig, &mut self.launcher, t, y);
+        }
+        self.control.fire_time_events(&mut self.launcher, t, y);
+        // Cascades: an event may arm another that already holds (switch ⇒ stop).
+        for _ in 0..8 {
+            self.control.active(&self.launcher, &mut self.triggers);
+            let due = self
+                .triggers
+                .iter()
+                .copied()
+                .find(|&trig| self.control.g(trig, &self.launcher, t, y) > 0.0);
+            match due {
+                Some(trig) => self.control.fire(trig, &mut self.launcher, t, y),
+                None => break,
+            }
+        }
+        let s = self.launcher.snapshot(t, y);
+        let n = self.launcher.mechanics.tackle_ratio;
+        if self.series.t.last().is_none_or(|&last| last < t) {
+            self.series.push(&sample(&s, t, n));
+        }
+        let phase = self.phase();
+        self.recorder.point(&s, &phase);
+    }
+
+    /// Advance the launcher from the integrator's time toward `until`, stopping early at
+    /// the first state event (which is then fired). Returns whether an event fired.
+    fn advance(
+        &mut self,
+        it: &mut Integrator<N>,
+        until: f64,
+        hooks: &RunHooks,
+    ) -> Result<bool, SolverError> {
+        while it.t < until {
+            if hooks.cancelled() {
+                return Err(SolverError::Cancelled { t: it.t });
+            }
+            let y0 = it.y;
+            let dense = it.step(&self.launcher, until).map_err(|e| match e {
+                StepError::Underflow { t, h } => SolverError::StepUnderflow { t, dt: h },
+                StepError::NonFinite { t } => SolverError::NonPhysical {
+                    t,
+                    location: "launcher state".into(),
+                    detail:
+                        "the equations gave a non-finite value (a chamber emptied or collapsed)"
+                            .into(),
+                },
+            })?;
+            let event = self.earliest_event(&dense, &y0);
+            let end = event.map_or(dense.t1(), |(te, _)| te);
+            let phase = self.phase();
+            self.recorder.step(&self.launcher, &dense, end, &phase);
+            self.emit_samples(&dense, end);
+            let mut y = [0.0; N];
+            dense.at(end, &mut y);
+            let s = self.launcher.snapshot(end, &y);
+            self.check_physical(end, &s)?;
+            if let Some((te, trig)) = event {
+                self.fire_events(Some(trig), te, &y);
+                it.restart(&self.launcher, te, y);
+                return Ok(true);
+            }
+            if self
+                .control
+                .next_time_event(it.t - 1e-12)
+                .is_some_and(|te| te <= it.t + 1e-12)
+            {
+                let y = it.y;
+                self.fire_events(None, it.t, &y);
+                it.restart(&self.launcher, it.t, y);
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    fn chamber_books(&self, y: &[f64; N], chambers: &Chambers) -> (f64, f64) {
+        match chambers {
+            Chambers::Lumped => (
+                y[ix::DRIVE_MASS] + y[ix::CUSHION_MASS],
+                y[ix::DRIVE_ENERGY] + y[ix::CUSHION_ENERGY],
+            ),
+            Chambers::Field(field) => {
+                let (d, c) = field.totals();
+                (d.mass + c.mass, d.energy + c.energy)
+            }
+        }
+    }
+}
+
+/// Run a case with the given chambers to `solver.t_end`.
+pub fn simulate(
+    case: &Case,
+    mut chambers: Chambers,
+    hooks: &RunHooks,
+) -> Result<RunOutput, SolverError> {
+    let started = Instant::now();
+    let mut launcher = Launcher::new(case);
+    let y = launcher.initial_state(case);
+    let mut control = Controller::new(case);
+    control.start(&mut launcher, &y);
+    let tol = tolerances(case, &launcher, &y);
+    let mut run = Run {
+        case,
+        recorder: Recorder::new(launcher.mechanics.tackle_ratio),
+        control,
+        series: Series::default(),
+        next_sample: 0.0,
+        breakpoints: Vec::new(),
+        triggers: Vec::new(),
+        initial_mass: 0.0,
+        initial_energy: 0.0,
+        cell_updates: 0,
+        launcher,
+    };
+    if let Chambers::Field(field) = &chambers {
+        run.launcher.field = Some(field.view());
+    }
+    let (m0, e0) = run.chamber_books(&y, &chambers);
+    run.initial_mass = y[ix::RECEIVER_MASS] + m0;
+    run.initial_energy = run.launcher.energy_invariant(&y, e0);
+    let t_end = case.solver.t_end;
+    let mut it = Integrator::new(&run.launcher, 0.0, y, tol);
+    let s0 = run.launcher.snapshot(0.0, &y);
+    run.check_physical(0.0, &s0)?;
+    let phase = run.phase();
+    run.recorder.point(&s0, &phase);
+    let mut frames = FrameLog::new(case, &chambers);
+    frames.capture(&chambers, 0.0, 0.0);
+    let mut next_progress = 0.0;
+    while it.t < t_end {
+        match &mut chambers {
+            Chambers::Lumped => {
+                let until = run.next_stop(it.t);
+                if !run.advance(&mut it, until, hooks)? && it.t >= until && until < t_end {
+                    // A valve kink: restart so the step does not straddle it.
+                    let y = it.y;
+                    it.restart(&run.launcher, it.t, y);
+                }
+            }
+            Chambers::Field(field) => {
+                let t0 = it.t;
+                let until = run.next_stop(t0).min(t0 + field.max_dt());
+                let y0 = it.y;
+                run.launcher.field = Some(field.view());
+                it.restart(&run.launcher, t0, y0);
+                run.advance(&mut it, until, hooks)?;
+                let y1 = it.y;
+                let delivered = |m: usize, e: usize| Delivery {
+                    mass: y1[m] - y0[m],
+                    energy: y1[e] - y0[e],
+                };
+                let deliveries = PortDeliveries {
+                    supply: delivered(ix::SUPPLY_MASS, ix::SUPPLY_ENERGY),
+                    rv1: delivered(ix::RV1_MASS, ix::RV1_ENERGY),
+                    rv2: delivered(ix::RV2_MASS, ix::RV2_ENERGY),
+                };
+                let motion = PistonMotion {
+                    x0: y0[ix::X],
+                    x1: y1[ix::X],
+                    v0: y0[ix::V],
+                    v1: y1[ix::V],
+                };
+                run.cell_updates += field.advance(t0, it.t - t0, &motion, &deliveries)?;
+            }
+        }
+        frames.capture(&chambers, it.t, it.y[ix::X]);
+        if it.t >= next_progress {
+            hooks.report(it.t / t_end);
+            next_progress = it.t + 0.01 * t_end;
+        }
+    }
+    let y = it.y;
+    let s = run.launcher.snapshot(t_end, &y);
+    if run.series.t.last().is_none_or(|&last| last < t_end) {
+        run.series
+            .push(&sample(&s, t_end, run.launcher.mechanics.tackle_ratio));
+    }
+    let (m1, e1) = run.chamber_books(&y, &chambers);
+    // Mass: receiver + chambers − what the relief valves let in.
+    let mass_now = y[ix::RECEIVER_MASS] + m1 - y[ix::RV1_MASS] - y[ix::RV2_MASS];
+    let energy_now = run.launcher.energy_invariant(&y, e1) + run.control.exported_energy;
+    let metrics = Metrics {
+        uav_exit_speed: run.control.release_speed,
+        release_time: run.control.release_time,
+        switch_time: run.control.switch_time,
+        peak_rod_speed: run.recorder.peak_speed(),
+        impact_speed: run.control.impact_speed,
+        bounce_back: run.recorder.bounce_back(),
+        peak_overload_launch_g: run.recorder.peak_launch_overload(),
+        peak_overload_after_release_g: run.recorder.peak_after_release_overload(),
+        min_overload_g: run.recorder.min_overload(),
+        peak_cushion_pressure: run.recorder.peak_cushion_pressure(),
+        min_drive_pressure_after_switch: run.recorder.min_drive_pressure_after_switch(),
+        final_position: y[ix::X],
+        air_used: run.launcher.receiver_mass0() - y[ix::RECEIVER_MASS],
+        mass_balance_error: ((mass_now - run.initial_mass) / run.initial_mass).abs(),
+        energy_balance_error: ((energy_now - run.initial_energy) / run.initial_energy).abs(),
+    };
+    let constraints = constraints(case, &metrics);
+    hooks.report(1.0);
+    let result = RunResult {
+        case_hash: case.canonical_hash(),
+        fidelity: case.solver.fidelity,
+        feasible: constraints.all_ok(),
+        constraints,
+        metrics,
+        events: run.control.events,
+        stats: Stats {
+            steps: it.steps,
+            cell_updates: run.cell_updates,
+            wall_time_s: started.elapsed().as_secs_f64(),
+        },
+    };
+    Ok(RunOutput {
+        result,
+        series: run.series,
+        frames: frames.finish(),
+    })
+}
+
+/// The verdicts of the mission's constraints for these metrics.
+pub fn constraints(case: &Case, m: &Metrics) -> Constraints {
+    Constraints {
+        impact_speed: Verdict::at_most(m.impact_speed, case.limits.impact_speed),
+        bounce_back: Verdict::at_most(m.bounce_back, case.limits.bounce_back),
+        max_pressure: case
+            .limits
+            .max_pressure
+            .map(|limit| Verdict::at_most(m.peak_cushion_pressure, limit)),
+    }
+}
+
+/// Field frames at `t_end / frames` intervals (field models only).
+struct FrameLog {
+    frames: Option<FieldFrames>,
+    interval: f64,
+    next: f64,
+}
+
+impl FrameLog {
+    fn new(case: &Case, chambers: &Chambers) -> FrameLog {
+        let frames = match chambers {
+            Chambers::Lumped => None,
+            Chambers::Field(_) => Some(FieldFrames {
+                bore_radius: case.cylinder.bore / 2.0,
+                rod_radius: case.cylinder.rod_diameter / 2.0,
+                stroke: case.cylinder.stroke,
+                drive_side: match case.cylinder.drive_side {
+                    DriveSide::Rod => "rod",
+                    DriveSide::Cap => "cap",
+                }
+                .to_string(),
+                frames: Vec::new(),
+            }),
+        };
+        let count = case.solver.frames.max(1);
+        FrameLog {
+            frames,
+            interval: case.solver.t_end / count as f64,
+            next: 0.0,
+        }
+    }
+
+    fn capture(&mut self, chambers: &Chambers, t: f64, x: f64) {
+        if let (Some(log), Chambers::Field(field)) = (&mut self.frames, chambers) {
+            if t >= self.next - 1e-15 {
+                log.frames.push(field.frame(t, x));
+                self.next = (log.frames.len() as f64) * self.interval;
+            }
+        }
+    }
+
+    fn finish(self) -> Option<FieldFrames> {
+        self.frames
+    }
+}

@@ -408,13 +408,8 @@ fn metrics_are_smooth_in_the_braking_length() {
             run(&c).result.metrics
         })
         .collect();
-    let metrics: [(&str, fn(&catapult::solver::Metrics) -> f64); 3] = [
-        ("uav_exit_speed", |m| m.uav_exit_speed.unwrap()),
-        ("impact_speed", |m| m.impact_speed),
-        ("peak_cushion_pressure", |m| m.peak_cushion_pressure),
-    ];
-    for (name, get) in metrics {
-        let f: Vec<f64> = runs.iter().map(get).collect();
+    for name in ["uav_exit_speed", "impact_speed", "peak_cushion_pressure"] {
+        let f: Vec<f64> = runs.iter().map(|m| m.get(name).unwrap()).collect();
         let scale = f.iter().fold(0.0_f64, |a, &b| a.max(b.abs()));
         for i in 1..f.len() - 2 {
             if (runs[i].impact_speed > 0.0) != (runs[i + 1].impact_speed > 0.0) {

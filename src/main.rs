@@ -113,6 +113,7 @@ fn serve(config: catapult::service::ServiceConfig) -> anyhow::Result<ExitCode> {
                 .unwrap_or_else(|_| "catapult=info,tower_http=info".into()),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     runtime.block_on(async move {

@@ -1,0 +1,234 @@
+//! The service over loopback with a real SQLite file: a case from submission to result,
+//! the result cache, series and frames, listing, events, health and the bearer token.
+
+mod service_support;
+
+use futures::StreamExt;
+use serde_json::{json, Value};
+use service_support::{reference, start, with_braking_length};
+use std::time::Duration;
+
+const RUN: Duration = Duration::from_secs(60);
+
+/// Oracle: `catapult run` (the CLI, same solver, run as a subprocess) on the same
+/// document; the service's metrics must be identical (tolerance: exact, the solver is
+/// deterministic and JSON round-trips f64 exactly).
+fn cli_result(case: &Value) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("case.json");
+    std::fs::write(&path, case.to_string()).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_catapult"))
+        .arg("run")
+        .arg(&path)
+        .output()
+        .expect("catapult run");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("result JSON")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reference_case_succeeds_with_the_clis_metrics() {
+    let server = start(|_| {}).await;
+    let r = server
+        .client
+        .post(server.url("/api/v1/cases"))
+        .json(&reference())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let body: Value = r.json().await.unwrap();
+    let id = body["id"].as_str().unwrap();
+    assert_eq!(location, format!("/api/v1/cases/{id}"));
+    assert_eq!(body["status"], "queued");
+
+    let done = server.wait_finished(id, RUN).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["progress"], 1.0);
+    assert!(done["finished_at"].as_str().unwrap().ends_with('Z'));
+    let cli = cli_result(&reference());
+    assert_eq!(done["result"]["metrics"], cli["metrics"]);
+    assert_eq!(done["metrics"], cli["metrics"]);
+    assert_eq!(done["result"]["events"], cli["events"]);
+    assert_eq!(done["result"]["case_hash"], body["case_hash"]);
+    assert_eq!(done["feasible"], cli["feasible"]);
+    // Defaults are filled in the stored document.
+    assert_eq!(done["case"]["initial"]["drive_pressure"], 101_325.0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn identical_case_is_computed_once_and_outputs_are_served() {
+    let server = start(|_| {}).await;
+    let first = server.submit(&reference()).await;
+    let done = server.wait_finished(&first, RUN).await;
+    assert_eq!(done["status"], "succeeded");
+
+    // Same physics under another name: the same canonical hash, succeeded at once.
+    let mut renamed = reference();
+    renamed["name"] = "same physics".into();
+    let (code, body) = server.post_json("/api/v1/cases", &renamed).await;
+    assert_eq!(code, 202);
+    assert_eq!(body["status"], "succeeded");
+    assert_eq!(body["case_hash"], done["case_hash"]);
+    let (_, second) = server
+        .get_json(&format!("/api/v1/cases/{}", body["id"].as_str().unwrap()))
+        .await;
+    assert_eq!(second["name"], "same physics");
+    // Same stored result, wall time included: it was not run again.
+    assert_eq!(second["result"], done["result"]);
+
+    // Series: JSON columns of equal length, and CSV with the documented header.
+    let (code, series) = server.get_json(&format!("/api/v1/cases/{first}/series")).await;
+    assert_eq!(code, 200);
+    let n = series["t"].as_array().unwrap().len();
+    assert!(n > 100);
+    assert_eq!(series["p_cushion"].as_array().unwrap().len(), n);
+    let csv = server
+        .client
+        .get(server.url(&format!("/api/v1/cases/{first}/series?format=csv")))
+        .send()
+        .await
+        .unwrap();
+    assert!(csv.headers()["content-type"].to_str().unwrap().starts_with("text/csv"));
+    let csv = csv.text().await.unwrap();
+    assert!(csv.starts_with(
+        "t,x,v,a_cart_g,p_drive,p_cushion,p_receiver,f_supply,f_rv1,f_rv2,T_drive,T_cushion"
+    ));
+    assert_eq!(csv.lines().count(), n + 1);
+    let via_accept = server
+        .client
+        .get(server.url(&format!("/api/v1/cases/{first}/series")))
+        .header("accept", "text/csv")
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert_eq!(via_accept, csv);
+
+    // Frames: a lumped run has none.
+    let r = server
+        .client
+        .get(server.url(&format!("/api/v1/cases/{first}/frames")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+    assert_eq!(r.headers()["content-type"], "application/problem+json");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn list_pages_newest_first_and_filters_by_status() {
+    let server = start(|_| {}).await;
+    let mut ids = Vec::new();
+    for i in 0..5 {
+        ids.push(server.submit(&with_braking_length(0.6 + 0.01 * i as f64)).await);
+    }
+    for id in &ids {
+        server.wait_finished(id, RUN).await;
+    }
+    let (_, page) = server.get_json("/api/v1/cases?limit=2&offset=1").await;
+    assert_eq!(page["total"], 5);
+    assert_eq!(page["limit"], 2);
+    assert_eq!(page["offset"], 1);
+    let got: Vec<&str> = page["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(got, vec![ids[3].as_str(), ids[2].as_str()]);
+    let item = &page["items"][0];
+    for key in ["name", "status", "progress", "fidelity", "case_hash", "created_at", "started_at", "finished_at", "error", "feasible", "metrics"] {
+        assert!(item.get(key).is_some(), "summary lacks {key}: {item}");
+    }
+    assert_eq!(server.case_total(Some("succeeded")).await, 5);
+    assert_eq!(server.case_total(Some("queued")).await, 0);
+    let (code, body) = server.get_json("/api/v1/cases?status=done").await;
+    assert_eq!(code, 400, "{body}");
+    let (code, _) = server.get_json("/api/v1/cases?limit=0").await;
+    assert_eq!(code, 400);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_example_and_events() {
+    let server = start(|_| {}).await;
+    let (code, health) = server.get_json("/healthz").await;
+    assert_eq!(code, 200);
+    assert_eq!(health, json!({"status": "ok", "queued": 0, "running": 0, "workers": 2}));
+    let (code, example) = server.get_json("/api/v1/example").await;
+    assert_eq!(code, 200);
+    assert_eq!(example, reference());
+
+    let events = server
+        .client
+        .get(server.url("/api/v1/events"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(events.headers()["content-type"], "text/event-stream");
+    let mut stream = events.bytes_stream();
+    let id = server.submit(&with_braking_length(0.65)).await;
+    let mut text = String::new();
+    let wanted = format!("\"id\":\"{id}\"");
+    let seen = tokio::time::timeout(RUN, async {
+        while let Some(chunk) = stream.next().await {
+            text.push_str(&String::from_utf8_lossy(&chunk.unwrap()));
+            let done = text
+                .split("\n\n")
+                .any(|e| e.contains("event: case") && e.contains(&wanted) && e.contains("succeeded"));
+            if done {
+                return true;
+            }
+        }
+        false
+    })
+    .await;
+    assert_eq!(seen, Ok(true), "events seen: {text}");
+    assert!(text.contains("\"status\":\"queued\""), "{text}");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bearer_token_guards_every_post_and_reads_stay_open() {
+    let server = start(|c| c.token = Some("tok-123".parse().unwrap())).await;
+    let post = |auth: Option<&'static str>| {
+        let mut req = server
+            .client
+            .post(server.url("/api/v1/cases"))
+            .json(&reference());
+        if let Some(a) = auth {
+            req = req.header("authorization", a);
+        }
+        req.send()
+    };
+    let r = post(None).await.unwrap();
+    assert_eq!(r.status(), 401);
+    assert_eq!(r.headers()["content-type"], "application/problem+json");
+    assert_eq!(post(Some("Bearer wrong")).await.unwrap().status(), 401);
+    let r = server
+        .client
+        .post(server.url("/api/v1/studies"))
+        .json(&json!({}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 401);
+    let r = server
+        .client
+        .post(server.url("/api/v1/cases/x/cancel"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 401);
+    assert_eq!(server.case_total(None).await, 0);
+    assert_eq!(post(Some("Bearer tok-123")).await.unwrap().status(), 202);
+    let (code, _) = server.get_json("/api/v1/cases").await;
+    assert_eq!(code, 200);
+    server.stop().await;
+}

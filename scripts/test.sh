@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Every test of the project, from a fresh machine: installs what the tests need when it is
+# missing (Debian's chromium and Node.js for the browser test, schemathesis for the API
+# contract test), then runs the Rust test suite and the contract test.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+as_root() { if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi; }
+
+missing=()
+[ -x /usr/bin/chromium ] || missing+=(chromium)
+command -v node >/dev/null 2>&1 || missing+=(nodejs)
+command -v npm >/dev/null 2>&1 || missing+=(npm)
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "installing ${missing[*]} (Debian packages) for the browser test"
+  as_root apt-get update -qq
+  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+if [ -f tests/browser/package.json ] && [ ! -d tests/browser/node_modules ]; then
+  (cd tests/browser && npm ci --no-audit --no-fund)
+fi
+if [ -f tests/contract/run.sh ] && ! command -v schemathesis >/dev/null 2>&1; then
+  python3 -m pip install --quiet schemathesis
+fi
+
+if cargo nextest --version >/dev/null 2>&1; then
+  cargo nextest run --lib --bins --tests --no-fail-fast
+else
+  cargo test --lib --bins --tests --no-fail-fast
+fi
+if [ -f tests/contract/run.sh ]; then
+  bash tests/contract/run.sh
+fi

@@ -1,0 +1,97 @@
+//! The `catapult` command line: run, series, fidelity override, example, bad cases.
+
+use std::process::Command;
+
+fn catapult() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_catapult"))
+}
+
+fn reference_path() -> String {
+    format!("{}/examples/reference.json", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn run_prints_the_result_and_writes_the_series() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("series.csv");
+    let out = catapult()
+        .args(["run", &reference_path(), "--series"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let result: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(result["fidelity"], "lumped");
+    assert_eq!(result["feasible"], false);
+    let exit = result["metrics"]["uav_exit_speed"].as_f64().unwrap();
+    assert!((exit - 48.51).abs() < 0.5, "{exit}");
+    assert!(result["constraints"]["impact_speed"]["ok"] == false);
+    assert_eq!(result["stats"]["cell_updates"], 0);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.starts_with(
+        "t,x,v,a_cart_g,p_drive,p_cushion,p_receiver,f_supply,f_rv1,f_rv2,T_drive,T_cushion"
+    ));
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.len() > 1000);
+    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]), "time increases");
+    // The series' pressures start at the documented initial state.
+    assert!((rows[0][4] - 101_325.0).abs() < 1e-6 && (rows[0][6] - 1e6).abs() < 1e-3);
+}
+
+#[test]
+fn example_prints_a_valid_case() {
+    let out = catapult().arg("example").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let case = catapult::case::Case::from_json(&text).unwrap();
+    assert_eq!(case.control.braking_length, 0.72);
+}
+
+#[test]
+fn fidelity_flag_overrides_the_case() {
+    let out = catapult()
+        .args(["run", &reference_path(), "--fidelity", "lumped"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let out = catapult()
+        .args(["run", &reference_path(), "--fidelity", "sideways"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("sideways"));
+}
+
+#[test]
+fn bad_case_exits_non_zero_naming_every_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.json");
+    let mut doc: serde_json::Value =
+        serde_json::from_str(catapult::case::REFERENCE_CASE_JSON).unwrap();
+    doc["valves"]["rv1"]["diameter"] = serde_json::json!(-0.03);
+    doc["mechanics"]["tackle_efficiency"] = serde_json::json!(1.5);
+    std::fs::write(&path, doc.to_string()).unwrap();
+    let out = catapult().arg("run").arg(&path).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("valves.rv1.diameter"), "{err}");
+    assert!(err.contains("mechanics.tackle_efficiency"), "{err}");
+    assert!(
+        out.stdout.is_empty(),
+        "nothing on stdout for a rejected case"
+    );
+
+    std::fs::write(&path, "{ not json").unwrap();
+    let out = catapult().arg("run").arg(&path).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("malformed JSON"));
+}

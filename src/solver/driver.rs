@@ -72,10 +72,18 @@ fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N]) -> Tolerances {
     ] {
         atol[i] = rtol * energy;
     }
+    // A step must not jump over a whole end-stop contact (half a period of the piston on
+    // the cover's spring), or the contact would go unseen.
+    let stiffness = case.mechanics.end_stop.stiffness;
+    let contact = if stiffness > 0.0 {
+        std::f64::consts::PI * (launcher.mechanics.reduced_mass(true) / stiffness).sqrt()
+    } else {
+        f64::INFINITY
+    };
     Tolerances {
         rtol,
         atol,
-        max_step: 1e-3_f64.min(case.solver.t_end / 20.0),
+        max_step: (0.5 * contact).min(5e-3).min(case.solver.t_end / 20.0),
         min_step: 1e-13,
     }
 }
@@ -167,30 +175,43 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// The earliest state event inside the step, if any: (time, trigger).
+    /// The earliest state event inside the step, if any: (time, trigger). Each event
+    /// function is sampled at the step's ends and midpoint, so a crossing that goes and
+    /// comes back within the second half of a step is still seen.
     fn earliest_event(&mut self, dense: &Dense<N>, y0: &[f64; N]) -> Option<(f64, Trigger)> {
         self.control.active(&self.launcher, &mut self.triggers);
         let (t0, t1) = (dense.t0, dense.t1());
-        let mut y1 = [0.0; N];
+        let tm = 0.5 * (t0 + t1);
+        let (mut ym, mut y1) = ([0.0; N], [0.0; N]);
+        dense.at(tm, &mut ym);
         dense.at(t1, &mut y1);
         let mut best: Option<(f64, Trigger)> = None;
         for &trig in &self.triggers {
-            let g0 = self.control.g(trig, &self.launcher, t0, y0);
-            let g1 = self.control.g(trig, &self.launcher, t1, &y1);
-            if g0 > 0.0 || g1 <= 0.0 {
+            let g = |t: f64, y: &[f64; N]| self.control.g(trig, &self.launcher, t, y);
+            let g0 = g(t0, y0);
+            if g0 > 0.0 {
                 continue;
             }
+            let gm = g(tm, &ym);
+            let bracket = if gm > 0.0 {
+                (t0, tm, g0, gm)
+            } else {
+                let g1 = g(t1, &y1);
+                if g1 <= 0.0 {
+                    continue;
+                }
+                (tm, t1, gm, g1)
+            };
             let mut y = [0.0; N];
-            let (control, launcher) = (&self.control, &self.launcher);
             let te = locate_root(
                 |t| {
                     dense.at(t, &mut y);
-                    control.g(trig, launcher, t, &y)
+                    g(t, &y)
                 },
-                t0,
-                t1,
-                g0,
-                g1,
+                bracket.0,
+                bracket.1,
+                bracket.2,
+                bracket.3,
                 EVENT_TOLERANCE,
             );
             if best.is_none_or(|(tb, _)| te < tb) {

@@ -23,7 +23,11 @@ fn case(i: usize) -> Value {
 }
 
 /// Latencies of GETs of each url, interleaved round by round, sorted per url.
-async fn read_latencies(client: &reqwest::Client, urls: &[String], rounds: usize) -> Vec<Vec<Duration>> {
+async fn read_latencies(
+    client: &reqwest::Client,
+    urls: &[String],
+    rounds: usize,
+) -> Vec<Vec<Duration>> {
     let mut out = vec![Vec::with_capacity(rounds); urls.len()];
     for _ in 0..rounds {
         for (url, lat) in urls.iter().zip(out.iter_mut()) {
@@ -74,9 +78,19 @@ async fn main() {
                     if i >= submissions {
                         return ids;
                     }
-                    let r = client.post(format!("{base}/api/v1/cases")).json(&case(i)).send().await.unwrap();
+                    let r = client
+                        .post(format!("{base}/api/v1/cases"))
+                        .json(&case(i))
+                        .send()
+                        .await
+                        .unwrap();
                     assert_eq!(r.status(), 202);
-                    ids.push(r.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_string());
+                    ids.push(
+                        r.json::<Value>().await.unwrap()["id"]
+                            .as_str()
+                            .unwrap()
+                            .to_string(),
+                    );
                 }
             })
         })
@@ -93,9 +107,23 @@ async fn main() {
     );
 
     // Reads while the workers are saturated (the queue holds all of the above).
-    let health: Value = client.get(format!("{base}/healthz")).send().await.unwrap().json().await.unwrap();
-    println!("api/reads: while {} running on {workers} workers, {} queued", health["running"], health["queued"]);
-    let labels = ["GET /api/v1/cases/{id}", "GET /api/v1/cases?limit=50", "GET /healthz"];
+    let health: Value = client
+        .get(format!("{base}/healthz"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    println!(
+        "api/reads: while {} running on {workers} workers, {} queued",
+        health["running"], health["queued"]
+    );
+    let labels = [
+        "GET /api/v1/cases/{id}",
+        "GET /api/v1/cases?limit=50",
+        "GET /healthz",
+    ];
     let urls = [
         format!("{base}/api/v1/cases/{}", ids[ids.len() / 2]),
         format!("{base}/api/v1/cases?limit=50"),

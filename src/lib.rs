@@ -3,8 +3,8 @@
 
 pub mod case;
 pub mod dashboard;
-pub mod optimise;
-pub mod solver;
 pub mod http;
+pub mod optimise;
 pub mod service;
+pub mod solver;
 pub mod store;

@@ -11,7 +11,8 @@ use std::collections::BTreeSet;
 use std::time::Duration;
 
 fn spec() -> Value {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/openapi.yaml")).unwrap();
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/openapi.yaml")).unwrap();
     serde_yaml_ng::from_str(&text).expect("openapi.yaml parses")
 }
 
@@ -44,8 +45,11 @@ fn every_route_is_in_the_spec_and_nothing_else() {
 }
 
 fn resolve<'a>(spec: &'a Value, reference: &str) -> &'a Value {
-    let pointer = reference.strip_prefix('#').unwrap_or_else(|| panic!("external $ref {reference}"));
-    spec.pointer(pointer).unwrap_or_else(|| panic!("unresolved $ref {reference}"))
+    let pointer = reference
+        .strip_prefix('#')
+        .unwrap_or_else(|| panic!("external $ref {reference}"));
+    spec.pointer(pointer)
+        .unwrap_or_else(|| panic!("unresolved $ref {reference}"))
 }
 
 fn collect_refs(v: &Value, out: &mut Vec<String>) {
@@ -152,7 +156,12 @@ fn validate(spec: &Value, schema: &Value, v: &Value, at: &str, errors: &mut Vec<
         }
     }
     if let Value::Object(map) = v {
-        for key in schema.get("required").and_then(Value::as_array).into_iter().flatten() {
+        for key in schema
+            .get("required")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+        {
             if !map.contains_key(key.as_str().unwrap()) {
                 errors.push(format!("{at}: missing required {key}"));
             }
@@ -160,10 +169,15 @@ fn validate(spec: &Value, schema: &Value, v: &Value, at: &str, errors: &mut Vec<
         let props = schema.get("properties").and_then(Value::as_object);
         for (key, value) in map {
             let path = format!("{at}.{key}");
-            match (props.and_then(|p| p.get(key)), schema.get("additionalProperties")) {
+            match (
+                props.and_then(|p| p.get(key)),
+                schema.get("additionalProperties"),
+            ) {
                 (Some(s), _) => validate(spec, s, value, &path, errors),
                 (None, Some(Value::Bool(false))) => errors.push(format!("{path}: not allowed")),
-                (None, Some(extra @ Value::Object(_))) => validate(spec, extra, value, &path, errors),
+                (None, Some(extra @ Value::Object(_))) => {
+                    validate(spec, extra, value, &path, errors)
+                }
                 _ => {}
             }
         }
@@ -176,21 +190,38 @@ async fn check(spec: &Value, method: &str, template: &str, response: reqwest::Re
     let content_type = response
         .headers()
         .get("content-type")
-        .map(|v| v.to_str().unwrap().split(';').next().unwrap().trim().to_string())
+        .map(|v| {
+            v.to_str()
+                .unwrap()
+                .split(';')
+                .next()
+                .unwrap()
+                .trim()
+                .to_string()
+        })
         .unwrap_or_default();
     let body: Value = response.json().await.unwrap_or(Value::Null);
     let op = &spec["paths"][template][method];
     assert!(op.is_object(), "{method} {template} not in the spec");
     let mut resp = &op["responses"][&status];
-    assert!(resp.is_object(), "{method} {template} → {status} not documented: {body}");
+    assert!(
+        resp.is_object(),
+        "{method} {template} → {status} not documented: {body}"
+    );
     if let Some(r) = resp.get("$ref").and_then(Value::as_str) {
         resp = resolve(spec, r);
     }
     let schema = &resp["content"][&content_type]["schema"];
-    assert!(schema.is_object(), "{method} {template} → {status}: content type {content_type} not documented");
+    assert!(
+        schema.is_object(),
+        "{method} {template} → {status}: content type {content_type} not documented"
+    );
     let mut errors = Vec::new();
     validate(spec, schema, &body, "$", &mut errors);
-    assert!(errors.is_empty(), "{method} {template} → {status}: {errors:#?}\n{body}");
+    assert!(
+        errors.is_empty(),
+        "{method} {template} → {status}: {errors:#?}\n{body}"
+    );
     body
 }
 
@@ -203,32 +234,125 @@ async fn responses_of_the_real_server_validate_against_the_spec() {
     let post = |p: &str, body: Value| c.post(server.url(p)).json(&body).send();
 
     check(&spec, "get", "/healthz", get("/healthz").await.unwrap()).await;
-    let example = check(&spec, "get", "/api/v1/example", get("/api/v1/example").await.unwrap()).await;
+    let example = check(
+        &spec,
+        "get",
+        "/api/v1/example",
+        get("/api/v1/example").await.unwrap(),
+    )
+    .await;
     assert_eq!(example, reference());
-    let accepted = check(&spec, "post", "/api/v1/cases", post("/api/v1/cases", reference()).await.unwrap()).await;
+    let accepted = check(
+        &spec,
+        "post",
+        "/api/v1/cases",
+        post("/api/v1/cases", reference()).await.unwrap(),
+    )
+    .await;
     let id = accepted["id"].as_str().unwrap();
     server.wait_finished(id, Duration::from_secs(60)).await;
     let case = format!("/api/v1/cases/{id}");
-    check(&spec, "get", "/api/v1/cases/{id}", get(&case).await.unwrap()).await;
-    check(&spec, "get", "/api/v1/cases", get("/api/v1/cases").await.unwrap()).await;
-    check(&spec, "get", "/api/v1/cases", get("/api/v1/cases?status=succeeded&limit=1").await.unwrap()).await;
-    check(&spec, "get", "/api/v1/cases", get("/api/v1/cases?limit=9999").await.unwrap()).await;
-    check(&spec, "get", "/api/v1/cases/{id}/series", get(&format!("{case}/series")).await.unwrap()).await;
-    check(&spec, "get", "/api/v1/cases/{id}/frames", get(&format!("{case}/frames")).await.unwrap()).await;
-    check(&spec, "post", "/api/v1/cases/{id}/cancel", post(&format!("{case}/cancel"), json!({})).await.unwrap()).await;
-    check(&spec, "get", "/api/v1/cases/{id}", get("/api/v1/cases/nope").await.unwrap()).await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/cases/{id}",
+        get(&case).await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/cases",
+        get("/api/v1/cases").await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/cases",
+        get("/api/v1/cases?status=succeeded&limit=1").await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/cases",
+        get("/api/v1/cases?limit=9999").await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/cases/{id}/series",
+        get(&format!("{case}/series")).await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/cases/{id}/frames",
+        get(&format!("{case}/frames")).await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "post",
+        "/api/v1/cases/{id}/cancel",
+        post(&format!("{case}/cancel"), json!({})).await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/cases/{id}",
+        get("/api/v1/cases/nope").await.unwrap(),
+    )
+    .await;
     let mut bad = reference();
     bad["cylinder"]["bore"] = json!(-1);
-    let problem = check(&spec, "post", "/api/v1/cases", post("/api/v1/cases", bad).await.unwrap()).await;
+    let problem = check(
+        &spec,
+        "post",
+        "/api/v1/cases",
+        post("/api/v1/cases", bad).await.unwrap(),
+    )
+    .await;
     assert_eq!(problem["errors"][0]["path"], "cylinder.bore");
-    let malformed = c.post(server.url("/api/v1/cases")).body("{").send().await.unwrap();
+    let malformed = c
+        .post(server.url("/api/v1/cases"))
+        .body("{")
+        .send()
+        .await
+        .unwrap();
     check(&spec, "post", "/api/v1/cases", malformed).await;
 
     // A queued case's summary (nulls where nothing happened yet).
-    let queued = check(&spec, "post", "/api/v1/cases", post("/api/v1/cases", service_support::slow_case(0.9)).await.unwrap()).await;
+    let queued = check(
+        &spec,
+        "post",
+        "/api/v1/cases",
+        post("/api/v1/cases", service_support::slow_case(0.9))
+            .await
+            .unwrap(),
+    )
+    .await;
     let qid = queued["id"].as_str().unwrap();
-    check(&spec, "get", "/api/v1/cases/{id}", get(&format!("/api/v1/cases/{qid}")).await.unwrap()).await;
-    check(&spec, "post", "/api/v1/cases/{id}/cancel", post(&format!("/api/v1/cases/{qid}/cancel"), json!({})).await.unwrap()).await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/cases/{id}",
+        get(&format!("/api/v1/cases/{qid}")).await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "post",
+        "/api/v1/cases/{id}/cancel",
+        post(&format!("/api/v1/cases/{qid}/cancel"), json!({}))
+            .await
+            .unwrap(),
+    )
+    .await;
 
     let study = json!({
         "name": "contract",
@@ -237,18 +361,64 @@ async fn responses_of_the_real_server_validate_against_the_spec() {
         "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
         "method": "sweep", "samples": 3, "max_evaluations": 3
     });
-    let accepted = check(&spec, "post", "/api/v1/studies", post("/api/v1/studies", study).await.unwrap()).await;
+    let accepted = check(
+        &spec,
+        "post",
+        "/api/v1/studies",
+        post("/api/v1/studies", study).await.unwrap(),
+    )
+    .await;
     let sid = accepted["id"].as_str().unwrap();
     let path = format!("/api/v1/studies/{sid}");
     server
-        .wait_for(&path, |s| matches!(s, "succeeded" | "failed" | "cancelled"), Duration::from_secs(60))
+        .wait_for(
+            &path,
+            |s| matches!(s, "succeeded" | "failed" | "cancelled"),
+            Duration::from_secs(60),
+        )
         .await;
-    check(&spec, "get", "/api/v1/studies/{id}", get(&path).await.unwrap()).await;
-    check(&spec, "get", "/api/v1/studies", get("/api/v1/studies").await.unwrap()).await;
-    check(&spec, "get", "/api/v1/studies/{id}/evaluations", get(&format!("{path}/evaluations")).await.unwrap()).await;
-    check(&spec, "get", "/api/v1/studies/{id}/evaluations", get(&format!("{path}/evaluations?after=0")).await.unwrap()).await;
-    check(&spec, "post", "/api/v1/studies/{id}/cancel", post(&format!("{path}/cancel"), json!({})).await.unwrap()).await;
-    check(&spec, "post", "/api/v1/studies", post("/api/v1/studies", json!({"case": 1})).await.unwrap()).await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/studies/{id}",
+        get(&path).await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/studies",
+        get("/api/v1/studies").await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/studies/{id}/evaluations",
+        get(&format!("{path}/evaluations")).await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "get",
+        "/api/v1/studies/{id}/evaluations",
+        get(&format!("{path}/evaluations?after=0")).await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "post",
+        "/api/v1/studies/{id}/cancel",
+        post(&format!("{path}/cancel"), json!({})).await.unwrap(),
+    )
+    .await;
+    check(
+        &spec,
+        "post",
+        "/api/v1/studies",
+        post("/api/v1/studies", json!({"case": 1})).await.unwrap(),
+    )
+    .await;
     server.stop().await;
 }
 
@@ -262,7 +432,12 @@ fn the_validator_rejects_what_the_spec_forbids() {
     let mut errors = Vec::new();
     validate(&spec, &schema, &good, "$", &mut errors);
     assert!(errors.is_empty(), "{errors:?}");
-    for (key, bad) in [("status", json!("done")), ("progress", json!(1.5)), ("feasible", json!("yes")), ("fidelity", json!("cfd"))] {
+    for (key, bad) in [
+        ("status", json!("done")),
+        ("progress", json!(1.5)),
+        ("feasible", json!("yes")),
+        ("fidelity", json!("cfd")),
+    ] {
         let mut v = good.clone();
         v[key] = bad;
         let mut errors = Vec::new();
@@ -272,6 +447,12 @@ fn the_validator_rejects_what_the_spec_forbids() {
     let mut case = reference();
     case["cylinder"]["colour"] = json!("red");
     let mut errors = Vec::new();
-    validate(&spec, &json!({"$ref": "#/components/schemas/Case"}), &case, "$", &mut errors);
+    validate(
+        &spec,
+        &json!({"$ref": "#/components/schemas/Case"}),
+        &case,
+        "$",
+        &mut errors,
+    );
     assert_eq!(errors, vec!["$.cylinder.colour: not allowed".to_string()]);
 }

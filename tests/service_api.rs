@@ -22,7 +22,11 @@ fn cli_result(case: &Value) -> Value {
         .arg(&path)
         .output()
         .expect("catapult run");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("result JSON")
 }
 
@@ -80,7 +84,9 @@ async fn identical_case_is_computed_once_and_outputs_are_served() {
     assert_eq!(second["result"], done["result"]);
 
     // Series: JSON columns of equal length, and CSV with the documented header.
-    let (code, series) = server.get_json(&format!("/api/v1/cases/{first}/series")).await;
+    let (code, series) = server
+        .get_json(&format!("/api/v1/cases/{first}/series"))
+        .await;
     assert_eq!(code, 200);
     let n = series["t"].as_array().unwrap().len();
     assert!(n > 100);
@@ -91,7 +97,10 @@ async fn identical_case_is_computed_once_and_outputs_are_served() {
         .send()
         .await
         .unwrap();
-    assert!(csv.headers()["content-type"].to_str().unwrap().starts_with("text/csv"));
+    assert!(csv.headers()["content-type"]
+        .to_str()
+        .unwrap()
+        .starts_with("text/csv"));
     let csv = csv.text().await.unwrap();
     assert!(csv.starts_with(
         "t,x,v,a_cart_g,p_drive,p_cushion,p_receiver,f_supply,f_rv1,f_rv2,T_drive,T_cushion"
@@ -126,7 +135,11 @@ async fn list_pages_newest_first_and_filters_by_status() {
     let server = start(|_| {}).await;
     let mut ids = Vec::new();
     for i in 0..5 {
-        ids.push(server.submit(&with_braking_length(0.6 + 0.01 * i as f64)).await);
+        ids.push(
+            server
+                .submit(&with_braking_length(0.6 + 0.01 * i as f64))
+                .await,
+        );
     }
     for id in &ids {
         server.wait_finished(id, RUN).await;
@@ -143,7 +156,19 @@ async fn list_pages_newest_first_and_filters_by_status() {
         .collect();
     assert_eq!(got, vec![ids[3].as_str(), ids[2].as_str()]);
     let item = &page["items"][0];
-    for key in ["name", "status", "progress", "fidelity", "case_hash", "created_at", "started_at", "finished_at", "error", "feasible", "metrics"] {
+    for key in [
+        "name",
+        "status",
+        "progress",
+        "fidelity",
+        "case_hash",
+        "created_at",
+        "started_at",
+        "finished_at",
+        "error",
+        "feasible",
+        "metrics",
+    ] {
         assert!(item.get(key).is_some(), "summary lacks {key}: {item}");
     }
     assert_eq!(server.case_total(Some("succeeded")).await, 5);
@@ -160,7 +185,10 @@ async fn health_example_and_events() {
     let server = start(|_| {}).await;
     let (code, health) = server.get_json("/healthz").await;
     assert_eq!(code, 200);
-    assert_eq!(health, json!({"status": "ok", "queued": 0, "running": 0, "workers": 2}));
+    assert_eq!(
+        health,
+        json!({"status": "ok", "queued": 0, "running": 0, "workers": 2})
+    );
     let (code, example) = server.get_json("/api/v1/example").await;
     assert_eq!(code, 200);
     assert_eq!(example, reference());
@@ -179,9 +207,9 @@ async fn health_example_and_events() {
     let seen = tokio::time::timeout(RUN, async {
         while let Some(chunk) = stream.next().await {
             text.push_str(&String::from_utf8_lossy(&chunk.unwrap()));
-            let done = text
-                .split("\n\n")
-                .any(|e| e.contains("event: case") && e.contains(&wanted) && e.contains("succeeded"));
+            let done = text.split("\n\n").any(|e| {
+                e.contains("event: case") && e.contains(&wanted) && e.contains("succeeded")
+            });
             if done {
                 return true;
             }

@@ -23,7 +23,12 @@ async fn two_hundred_concurrent_submissions_all_finish_while_health_is_fast() {
             let mut probes = 0;
             while loading.load(Ordering::Relaxed) {
                 let t = Instant::now();
-                let r = server.client.get(server.url("/healthz")).send().await.unwrap();
+                let r = server
+                    .client
+                    .get(server.url("/healthz"))
+                    .send()
+                    .await
+                    .unwrap();
                 assert_eq!(r.status(), 200);
                 r.bytes().await.unwrap();
                 worst = worst.max(t.elapsed());
@@ -37,7 +42,11 @@ async fn two_hundred_concurrent_submissions_all_finish_while_health_is_fast() {
     let submits: Vec<_> = (0..SUBMISSIONS)
         .map(|i| {
             let server = server.clone();
-            tokio::spawn(async move { server.submit(&with_braking_length(0.5 + 0.002 * i as f64)).await })
+            tokio::spawn(async move {
+                server
+                    .submit(&with_braking_length(0.5 + 0.002 * i as f64))
+                    .await
+            })
         })
         .collect();
     let mut ids = Vec::new();
@@ -66,7 +75,10 @@ async fn two_hundred_concurrent_submissions_all_finish_while_health_is_fast() {
         .map(|i| i["id"].as_str().unwrap().to_string())
         .collect();
     assert_eq!(listed, ids.iter().cloned().collect());
-    assert_eq!(server.case_total(Some("succeeded")).await, SUBMISSIONS as i64);
+    assert_eq!(
+        server.case_total(Some("succeeded")).await,
+        SUBMISSIONS as i64
+    );
     let hashes: HashSet<String> = page["items"]
         .as_array()
         .unwrap()

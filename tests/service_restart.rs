@@ -19,7 +19,15 @@ struct Serve {
 /// Start `catapult serve` on an ephemeral port; its first stdout line names the URL.
 fn serve(database: &Path) -> Serve {
     let mut child = Command::new(env!("CARGO_BIN_EXE_catapult"))
-        .args(["serve", "--bind", "127.0.0.1:0", "--workers", "2", "--lease-seconds", "2"])
+        .args([
+            "serve",
+            "--bind",
+            "127.0.0.1:0",
+            "--workers",
+            "2",
+            "--lease-seconds",
+            "2",
+        ])
         .arg("--database")
         .arg(database)
         .env_remove("CATAPULT_TOKEN")
@@ -48,14 +56,22 @@ async fn cases(client: &reqwest::Client, s: &Serve) -> Vec<Value> {
     page["items"].as_array().unwrap().clone()
 }
 
-async fn wait_until(client: &reqwest::Client, s: &Serve, what: &str, pred: impl Fn(&[Value]) -> bool) -> Vec<Value> {
+async fn wait_until(
+    client: &reqwest::Client,
+    s: &Serve,
+    what: &str,
+    pred: impl Fn(&[Value]) -> bool,
+) -> Vec<Value> {
     let deadline = Instant::now() + Duration::from_secs(120);
     loop {
         let items = cases(client, s).await;
         if pred(&items) {
             return items;
         }
-        assert!(Instant::now() < deadline, "timed out waiting for {what}: {items:?}");
+        assert!(
+            Instant::now() < deadline,
+            "timed out waiting for {what}: {items:?}"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 }
@@ -72,13 +88,25 @@ async fn sigkill_then_restart_loses_nothing_and_sigterm_requeues() {
     let mut first = serve(&db);
 
     // Fast cases first, then slow ones (≈ 2.3 s each, see `slow_case`).
-    let mut docs: Vec<Value> = (0..6).map(|i| with_braking_length(0.6 + 0.01 * i as f64)).collect();
+    let mut docs: Vec<Value> = (0..6)
+        .map(|i| with_braking_length(0.6 + 0.01 * i as f64))
+        .collect();
     docs.extend((0..4).map(|i| slow_case(0.8 + 0.01 * i as f64)));
     let mut ids = Vec::new();
     for doc in &docs {
-        let r = client.post(format!("{}/api/v1/cases", first.base)).json(doc).send().await.unwrap();
+        let r = client
+            .post(format!("{}/api/v1/cases", first.base))
+            .json(doc)
+            .send()
+            .await
+            .unwrap();
         assert_eq!(r.status(), 202);
-        ids.push(r.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_string());
+        ids.push(
+            r.json::<Value>().await.unwrap()["id"]
+                .as_str()
+                .unwrap()
+                .to_string(),
+        );
     }
     let before = wait_until(&client, &first, "a slow job running", |items| {
         count(items, "succeeded") >= 1 && count(items, "running") >= 1
@@ -88,25 +116,45 @@ async fn sigkill_then_restart_loses_nothing_and_sigterm_requeues() {
     let mut finished = Vec::new();
     for item in before.iter().filter(|i| i["status"] == "succeeded") {
         let id = item["id"].as_str().unwrap();
-        finished.push((id.to_string(), get(&client, format!("{}/api/v1/cases/{id}", first.base)).await["result"].clone()));
+        finished.push((
+            id.to_string(),
+            get(&client, format!("{}/api/v1/cases/{id}", first.base)).await["result"].clone(),
+        ));
     }
     first.child.kill().expect("SIGKILL"); // std's kill is SIGKILL on Unix
     first.child.wait().unwrap();
 
     let mut second = serve(&db);
     // Leave the restarted server running jobs, then stop it gracefully mid-run.
-    wait_until(&client, &second, "a job running after restart", |items| count(items, "running") >= 1).await;
+    wait_until(&client, &second, "a job running after restart", |items| {
+        count(items, "running") >= 1
+    })
+    .await;
     let t = Instant::now();
-    let status = Command::new("kill").arg("-TERM").arg(second.child.id().to_string()).status().unwrap();
+    let status = Command::new("kill")
+        .arg("-TERM")
+        .arg(second.child.id().to_string())
+        .status()
+        .unwrap();
     assert!(status.success());
     let exit = second.child.wait().unwrap();
     assert!(exit.success(), "graceful stop exited with {exit}");
-    assert!(t.elapsed() < Duration::from_secs(8), "graceful stop took {:?}", t.elapsed());
+    assert!(
+        t.elapsed() < Duration::from_secs(8),
+        "graceful stop took {:?}",
+        t.elapsed()
+    );
 
     let third = serve(&db);
-    let items = wait_until(&client, &third, "every job succeeded", |items| count(items, "succeeded") == docs.len()).await;
+    let items = wait_until(&client, &third, "every job succeeded", |items| {
+        count(items, "succeeded") == docs.len()
+    })
+    .await;
     assert_eq!(items.len(), docs.len(), "jobs lost or duplicated");
-    let mut listed: Vec<String> = items.iter().map(|i| i["id"].as_str().unwrap().to_string()).collect();
+    let mut listed: Vec<String> = items
+        .iter()
+        .map(|i| i["id"].as_str().unwrap().to_string())
+        .collect();
     listed.sort();
     ids.sort();
     assert_eq!(listed, ids);

@@ -29,11 +29,20 @@ fn finished(s: &str) -> bool {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_sweep_stores_every_evaluation_in_the_cache() {
     let server = start(|_| {}).await;
-    let r = server.client.post(server.url("/api/v1/studies")).json(&sweep(4, 0.8)).send().await.unwrap();
+    let r = server
+        .client
+        .post(server.url("/api/v1/studies"))
+        .json(&sweep(4, 0.8))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 202);
     let location = r.headers()["location"].to_str().unwrap().to_string();
     let body: Value = r.json().await.unwrap();
-    assert_eq!(location, format!("/api/v1/studies/{}", body["id"].as_str().unwrap()));
+    assert_eq!(
+        location,
+        format!("/api/v1/studies/{}", body["id"].as_str().unwrap())
+    );
     let done = server.wait_for(&location, finished, RUN).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["evaluations"], 4);
@@ -46,12 +55,18 @@ async fn a_sweep_stores_every_evaluation_in_the_cache() {
     let indices: Vec<i64> = items.iter().map(|e| e["index"].as_i64().unwrap()).collect();
     assert_eq!(indices, vec![0, 1, 2, 3]);
     assert_eq!(items, done["result"]["evaluations"].as_array().unwrap());
-    let (_, after) = server.get_json(&format!("{location}/evaluations?after=1")).await;
+    let (_, after) = server
+        .get_json(&format!("{location}/evaluations?after=1"))
+        .await;
     assert_eq!(after["items"].as_array().unwrap().len(), 2);
 
     // The best so far is the best feasible evaluation (or none).
     let feasible: Vec<&Value> = items.iter().filter(|e| e["feasible"] == true).collect();
-    match feasible.iter().map(|e| e["objective"].as_f64().unwrap()).reduce(f64::max) {
+    match feasible
+        .iter()
+        .map(|e| e["objective"].as_f64().unwrap())
+        .reduce(f64::max)
+    {
         Some(best) => assert_eq!(done["best"]["objective"].as_f64(), Some(best)),
         None => assert!(done["best"].is_null()),
     }
@@ -63,14 +78,25 @@ async fn a_sweep_stores_every_evaluation_in_the_cache() {
         case["control"]["braking_length"] = e["variables"][0].clone();
         let (code, accepted) = server.post_json("/api/v1/cases", &case).await;
         assert_eq!(code, 202);
-        assert_eq!(accepted["status"], "succeeded", "evaluation {} not cached", e["index"]);
+        assert_eq!(
+            accepted["status"], "succeeded",
+            "evaluation {} not cached",
+            e["index"]
+        );
         assert_eq!(accepted["case_hash"], e["case_hash"]);
-        let (_, c) = server.get_json(&format!("/api/v1/cases/{}", accepted["id"].as_str().unwrap())).await;
+        let (_, c) = server
+            .get_json(&format!(
+                "/api/v1/cases/{}",
+                accepted["id"].as_str().unwrap()
+            ))
+            .await;
         assert_eq!(c["metrics"], e["metrics"]);
     }
     let (_, list) = server.get_json("/api/v1/studies?status=succeeded").await;
     assert_eq!(list["total"], 1);
-    let (code, _) = server.post_json(&format!("{location}/cancel"), &json!({})).await;
+    let (code, _) = server
+        .post_json(&format!("{location}/cancel"), &json!({}))
+        .await;
     assert_eq!(code, 409);
     server.stop().await;
 }
@@ -86,7 +112,9 @@ async fn a_study_is_cancelled_and_one_stopped_midway_continues_after_restart() {
     let location = format!("/api/v1/studies/{}", accepted["id"].as_str().unwrap());
     let (_, cancelled) = server.post_json("/api/v1/studies", &sweep(3, 2.5)).await;
     let cancelled = format!("/api/v1/studies/{}", cancelled["id"].as_str().unwrap());
-    let (code, body) = server.post_json(&format!("{cancelled}/cancel"), &json!({})).await;
+    let (code, body) = server
+        .post_json(&format!("{cancelled}/cancel"), &json!({}))
+        .await;
     assert_eq!(code, 200, "{body}");
     assert_eq!(body["status"], "cancelled");
 

@@ -9,7 +9,11 @@ use serde_json::{json, Value};
 use service_support::{reference, slow_case, start, TestServer};
 
 /// POST raw bytes; (status, content type, body).
-async fn post_raw(server: &TestServer, path: &str, body: impl Into<reqwest::Body>) -> (u16, String, Value) {
+async fn post_raw(
+    server: &TestServer,
+    path: &str,
+    body: impl Into<reqwest::Body>,
+) -> (u16, String, Value) {
     let r = server
         .client
         .post(server.url(path))
@@ -19,7 +23,11 @@ async fn post_raw(server: &TestServer, path: &str, body: impl Into<reqwest::Body
         .await
         .unwrap();
     let status = r.status().as_u16();
-    let ct = r.headers().get("content-type").map(|v| v.to_str().unwrap().to_string()).unwrap_or_default();
+    let ct = r
+        .headers()
+        .get("content-type")
+        .map(|v| v.to_str().unwrap().to_string())
+        .unwrap_or_default();
     (status, ct, r.json().await.unwrap_or(Value::Null))
 }
 
@@ -38,23 +46,63 @@ fn invalid_cases() -> Vec<(&'static str, Value, &'static str)> {
         ("non-positive stroke", json!(-1.0), "cylinder.stroke"),
         ("non-positive volume", json!(0.0), "receiver.volume"),
         ("non-positive pressure", json!(-5.0), "receiver.pressure"),
-        ("non-positive temperature", json!(0.0), "environment.temperature"),
-        ("non-positive piston mass", json!(0.0), "mechanics.piston_mass"),
+        (
+            "non-positive temperature",
+            json!(0.0),
+            "environment.temperature",
+        ),
+        (
+            "non-positive piston mass",
+            json!(0.0),
+            "mechanics.piston_mass",
+        ),
         ("negative cart mass", json!(-1.0), "mechanics.cart_mass"),
         ("negative uav mass", json!(-1.0), "mechanics.uav_mass"),
-        ("negative dead volume", json!(-1e-4), "cylinder.dead_volume_drive"),
+        (
+            "negative dead volume",
+            json!(-1e-4),
+            "cylinder.dead_volume_drive",
+        ),
         ("negative friction", json!(-1.0), "mechanics.seal_friction"),
         ("gamma <= 1", json!(1.0), "gas.gamma"),
-        ("rod outside [0, bore)", json!(0.32), "cylinder.rod_diameter"),
-        ("port outside the cover", json!(0.5), "valves.supply.port_radius"),
-        ("guide beyond cart travel", json!(11.12), "mechanics.guide_length"),
+        (
+            "rod outside [0, bore)",
+            json!(0.32),
+            "cylinder.rod_diameter",
+        ),
+        (
+            "port outside the cover",
+            json!(0.5),
+            "valves.supply.port_radius",
+        ),
+        (
+            "guide beyond cart travel",
+            json!(11.12),
+            "mechanics.guide_length",
+        ),
         ("braking length 0", json!(0.0), "control.braking_length"),
-        ("braking length beyond travel", json!(20.0), "control.braking_length"),
-        ("tackle efficiency > 1", json!(1.5), "mechanics.tackle_efficiency"),
-        ("discharge coefficient 0", json!(0.0), "valves.rv1.discharge_coefficient"),
+        (
+            "braking length beyond travel",
+            json!(20.0),
+            "control.braking_length",
+        ),
+        (
+            "tackle efficiency > 1",
+            json!(1.5),
+            "mechanics.tackle_efficiency",
+        ),
+        (
+            "discharge coefficient 0",
+            json!(0.0),
+            "valves.rv1.discharge_coefficient",
+        ),
         ("unknown enum value", json!("cfd"), "solver.fidelity"),
         ("unknown drive side", json!("left"), "cylinder.drive_side"),
-        ("unknown trigger", json!({"trigger": "sometimes"}), "control.rv2_reopen.trigger"),
+        (
+            "unknown trigger",
+            json!({"trigger": "sometimes"}),
+            "control.rv2_reopen.trigger",
+        ),
         ("wrong type", json!("wide"), "cylinder.bore"),
         ("wrong type (array)", json!([1, 2]), "valves.rv2.diameter"),
         ("t_end beyond the budget", json!(100.0), "solver.t_end"),
@@ -90,7 +138,9 @@ async fn every_invalid_field_class_is_422_naming_its_path() {
         assert_eq!(body["status"], 422);
         let errors = body["errors"].as_array().expect("errors");
         assert!(
-            errors.iter().any(|e| e["path"] == path && !e["message"].as_str().unwrap().is_empty()),
+            errors
+                .iter()
+                .any(|e| e["path"] == path && !e["message"].as_str().unwrap().is_empty()),
             "{label}: expected an error at {path}, got {body}"
         );
     }
@@ -104,15 +154,30 @@ async fn every_invalid_field_class_is_422_naming_its_path() {
     let mut case = reference();
     case["solver"]["t_end"] = json!(100.0);
     let (_, _, body) = post_raw(&server, "/api/v1/cases", case.to_string()).await;
-    assert!(body["errors"][0]["message"].as_str().unwrap().contains("max_t_end"), "{body}");
+    assert!(
+        body["errors"][0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("max_t_end"),
+        "{body}"
+    );
     // Several bad fields: one entry each.
     let mut case = reference();
     case["cylinder"]["bore"] = json!(-1.0);
     case["mechanics"]["piston_mass"] = json!(0.0);
     case["valves"]["rv2"]["discharge_coefficient"] = json!(2.0);
     let (_, _, body) = post_raw(&server, "/api/v1/cases", case.to_string()).await;
-    let paths: Vec<&str> = body["errors"].as_array().unwrap().iter().map(|e| e["path"].as_str().unwrap()).collect();
-    for p in ["cylinder.bore", "mechanics.piston_mass", "valves.rv2.discharge_coefficient"] {
+    let paths: Vec<&str> = body["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["path"].as_str().unwrap())
+        .collect();
+    for p in [
+        "cylinder.bore",
+        "mechanics.piston_mass",
+        "valves.rv2.discharge_coefficient",
+    ] {
         assert!(paths.contains(&p), "{p} missing from {paths:?}");
     }
     // A JSON value that is not a case document at all.
@@ -121,7 +186,12 @@ async fn every_invalid_field_class_is_422_naming_its_path() {
     // Nothing was stored, and the server still works.
     assert_eq!(server.case_total(None).await, 0);
     let id = server.submit(&reference()).await;
-    assert_eq!(server.wait_finished(&id, std::time::Duration::from_secs(60)).await["status"], "succeeded");
+    assert_eq!(
+        server
+            .wait_finished(&id, std::time::Duration::from_secs(60))
+            .await["status"],
+        "succeeded"
+    );
     server.stop().await;
 }
 
@@ -155,7 +225,12 @@ async fn malformed_oversized_and_unknown_routes() {
     }
     let (status, _) = server.get_json("/api/v1/cases/no-such-id").await;
     assert_eq!(status, 404);
-    let r = server.client.delete(server.url("/api/v1/cases")).send().await.unwrap();
+    let r = server
+        .client
+        .delete(server.url("/api/v1/cases"))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 405);
 
     assert_eq!(server.case_total(None).await, 0);
@@ -174,15 +249,27 @@ async fn a_full_queue_answers_429_and_stores_nothing() {
     // One running (it takes seconds), two queued: the queue is full.
     let running = server.submit(&slow_case(0.70)).await;
     server
-        .wait_for(&format!("/api/v1/cases/{running}"), |s| s == "running", std::time::Duration::from_secs(30))
+        .wait_for(
+            &format!("/api/v1/cases/{running}"),
+            |s| s == "running",
+            std::time::Duration::from_secs(30),
+        )
         .await;
-    let queued = [server.submit(&slow_case(0.71)).await, server.submit(&slow_case(0.72)).await];
+    let queued = [
+        server.submit(&slow_case(0.71)).await,
+        server.submit(&slow_case(0.72)).await,
+    ];
     let (status, body) = server.post_json("/api/v1/cases", &slow_case(0.73)).await;
     assert_eq!(status, 429, "{body}");
     assert_eq!(body["type"], "/problems/queue-full");
     assert_eq!(server.case_total(None).await, 3);
     for id in queued.iter().chain([&running]) {
-        server.client.post(server.url(&format!("/api/v1/cases/{id}/cancel"))).send().await.unwrap();
+        server
+            .client
+            .post(server.url(&format!("/api/v1/cases/{id}/cancel")))
+            .send()
+            .await
+            .unwrap();
     }
     server.stop().await;
 }
@@ -202,8 +289,17 @@ async fn an_invalid_study_names_its_paths_with_the_case_prefix() {
     });
     let (status, body) = server.post_json("/api/v1/studies", &study).await;
     assert_eq!(status, 422, "{body}");
-    let paths: Vec<&str> = body["errors"].as_array().unwrap().iter().map(|e| e["path"].as_str().unwrap()).collect();
-    for p in ["case.valves.rv1.diameter", "variables[1].path", "objective.metric"] {
+    let paths: Vec<&str> = body["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["path"].as_str().unwrap())
+        .collect();
+    for p in [
+        "case.valves.rv1.diameter",
+        "variables[1].path",
+        "objective.metric",
+    ] {
         assert!(paths.contains(&p), "{p} missing from {paths:?}");
     }
     // Serde-level errors inside the case carry the prefix too.

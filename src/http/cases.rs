@@ -67,7 +67,11 @@ pub(super) async fn submit(
     if status == JobStatus::Queued {
         state.wake.notify_one();
     }
-    let progress = if status == JobStatus::Succeeded { 1.0 } else { 0.0 };
+    let progress = if status == JobStatus::Succeeded {
+        1.0
+    } else {
+        0.0
+    };
     state.events.case(&new.id, status.as_str(), progress);
     Ok(accepted(
         format!("/api/v1/cases/{}", new.id),
@@ -196,10 +200,12 @@ pub(super) async fn frames(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    let json = part(&state, &id, ResultPart::Frames).await?.ok_or_else(|| {
-        ApiError::NotFound(format!(
-            "case {id} has no field frames (only axisymmetric runs keep them)"
-        ))
-    })?;
+    let json = part(&state, &id, ResultPart::Frames)
+        .await?
+        .ok_or_else(|| {
+            ApiError::NotFound(format!(
+                "case {id} has no field frames (only axisymmetric runs keep them)"
+            ))
+        })?;
     Ok(([(header::CONTENT_TYPE, "application/json")], json).into_response())
 }

@@ -89,7 +89,11 @@ fn api_routes() -> Vec<Route> {
         route(Post, "/api/v1/studies", studies::submit),
         route(Get, "/api/v1/studies", studies::list),
         route(Get, "/api/v1/studies/{id}", studies::get_one),
-        route(Get, "/api/v1/studies/{id}/evaluations", studies::evaluations),
+        route(
+            Get,
+            "/api/v1/studies/{id}/evaluations",
+            studies::evaluations,
+        ),
         route(Post, "/api/v1/studies/{id}/cancel", studies::cancel),
         route(Get, "/api/v1/events", events::stream),
     ]

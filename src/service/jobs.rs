@@ -110,8 +110,18 @@ pub(super) async fn supervise<T>(
 
 /// Record the end of a job this process held; a failure to write is logged (the lease
 /// will lapse and the job run again).
-async fn finish(state: &ServiceState, kind: JobKind, id: &str, status: JobStatus, error: Option<&str>) -> bool {
-    match state.store.finish(kind, id, &state.owner, status, error).await {
+async fn finish(
+    state: &ServiceState,
+    kind: JobKind,
+    id: &str,
+    status: JobStatus,
+    error: Option<&str>,
+) -> bool {
+    match state
+        .store
+        .finish(kind, id, &state.owner, status, error)
+        .await
+    {
         Ok(ours) => ours,
         Err(e) => {
             tracing::error!(error = %e, id, "recording the end of a job failed");
@@ -151,7 +161,11 @@ async fn run_case(state: &ServiceState, job: ClaimedJob) {
         &cancel,
         || progress.get(),
         |p| state.events.case(id, "running", p),
-        async { outcome.await.unwrap_or(Err(RunFailure::Failed("solver thread lost".into()))) },
+        async {
+            outcome
+                .await
+                .unwrap_or(Err(RunFailure::Failed("solver thread lost".into())))
+        },
     )
     .await;
     state.running.remove(id);

@@ -38,7 +38,9 @@ pub struct RunningJobs(Mutex<HashMap<String, Arc<AtomicBool>>>);
 
 impl RunningJobs {
     fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Arc<AtomicBool>>> {
-        self.0.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+        self.0
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
     }
 
     pub fn register(&self, id: &str) -> Arc<AtomicBool> {
@@ -158,8 +160,15 @@ impl Service {
             tracing::warn!("job loops did not stop in 10 s");
         }
         for kind in [JobKind::Case, JobKind::Study] {
-            match self.state.store.release_owned(kind, &self.state.owner).await {
-                Ok(n) if n > 0 => tracing::info!(?kind, jobs = n, "returned running jobs to the queue"),
+            match self
+                .state
+                .store
+                .release_owned(kind, &self.state.owner)
+                .await
+            {
+                Ok(n) if n > 0 => {
+                    tracing::info!(?kind, jobs = n, "returned running jobs to the queue")
+                }
                 Ok(_) => {}
                 Err(e) => tracing::error!(error = %e, "could not return running jobs to the queue"),
             }

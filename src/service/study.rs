@@ -55,7 +55,10 @@ pub fn parse_study(
 fn check_metric(path: String, metric: &str, errors: &mut Vec<FieldError>) {
     if !Metrics::NAMES.contains(&metric) {
         let known = Metrics::NAMES.join(", ");
-        errors.push(field(path, format!("unknown metric `{metric}` (one of {known})")));
+        errors.push(field(
+            path,
+            format!("unknown metric `{metric}` (one of {known})"),
+        ));
     }
 }
 
@@ -70,7 +73,10 @@ fn check_study(study: &Study, max_evaluations: usize, errors: &mut Vec<FieldErro
         if !(v.lower.is_finite() && v.upper.is_finite() && v.lower < v.upper) {
             errors.push(field(
                 format!("variables[{i}].upper"),
-                format!("bounds must be finite with lower < upper, got [{}, {}]", v.lower, v.upper),
+                format!(
+                    "bounds must be finite with lower < upper, got [{}, {}]",
+                    v.lower, v.upper
+                ),
             ));
         }
         if let Some(x) = v.initial.filter(|x| !(v.lower..=v.upper).contains(x)) {
@@ -117,7 +123,7 @@ struct CachedEvaluator<'a> {
 }
 
 enum Pending {
-    Ready(Result<RunResult, String>),
+    Ready(Box<Result<RunResult, String>>),
     Running(String, tokio::sync::oneshot::Receiver<super::pool::Solved>),
 }
 
@@ -136,10 +142,17 @@ impl CachedEvaluator<'_> {
         }
     }
 
-    fn wait(&self, hash: &str, outcome: tokio::sync::oneshot::Receiver<super::pool::Solved>) -> Result<RunResult, String> {
+    fn wait(
+        &self,
+        hash: &str,
+        outcome: tokio::sync::oneshot::Receiver<super::pool::Solved>,
+    ) -> Result<RunResult, String> {
         match outcome.blocking_recv() {
             Ok(Ok((result, stored))) => {
-                if let Err(e) = self.runtime.block_on(self.state.store.put_result(hash, &stored)) {
+                if let Err(e) = self
+                    .runtime
+                    .block_on(self.state.store.put_result(hash, &stored))
+                {
                     tracing::error!(error = %e, "storing an evaluation's result failed");
                 }
                 Ok(result)
@@ -158,7 +171,7 @@ impl Evaluator for CachedEvaluator<'_> {
             .map(|case| {
                 let hash = case.canonical_hash();
                 match self.cached(&hash) {
-                    Some(result) => Pending::Ready(Ok(result)),
+                    Some(result) => Pending::Ready(Box::new(Ok(result))),
                     None => {
                         let rx = self.state.pool.submit(
                             case.clone(),
@@ -173,7 +186,7 @@ impl Evaluator for CachedEvaluator<'_> {
         pending
             .into_iter()
             .map(|p| match p {
-                Pending::Ready(r) => r,
+                Pending::Ready(r) => *r,
                 Pending::Running(hash, rx) => self.wait(&hash, rx),
             })
             .collect()
@@ -219,9 +232,9 @@ impl StudyProgress {
             tracing::error!(error = %e, study = id, "storing an evaluation failed");
         }
         let new_best = self.improve_best(evaluation).then(|| value.to_string());
-        if let Err(e) = self
-            .runtime
-            .block_on(store.set_study_best(id, new_best.as_deref(), self.fraction()))
+        if let Err(e) =
+            self.runtime
+                .block_on(store.set_study_best(id, new_best.as_deref(), self.fraction()))
         {
             tracing::warn!(error = %e, study = id, "recording the best design failed");
         }
@@ -263,7 +276,11 @@ impl StudyProgress {
 type StudyOutcome = Result<Result<crate::optimise::StudyResult, StudyError>, String>;
 
 /// Run the study on a blocking thread (its evaluations go to the solver pool).
-async fn run_blocking(study: Study, progress: Arc<StudyProgress>, cancel: Arc<AtomicBool>) -> StudyOutcome {
+async fn run_blocking(
+    study: Study,
+    progress: Arc<StudyProgress>,
+    cancel: Arc<AtomicBool>,
+) -> StudyOutcome {
     let joined = tokio::task::spawn_blocking(move || {
         let evaluator = CachedEvaluator {
             state: &progress.state,
@@ -279,7 +296,10 @@ async fn run_blocking(study: Study, progress: Arc<StudyProgress>, cancel: Arc<At
     })
     .await;
     joined.map_err(|e| match e.try_into_panic() {
-        Ok(payload) => format!("study runner panicked: {}", super::pool::panic_message(payload.as_ref())),
+        Ok(payload) => format!(
+            "study runner panicked: {}",
+            super::pool::panic_message(payload.as_ref())
+        ),
         Err(_) => "study runner was stopped".to_string(),
     })
 }
@@ -326,7 +346,15 @@ pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
                     None
                 }
             },
-            Err(e) => finish_study(state, id, JobStatus::Failed, Some(&format!("result not serialisable: {e}"))).await,
+            Err(e) => {
+                finish_study(
+                    state,
+                    id,
+                    JobStatus::Failed,
+                    Some(&format!("result not serialisable: {e}")),
+                )
+                .await
+            }
         },
         // By request (already recorded), or shutdown / lost lease (back to the queue).
         Ok(Err(StudyError::Cancelled { .. })) => None,
@@ -339,8 +367,17 @@ pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
 }
 
 /// Record the end of a study this process held; the status when it was recorded.
-async fn finish_study(state: &ServiceState, id: &str, status: JobStatus, error: Option<&str>) -> Option<JobStatus> {
-    match state.store.finish(JobKind::Study, id, &state.owner, status, error).await {
+async fn finish_study(
+    state: &ServiceState,
+    id: &str,
+    status: JobStatus,
+    error: Option<&str>,
+) -> Option<JobStatus> {
+    match state
+        .store
+        .finish(JobKind::Study, id, &state.owner, status, error)
+        .await
+    {
         Ok(true) => Some(status),
         Ok(false) => None,
         Err(e) => {

@@ -37,7 +37,9 @@ pub struct ClaimedJob {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CancelOutcome {
     /// It was queued or running and is now cancelled.
-    Cancelled { was: JobStatus },
+    Cancelled {
+        was: JobStatus,
+    },
     /// It had already finished with this status.
     AlreadyFinished(JobStatus),
     NotFound,

@@ -6,11 +6,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
-if ! command -v schemathesis >/dev/null 2>&1 && ! python3 -m schemathesis.cli --version >/dev/null 2>&1; then
-    python3 -m pip install --quiet 'schemathesis>=3.30,<4'
+if ! schemathesis --version 2>/dev/null | grep -q ' 4\.'; then
+    python3 -m pip install --quiet 'schemathesis>=4,<5'
 fi
-ST=(schemathesis)
-command -v schemathesis >/dev/null 2>&1 || ST=(python3 -m schemathesis.cli)
 
 BIN="${1:-}"
 if [[ -z "$BIN" ]]; then
@@ -31,11 +29,11 @@ for _ in $(seq 1 100); do
     sleep 0.1
 done
 
-"${ST[@]}" run openapi.yaml \
-    --base-url "http://127.0.0.1:$PORT" \
+schemathesis run openapi.yaml \
+    --url "http://127.0.0.1:$PORT" \
     --checks not_a_server_error,status_code_conformance,content_type_conformance,response_schema_conformance \
     --exclude-path /api/v1/events \
-    --hypothesis-max-examples "${CONTRACT_MAX_EXAMPLES:-30}" \
-    --hypothesis-derandomize \
-    --request-timeout 20000
+    --max-examples "${CONTRACT_MAX_EXAMPLES:-30}" \
+    --seed 1 \
+    --request-timeout 20
 echo "contract: schemathesis passed"

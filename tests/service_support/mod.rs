@@ -107,7 +107,12 @@ impl TestServer {
     }
 
     /// Poll a case (or study) until `done(status)` holds, up to `timeout`.
-    pub async fn wait_for(&self, path: &str, done: impl Fn(&str) -> bool, timeout: Duration) -> Value {
+    pub async fn wait_for(
+        &self,
+        path: &str,
+        done: impl Fn(&str) -> bool,
+        timeout: Duration,
+    ) -> Value {
         let deadline = Instant::now() + timeout;
         loop {
             let (code, body) = self.get_json(path).await;
@@ -115,7 +120,11 @@ impl TestServer {
             if done(body["status"].as_str().unwrap_or("")) {
                 return body;
             }
-            assert!(Instant::now() < deadline, "{path} still {} after {timeout:?}", body["status"]);
+            assert!(
+                Instant::now() < deadline,
+                "{path} still {} after {timeout:?}",
+                body["status"]
+            );
             tokio::time::sleep(Duration::from_millis(25)).await;
         }
     }

@@ -71,6 +71,11 @@ paths:
           content:
             application/json:
               schema: { $ref: "#/components/schemas/CaseAccepted" }
+          links:
+            GetCase: { operationId: getCase, parameters: { id: "$response.body#/id" } }
+            GetCaseSeries: { operationId: getCaseSeries, parameters: { id: "$response.body#/id" } }
+            GetCaseFrames: { operationId: getCaseFrames, parameters: { id: "$response.body#/id" } }
+            CancelCase: { operationId: cancelCase, parameters: { id: "$response.body#/id" } }
         "400": { $ref: "#/components/responses/MalformedJson" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "413": { $ref: "#/components/responses/PayloadTooLarge" }
@@ -183,6 +188,10 @@ paths:
           content:
             application/json:
               schema: { $ref: "#/components/schemas/StudyAccepted" }
+          links:
+            GetStudy: { operationId: getStudy, parameters: { id: "$response.body#/id" } }
+            ListEvaluations: { operationId: listEvaluations, parameters: { id: "$response.body#/id" } }
+            CancelStudy: { operationId: cancelStudy, parameters: { id: "$response.body#/id" } }
         "400": { $ref: "#/components/responses/MalformedJson" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "413": { $ref: "#/components/responses/PayloadTooLarge" }

@@ -5,6 +5,7 @@
 //! ([`control`]) and metrics ([`metrics`]) serves both gas models: the lumped (0-D)
 //! chambers ([`lumped`]) and the axisymmetric finite-volume chambers ([`axisym`]).
 
+pub mod axisym;
 pub mod chambers;
 pub mod integrate;
 pub mod mechanics;

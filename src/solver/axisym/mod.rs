@@ -1,0 +1,194 @@
+//! The axisymmetric finite-volume gas model of the power cylinder (the paper's model,
+//! `solver.fidelity = "axisymmetric"`): both chambers on (r, z) grids, Godunov (HLLC)
+//! fluxes, MUSCL–Hancock at order 2, the piston a moving wall, the ports sources and
+//! sinks on the covers. The launcher (mechanics, valves, control, metrics) drives it
+//! through [`FieldChambers`].
+//!
+//! Coordinates are the cylinder's: the piston is at z = x; the drive chamber spans
+//! z ∈ [−V_d0/A_drive, x], the cushion z ∈ [x, stroke + V_c0/A_cush]. The rod is an
+//! inner wall at r = d/2 in the chamber that holds it, otherwise r = 0 is the axis.
+
+pub mod euler;
+pub mod grid;
+pub mod muscl;
+pub mod ports;
+
+use crate::case::{Case, DriveSide};
+use crate::solver::chambers::{
+    ChamberTotals, ChambersView, FieldChambers, GasState, PistonMotion, PortDeliveries,
+};
+use crate::solver::{FieldFrame, FieldFrames, SolverError};
+use euler::{IdealGas, Primitive};
+use grid::{Chamber, ChamberGeometry, PistonEnd, Scheme};
+use ports::PortFootprint;
+
+/// Both chambers of the cylinder and the ports on their covers.
+#[derive(Debug, Clone)]
+pub struct AxisymChambers {
+    drive: Chamber,
+    cushion: Chamber,
+    supply: PortFootprint,
+    rv1: PortFootprint,
+    rv2: PortFootprint,
+    /// Courant number (–).
+    cfl: f64,
+}
+
+impl AxisymChambers {
+    /// Build both chambers from a (validated, defaulted) case at x = 0.
+    pub fn new(case: &Case) -> Result<Self, SolverError> {
+        let gas = IdealGas {
+            gamma: case.gas.gamma,
+            gas_constant: case.gas.gas_constant,
+        };
+        let s = &case.solver;
+        let scheme = Scheme {
+            order: s.order,
+            cell_size: s.cell_size,
+        };
+        let cyl = &case.cylinder;
+        let (bore_radius, rod_radius) = (0.5 * cyl.bore, 0.5 * cyl.rod_diameter);
+        let (drive_inner, cushion_inner) = match cyl.drive_side {
+            DriveSide::Rod => (rod_radius, 0.0),
+            DriveSide::Cap => (0.0, rod_radius),
+        };
+        let area = |inner: f64| std::f64::consts::PI * (bore_radius.powi(2) - inner.powi(2));
+        let env = &case.environment;
+        let init = &case.initial;
+        let state = |p: Option<f64>, t: Option<f64>| {
+            let (p, t) = (p.unwrap_or(env.pressure), t.unwrap_or(env.temperature));
+            Primitive {
+                rho: p / (gas.gas_constant * t),
+                u_z: 0.0,
+                u_r: 0.0,
+                p,
+            }
+        };
+        let drive_geometry = ChamberGeometry {
+            name: "drive",
+            inner_radius: drive_inner,
+            outer_radius: bore_radius,
+            cells_radial: s.cells_radial,
+            cover_z: -cyl.dead_volume_drive / area(drive_inner),
+            piston_end: PistonEnd::High,
+        };
+        let cushion_geometry = ChamberGeometry {
+            name: "cushion",
+            inner_radius: cushion_inner,
+            outer_radius: bore_radius,
+            cells_radial: s.cells_radial,
+            cover_z: cyl.stroke + cyl.dead_volume_cushion / area(cushion_inner),
+            piston_end: PistonEnd::Low,
+        };
+        let drive = Chamber::new(
+            gas,
+            scheme,
+            &drive_geometry,
+            0.0,
+            state(init.drive_pressure, init.drive_temperature),
+        )?;
+        let cushion = Chamber::new(
+            gas,
+            scheme,
+            &cushion_geometry,
+            0.0,
+            state(init.cushion_pressure, init.cushion_temperature),
+        )?;
+        let (g, r) = (gas.gamma, gas.gas_constant);
+        let v = &case.valves;
+        Ok(AxisymChambers {
+            supply: PortFootprint::of_valve(&drive, &v.supply, g, r),
+            rv1: PortFootprint::of_valve(&drive, &v.rv1, g, r),
+            rv2: PortFootprint::of_valve(&cushion, &v.rv2, g, r),
+            drive,
+            cushion,
+            cfl: s.cfl,
+        })
+    }
+
+    /// The drive chamber.
+    pub fn drive(&self) -> &Chamber {
+        &self.drive
+    }
+
+    /// The cushion chamber.
+    pub fn cushion(&self) -> &Chamber {
+        &self.cushion
+    }
+
+    /// Total cells of both grids now.
+    pub fn cells(&self) -> usize {
+        self.drive.cells() + self.cushion.cells()
+    }
+}
+
+/// The frames' header for a case (grid extents and arrangement).
+pub fn frames_header(case: &Case) -> FieldFrames {
+    let cyl = &case.cylinder;
+    FieldFrames {
+        bore_radius: 0.5 * cyl.bore,
+        rod_radius: 0.5 * cyl.rod_diameter,
+        stroke: cyl.stroke,
+        drive_side: match cyl.drive_side {
+            DriveSide::Rod => "rod",
+            DriveSide::Cap => "cap",
+        }
+        .to_string(),
+        frames: Vec::new(),
+    }
+}
+
+fn mean(chamber: &Chamber) -> GasState {
+    let (p, t) = chamber.mean_state();
+    GasState { p, t }
+}
+
+impl FieldChambers for AxisymChambers {
+    fn max_dt(&self) -> f64 {
+        self.drive.max_dt(self.cfl).min(self.cushion.max_dt(self.cfl))
+    }
+
+    fn view(&self) -> ChambersView {
+        ChambersView {
+            drive_face: self.drive.piston_face_pressure(),
+            cushion_face: self.cushion.piston_face_pressure(),
+            supply_port: self.drive.port_state(&self.supply),
+            rv1_port: self.drive.port_state(&self.rv1),
+            rv2_port: self.cushion.port_state(&self.rv2),
+            drive_mean: mean(&self.drive),
+            cushion_mean: mean(&self.cushion),
+            cushion_peak: self.cushion.peak_pressure(),
+        }
+    }
+
+    fn advance(
+        &mut self,
+        t: f64,
+        dt: f64,
+        piston: &PistonMotion,
+        deliveries: &PortDeliveries,
+    ) -> Result<u64, SolverError> {
+        let updates = self.cells() as u64;
+        self.drive.transport(t, dt, piston.x1, piston.v0)?;
+        self.cushion.transport(t, dt, piston.x1, piston.v0)?;
+        self.drive.add_delivery(&self.supply, &deliveries.supply, dt);
+        self.drive.add_delivery(&self.rv1, &deliveries.rv1, dt);
+        self.cushion.add_delivery(&self.rv2, &deliveries.rv2, dt);
+        self.drive.finish(t + dt, piston.v1)?;
+        self.cushion.finish(t + dt, piston.v1)?;
+        Ok(updates)
+    }
+
+    fn frame(&self, t: f64, piston_position: f64) -> FieldFrame {
+        FieldFrame {
+            t,
+            piston_position,
+            drive: self.drive.field(),
+            cushion: self.cushion.field(),
+        }
+    }
+
+    fn totals(&self) -> (ChamberTotals, ChamberTotals) {
+        (self.drive.totals(), self.cushion.totals())
+    }
+}

@@ -71,10 +71,9 @@ impl RunHooks<'_> {
 pub fn run(case: &Case, hooks: &RunHooks) -> Result<RunOutput, SolverError> {
     match case.solver.fidelity {
         Fidelity::Lumped => driver::simulate(case, driver::Chambers::Lumped, hooks),
-        // The axisymmetric model plugs in here as
-        // `driver::simulate(case, driver::Chambers::Field(Box::new(axisym::AxisymChambers::new(case)?)), hooks)`.
-        Fidelity::Axisymmetric => Err(SolverError::Unsupported(
-            "the axisymmetric gas model is not built yet".into(),
-        )),
+        Fidelity::Axisymmetric => {
+            let field = axisym::AxisymChambers::new(case)?;
+            driver::simulate(case, driver::Chambers::Field(Box::new(field)), hooks)
+        }
     }
 }

@@ -78,6 +78,8 @@ pub struct Chamber {
     half_pressure: Vec<f64>,
     /// Largest CFL rate (1/s) of the current state.
     max_rate: f64,
+    /// Largest relative mass change rate a port gave a cell in the last step (1/s).
+    source_rate: f64,
     /// Largest cell pressure of the current state (Pa).
     peak_pressure: f64,
 }
@@ -125,6 +127,7 @@ impl Chamber {
             faces: Vec::new(),
             half_pressure: Vec::new(),
             max_rate: 0.0,
+            source_rate: 0.0,
             peak_pressure: 0.0,
         };
         let length = chamber.length();
@@ -295,7 +298,9 @@ impl Chamber {
     /// Largest stable step (s) for the given Courant number.
     pub fn max_dt(&self, cfl: f64) -> f64 {
         let collapse = 0.25 * self.length() / self.piston_speed.abs().max(1e-300);
-        (cfl / self.max_rate).min(collapse)
+        // A port may take or add at most a fifth of a cell's mass per step.
+        let source = 0.2 / self.source_rate.max(1e-300);
+        (cfl / self.max_rate).min(collapse).min(source)
     }
 
     /// Volume (m³) of a cell in ring `ir` at axial length `dz`.
@@ -328,13 +333,25 @@ impl Chamber {
         (pv / v, mt / m)
     }
 
-    /// Add `delta` (conserved × volume: kg, kg·m/s, kg·m/s, J) to cell (iz, ir).
-    /// The caller must call [`Chamber::finish`] afterwards.
-    pub fn deposit(&mut self, iz: usize, ir: usize, delta: &Conserved) {
+    /// Add `delta` (conserved × volume: kg, kg·m/s, kg·m/s, J) over `dt` (s) to cell
+    /// (iz, ir). The caller must call [`Chamber::finish`] afterwards.
+    pub fn deposit(&mut self, iz: usize, ir: usize, delta: &Conserved, dt: f64) {
         let v = self.cell_volume(ir, self.dz());
         let u = &mut self.cons[iz * self.nr + ir];
+        self.source_rate = self.source_rate.max((delta[0] / (u[0] * v * dt)).abs());
         for k in 0..4 {
             u[k] += delta[k] / v;
+        }
+    }
+
+    /// The cell rows next to the cover that a port's source fills: those within one
+    /// `cell_size` of the cover (at least one), so a chamber squeezed into short cells
+    /// still spreads a port's flow over the same gas depth.
+    pub fn cover_rows(&self) -> std::ops::Range<usize> {
+        let rows = ((self.scheme.cell_size / self.dz()).round() as usize).clamp(1, self.nz);
+        match self.piston_end {
+            PistonEnd::High => 0..rows,
+            PistonEnd::Low => self.nz - rows..self.nz,
         }
     }
 
@@ -360,6 +377,7 @@ impl Chamber {
             });
         }
         self.piston_speed = piston_speed0;
+        self.source_rate = 0.0;
         let nz = self.nz as f64;
         let (dz0, dz1) = (length0 / nz, length1 / nz);
         let dz_mid = 0.5 * (dz0 + dz1);
@@ -533,7 +551,12 @@ impl Chamber {
                     SolverError::NonPhysical {
                         t,
                         location: format!("{} cell ({iz}, {ir})", self.name),
-                        detail: e.to_string(),
+                        detail: format!(
+                            "{e} (chamber {:.4e} m long in {nz} × {nr} cells, piston at {:.6} m moving {:.4} m/s)",
+                            self.length(),
+                            self.piston_z,
+                            self.piston_speed
+                        ),
                     }
                 })?;
                 let dr = self.r_faces[ir + 1] - self.r_faces[ir];

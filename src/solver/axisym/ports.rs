@@ -1,12 +1,14 @@
 //! Ports as sources and sinks (the paper's "method of singularities"): the mass and
-//! total enthalpy a valve delivered over a step go into the cover-row cells its
-//! opening overlaps, weighted by the overlapped cover area.
+//! total enthalpy a valve delivered over a step go into the cells next to the cover
+//! that its opening overlaps, weighted by the overlapped cover area (and spread over
+//! the rows within one `cell_size` of the cover when the chamber's cells are short).
 //!
 //! Momentum: inflow enters as a jet along the chamber axis, directed into the chamber,
 //! with the speed `w = ṁ/(ρ_cell A_port)` (A_port the valve's flow area, from its
 //! diameter or its ISO 6358 conductance), capped at the cell's sound speed; outflow
 //! takes the cell's own momentum per unit mass (it leaves the velocity unchanged). The
-//! kinetic energy of the jet is part of the delivered total enthalpy.
+//! kinetic energy of the jet is part of the delivered total enthalpy. Outflow takes
+//! the same fraction of each footprint cell's mass, each cell giving its own enthalpy.
 
 use super::euler::{AXIAL, RADIAL};
 use super::grid::Chamber;
@@ -86,42 +88,72 @@ pub fn valve_flow_area(valve: &Valve, gamma: f64, gas_constant: f64) -> f64 {
 }
 
 impl Chamber {
-    /// Area-weighted pressure and temperature of the cells next to the port.
+    /// Volume-weighted pressure and temperature of the cells next to the port.
     pub fn port_state(&self, port: &PortFootprint) -> GasState {
-        let iz = self.cover_row();
+        let rows = self.cover_rows();
+        let per_row = 1.0 / rows.len() as f64;
         let (mut p, mut t) = (0.0, 0.0);
-        for &(ir, share) in &port.rings {
-            let w = self.primitive(iz, ir);
-            p += share * w.p;
-            t += share * self.gas().temperature(&w);
+        for iz in rows {
+            for &(ir, share) in &port.rings {
+                let w = self.primitive(iz, ir);
+                p += per_row * share * w.p;
+                t += per_row * share * self.gas().temperature(&w);
+            }
         }
         GasState { p, t }
     }
 
-    /// Add what a port delivered over a step of `dt` (s) to its cells. Call
+    /// Add what a port delivered over a step of `dt` (s) to its cells. Inflow is
+    /// shared by cover area; outflow takes the same fraction of every footprint cell's
+    /// mass, each with its own enthalpy (scaled so the total is the delivered energy
+    /// exactly), so a cold cell is never drained of more energy than it holds. Call
     /// [`Chamber::finish`] afterwards.
     pub fn add_delivery(&mut self, port: &PortFootprint, delivery: &Delivery, dt: f64) {
         if delivery.mass == 0.0 && delivery.energy == 0.0 {
             return;
         }
-        let iz = self.cover_row();
-        let inward = self.inward_from_cover();
-        for &(ir, share) in &port.rings {
-            let w = self.primitive(iz, ir);
-            let mass = share * delivery.mass;
-            let (mom_z, mom_r) = if mass > 0.0 {
-                let jet = (delivery.mass / (dt * w.rho * port.flow_area))
-                    .min(self.gas().sound_speed(&w));
-                (mass * jet * inward, 0.0)
+        let rows = self.cover_rows();
+        let per_row = 1.0 / rows.len() as f64;
+        let cells = || {
+            rows.clone()
+                .flat_map(|iz| port.rings.iter().map(move |&(ir, share)| (iz, ir, share * per_row)))
+        };
+        let inflow = delivery.mass > 0.0;
+        // Mass weights: cover area for inflow, cell mass for outflow.
+        let weight = |iz: usize, ir: usize, share: f64| {
+            if inflow {
+                share
             } else {
-                (mass * w.u_z, mass * w.u_r)
-            };
-            let mut delta = [0.0; 4];
-            delta[0] = mass;
-            delta[AXIAL] = mom_z;
-            delta[RADIAL] = mom_r;
-            delta[3] = share * delivery.energy;
-            self.deposit(iz, ir, &delta);
+                share * self.primitive(iz, ir).rho
+            }
+        };
+        let total_weight: f64 = cells().map(|(iz, ir, s)| weight(iz, ir, s)).sum();
+        let enthalpy: f64 = cells()
+            .map(|(iz, ir, s)| weight(iz, ir, s) * self.gas().temperature(&self.primitive(iz, ir)))
+            .sum();
+        let inward = self.inward_from_cover();
+        let deltas: Vec<(usize, usize, [f64; 4])> = cells()
+            .map(|(iz, ir, s)| {
+                let w = self.primitive(iz, ir);
+                let part = weight(iz, ir, s) / total_weight;
+                let mass = part * delivery.mass;
+                let mut delta = [mass, 0.0, 0.0, 0.0];
+                if inflow {
+                    let jet = (delivery.mass / (dt * w.rho * port.flow_area))
+                        .min(self.gas().sound_speed(&w));
+                    delta[AXIAL] = mass * jet * inward;
+                    delta[3] = part * delivery.energy;
+                } else {
+                    delta[AXIAL] = mass * w.u_z;
+                    delta[RADIAL] = mass * w.u_r;
+                    delta[3] = delivery.energy * weight(iz, ir, s) * self.gas().temperature(&w)
+                        / enthalpy;
+                }
+                (iz, ir, delta)
+            })
+            .collect();
+        for (iz, ir, delta) in deltas {
+            self.deposit(iz, ir, &delta, dt);
         }
     }
 }

@@ -1,0 +1,105 @@
+//! Throughput of the axisymmetric gas model: million cell updates per second on the
+//! paper's grid (20 radial × 155 axial cells of 10 mm, one chamber of the reference
+//! cylinder with the rod inside), first and second order, one core; then the wall time
+//! of the reference case at `fidelity = "axisymmetric"` through `solver::run`.
+//!
+//! `cargo bench --bench axisym` (add `-- --quick` to skip the reference case).
+
+use catapult::case::{Case, Fidelity};
+use catapult::solver::axisym::euler::{IdealGas, Primitive};
+use catapult::solver::axisym::grid::{Chamber, ChamberGeometry, PistonEnd, Scheme};
+use catapult::solver::{run, RunHooks};
+use std::time::Instant;
+
+fn paper_chamber(order: u8) -> Chamber {
+    let geometry = ChamberGeometry {
+        name: "drive",
+        inner_radius: 0.045,
+        outer_radius: 0.16,
+        cells_radial: 20,
+        cover_z: 0.0,
+        piston_end: PistonEnd::High,
+    };
+    let gas = IdealGas {
+        gamma: 1.4,
+        gas_constant: 287.05,
+    };
+    let scheme = Scheme {
+        order,
+        cell_size: 0.01,
+    };
+    let rest = Primitive {
+        rho: 1.2,
+        u_z: 0.0,
+        u_r: 0.0,
+        p: 1e5,
+    };
+    let mut chamber = Chamber::new(gas, scheme, &geometry, 1.55, rest).expect("chamber");
+    // A pressure pulse near the cover, off-axis, so every face carries real flux.
+    chamber
+        .fill(|z, r| {
+            let bump = (-((z - 0.3).powi(2) + (r - 0.1).powi(2)) / 0.002).exp();
+            Primitive {
+                rho: 1.2 * (1.0 + bump),
+                u_z: 0.0,
+                u_r: 0.0,
+                p: 1e5 * (1.0 + 4.0 * bump),
+            }
+        })
+        .expect("fill");
+    chamber
+}
+
+/// Million cell updates per second over `steps` steps of a moving piston.
+fn cell_rate(order: u8, steps: usize) -> f64 {
+    let mut chamber = paper_chamber(order);
+    let speed = 5.0;
+    let (mut t, mut z) = (0.0, 1.55);
+    let mut updates = 0u64;
+    let started = Instant::now();
+    for _ in 0..steps {
+        let dt = chamber.max_dt(0.8);
+        z += speed * dt;
+        updates += chamber.cells() as u64;
+        chamber.transport(t, dt, z, speed).expect("step");
+        chamber.finish(t + dt, speed).expect("step");
+        t += dt;
+    }
+    updates as f64 / started.elapsed().as_secs_f64() / 1e6
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    println!("paper grid: 20 × 155 cells of 10 mm, one core");
+    for order in [1u8, 2] {
+        let _ = cell_rate(order, 50); // warm-up
+        let rate = cell_rate(order, 2000);
+        println!("order {order}: {rate:.2} M cell updates/s");
+    }
+    if quick {
+        return;
+    }
+    for order in [1u8, 2] {
+        let mut case = Case::reference();
+        case.solver.fidelity = Fidelity::Axisymmetric;
+        case.solver.order = order;
+        let out = match run(&case, &RunHooks::default()) {
+            Ok(out) => out,
+            Err(e) => {
+                println!("reference case, order {order}: failed: {e}");
+                continue;
+            }
+        };
+        let s = &out.result.stats;
+        let m = &out.result.metrics;
+        println!(
+            "reference case (axisymmetric, order {order}): wall {:.2} s, {} steps, {:.3e} cell updates, {:.2} M cell updates/s; exit speed {:.3} m/s, peak cushion {:.3} bar",
+            s.wall_time_s,
+            s.steps,
+            s.cell_updates as f64,
+            s.cell_updates as f64 / s.wall_time_s / 1e6,
+            m.uav_exit_speed.unwrap_or(f64::NAN),
+            m.peak_cushion_pressure / 1e5
+        );
+    }
+}

@@ -3,7 +3,30 @@
 //! or SQL: evaluations go through an [`Evaluator`], which the CLI backs with the solver
 //! directly and the service with its result cache and worker pool.
 //!
-//! (Skeleton: the types are the contract between `optimise`, the service and the CLI.)
+//! The types here are the contract between `optimise`, the service and the CLI. The
+//! methods themselves work on a generic box-bounded [`Problem`] (scored designs in unit
+//! coordinates, see [`problem`]); a case-based study is one implementation of it
+//! ([`study`]), the tests use analytic ones. [`search`] is that generic core;
+//! [`run_study`] wraps it for a study document.
+//!
+//! - Nelder–Mead: [`nelder_mead`] (argmin, bounds by a sine transform, Deb's rules).
+//! - Gradient: [`gradient`] (finite differences, projected BFGS + backtracking,
+//!   augmented Lagrangian).
+//! - Sweeps: [`sweep`] (grid, Latin hypercube).
+//! - [`LocalEvaluator`]: the CLI's evaluator (rayon pool, in-memory cache by hash).
+
+pub mod gradient;
+pub mod local;
+pub mod nelder_mead;
+pub mod problem;
+pub mod study;
+pub mod sweep;
+
+pub use gradient::{Difference, GradientOptions};
+pub use local::LocalEvaluator;
+pub use nelder_mead::NelderMeadOptions;
+pub use problem::{best_of, Bounds, Problem, Score, Scored, Session, Stop};
+pub use sweep::SweepKind;
 
 use crate::case::{Case, Fidelity};
 use crate::solver::{Metrics, RunResult};
@@ -69,14 +92,27 @@ pub struct Study {
     #[serde(default)]
     pub constraints: Option<Vec<ConstraintSpec>>,
     pub method: Method,
-    /// Sweep sample count.
+    /// Sweep sample count (defaults to `max_evaluations`).
     #[serde(default)]
     pub samples: Option<usize>,
+    /// Sweep placement: `grid` or `lhs` (Latin hypercube, the default).
+    #[serde(default)]
+    pub sweep: SweepKind,
+    /// Seed of the Latin hypercube's random pairing.
+    #[serde(default)]
+    pub seed: u64,
+    /// Hard cap on the designs asked for (cache hits count too).
     #[serde(default = "default_max_evaluations")]
     pub max_evaluations: usize,
     /// Re-run the best design at this fidelity and report both (multi-fidelity).
     #[serde(default)]
     pub verify_fidelity: Option<Fidelity>,
+    /// Options of `method: "nelder-mead"`.
+    #[serde(default)]
+    pub nelder_mead: NelderMeadOptions,
+    /// Options of `method: "gradient"`.
+    #[serde(default)]
+    pub gradient: GradientOptions,
 }
 
 fn default_max_evaluations() -> usize {
@@ -110,6 +146,9 @@ pub struct BestDesign {
     pub case: Case,
     /// The re-run at `verify_fidelity`, when asked for.
     pub verification: Option<RunResult>,
+    /// Why the re-run at `verify_fidelity` failed, when it did.
+    #[serde(default)]
+    pub verification_error: Option<String>,
 }
 
 /// What a study ends with.
@@ -147,11 +186,70 @@ pub enum StudyError {
     Optimiser(String),
 }
 
-/// Run a study to completion.
+/// How a search proceeds: the method and its options.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Strategy {
+    NelderMead(NelderMeadOptions),
+    Gradient(GradientOptions),
+    Sweep {
+        kind: SweepKind,
+        samples: usize,
+        seed: u64,
+    },
+}
+
+/// What a search scored, in order, and why it stopped early (if it did).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchOutcome {
+    pub scored: Vec<Scored>,
+    pub stopped: Option<Stop>,
+}
+
+impl SearchOutcome {
+    /// The best design by Deb's rules (the earliest of equals).
+    pub fn best(&self) -> Option<&Scored> {
+        best_of(&self.scored)
+    }
+
+    /// Index of [`SearchOutcome::best`] in `scored`.
+    pub fn best_index(&self) -> Option<usize> {
+        let best = self.best()?;
+        self.scored.iter().position(|s| std::ptr::eq(s, best))
+    }
+}
+
+/// The generic core: search `problem` with `strategy`, asking for at most
+/// `max_evaluations` distinct designs. A cancel ends the search early with
+/// `stopped = Some(Stop::Cancelled)`; only a fault of the optimiser itself is an error.
+pub fn search(
+    problem: &dyn Problem,
+    strategy: &Strategy,
+    max_evaluations: usize,
+    cancel: Option<&AtomicBool>,
+) -> Result<SearchOutcome, String> {
+    let session = Session::new(problem, max_evaluations, cancel);
+    match strategy {
+        Strategy::NelderMead(options) => nelder_mead::minimise(&session, options)?,
+        Strategy::Gradient(options) => gradient::minimise(&session, options)?,
+        Strategy::Sweep {
+            kind,
+            samples,
+            seed,
+        } => sweep::run(&session, *kind, *samples, *seed),
+    }
+    let stopped = session.stopped();
+    Ok(SearchOutcome {
+        scored: session.into_scored(),
+        stopped,
+    })
+}
+
+/// Run a study to completion: validate it, search, and report the best feasible design
+/// (re-run at `verify_fidelity` when asked) or the least-violating one.
 pub fn run_study(
-    _study: &Study,
-    _evaluator: &dyn Evaluator,
-    _hooks: &StudyHooks,
+    study: &Study,
+    evaluator: &dyn Evaluator,
+    hooks: &StudyHooks,
 ) -> Result<StudyResult, StudyError> {
-    Err(StudyError::Optimiser("not implemented yet".into()))
+    study::run(study, evaluator, hooks)
 }

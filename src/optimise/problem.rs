@@ -1,0 +1,375 @@
+//! The optimiser's view of a study: a box-bounded problem whose designs score an objective
+//! (to minimise) and normalised constraint values, and the [`Session`] every method asks
+//! for designs through (memo of what was scored, the hard evaluation cap, the cancel flag).
+//!
+//! The methods work in unit coordinates `z ∈ [0, 1]ⁿ` (`x = lower + z·(upper − lower)`), so
+//! step sizes are relative to each variable's range. A design is clamped into the box
+//! before it is scored: nothing outside the bounds is ever evaluated.
+
+use std::cmp::Ordering;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering as AtomicOrdering};
+use std::sync::Mutex;
+
+/// Bounds of one design variable, `lower < upper` (the variable's own unit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    pub lower: f64,
+    pub upper: f64,
+}
+
+impl Bounds {
+    pub fn new(lower: f64, upper: f64) -> Bounds {
+        Bounds { lower, upper }
+    }
+
+    pub fn width(&self) -> f64 {
+        self.upper - self.lower
+    }
+
+    pub fn contains(&self, x: f64) -> bool {
+        x >= self.lower && x <= self.upper
+    }
+
+    /// The design value at unit coordinate `z` (clamped to [0, 1]).
+    pub fn from_unit(&self, z: f64) -> f64 {
+        (self.lower + z.clamp(0.0, 1.0) * self.width()).clamp(self.lower, self.upper)
+    }
+
+    /// The unit coordinate of design value `x` (clamped to [0, 1]).
+    pub fn to_unit(&self, x: f64) -> f64 {
+        ((x - self.lower) / self.width()).clamp(0.0, 1.0)
+    }
+}
+
+/// What one design scored, in the optimiser's terms.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Score {
+    /// Objective in the minimising sense (a maximised metric enters negated); NaN when
+    /// the evaluation failed.
+    pub objective: f64,
+    /// Normalised constraint values `g = (value − limit)/|limit|` (`(limit − value)/|limit|`
+    /// for a lower limit): `g ≤ 0` holds. +∞ when the metric is missing.
+    pub constraints: Vec<f64>,
+    /// The evaluation failed (solver error, invalid design, objective missing).
+    pub failed: bool,
+}
+
+impl Score {
+    /// The score of a failed evaluation: infeasible with infinite violation.
+    pub fn failure(constraint_count: usize) -> Score {
+        Score {
+            objective: f64::NAN,
+            constraints: vec![f64::INFINITY; constraint_count],
+            failed: true,
+        }
+    }
+
+    /// Σ max(0, gᵢ): 0 when every constraint holds, +∞ for a failed evaluation.
+    pub fn violation(&self) -> f64 {
+        if self.failed {
+            return f64::INFINITY;
+        }
+        self.constraints.iter().map(|g| g.max(0.0)).sum()
+    }
+
+    pub fn feasible(&self) -> bool {
+        !self.failed && self.violation() == 0.0
+    }
+
+    /// Deb's feasibility rules as a total order (smaller is better): a feasible design
+    /// beats an infeasible one; two feasible ones compare by objective; two infeasible
+    /// ones by violation.
+    pub fn deb_cmp(&self, other: &Score) -> Ordering {
+        match (self.feasible(), other.feasible()) {
+            (true, false) => Ordering::Less,
+            (false, true) => Ordering::Greater,
+            (true, true) => self.objective.total_cmp(&other.objective),
+            (false, false) => self.violation().total_cmp(&other.violation()),
+        }
+    }
+}
+
+/// A box-bounded design problem. The case-based study is one implementation; tests use
+/// analytic ones.
+pub trait Problem: Sync {
+    /// Bounds of each variable, in order.
+    fn bounds(&self) -> &[Bounds];
+    /// The start design (inside the bounds).
+    fn initial(&self) -> Vec<f64>;
+    /// Score a batch of designs (all inside the bounds), returned in the same order. An
+    /// implementation may run the batch in parallel.
+    fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score>;
+}
+
+/// Why a method stopped asking for designs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum Stop {
+    #[error("the evaluation budget is used up")]
+    Budget,
+    #[error("cancelled")]
+    Cancelled,
+}
+
+/// One scored design of a session.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scored {
+    /// Design values, in the order of the problem's variables.
+    pub design: Vec<f64>,
+    pub score: Score,
+}
+
+#[derive(Default)]
+struct Ledger {
+    scored: Vec<Scored>,
+    index: HashMap<Vec<u64>, usize>,
+    stop: Option<Stop>,
+}
+
+/// The designs a method has asked for: every distinct design is scored once, at most
+/// `max_evaluations` of them (a hard cap), in a deterministic order.
+pub struct Session<'a> {
+    problem: &'a dyn Problem,
+    max_evaluations: usize,
+    cancel: Option<&'a AtomicBool>,
+    ledger: Mutex<Ledger>,
+}
+
+fn key(design: &[f64]) -> Vec<u64> {
+    design.iter().map(|x| x.to_bits()).collect()
+}
+
+impl<'a> Session<'a> {
+    pub fn new(
+        problem: &'a dyn Problem,
+        max_evaluations: usize,
+        cancel: Option<&'a AtomicBool>,
+    ) -> Session<'a> {
+        Session {
+            problem,
+            max_evaluations,
+            cancel,
+            ledger: Mutex::new(Ledger::default()),
+        }
+    }
+
+    pub fn bounds(&self) -> &[Bounds] {
+        self.problem.bounds()
+    }
+
+    pub fn dimension(&self) -> usize {
+        self.bounds().len()
+    }
+
+    /// The start design in unit coordinates.
+    pub fn initial_unit(&self) -> Vec<f64> {
+        let initial = self.problem.initial();
+        self.bounds()
+            .iter()
+            .zip(&initial)
+            .map(|(b, &x)| b.to_unit(x))
+            .collect()
+    }
+
+    /// The design at unit coordinates `z`.
+    pub fn design_at(&self, z: &[f64]) -> Vec<f64> {
+        self.bounds()
+            .iter()
+            .zip(z)
+            .map(|(b, &z)| b.from_unit(z))
+            .collect()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Ledger> {
+        // A panic inside a problem's evaluate poisons nothing we rely on: the ledger is
+        // only written after a batch returns.
+        self.ledger.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Score a batch of designs given in unit coordinates. Designs already scored are
+    /// answered from the memo; the new ones go to the problem in one batch. When the
+    /// batch would pass the cap, the designs that fit are scored and `Stop::Budget` is
+    /// returned.
+    pub fn score_unit(&self, points: &[Vec<f64>]) -> Result<Vec<Score>, Stop> {
+        let designs: Vec<Vec<f64>> = points.iter().map(|z| self.design_at(z)).collect();
+        self.score(&designs)
+    }
+
+    fn score(&self, designs: &[Vec<f64>]) -> Result<Vec<Score>, Stop> {
+        let mut ledger = self.lock();
+        if let Some(stop) = ledger.stop {
+            if designs.iter().any(|d| !ledger.index.contains_key(&key(d))) {
+                return Err(stop);
+            }
+        }
+        let mut fresh: Vec<Vec<f64>> = Vec::new();
+        for d in designs {
+            if !ledger.index.contains_key(&key(d)) && !fresh.contains(d) {
+                fresh.push(d.clone());
+            }
+        }
+        if !fresh.is_empty() && self.cancel.is_some_and(|c| c.load(AtomicOrdering::Relaxed)) {
+            ledger.stop = Some(Stop::Cancelled);
+            return Err(Stop::Cancelled);
+        }
+        let room = self.max_evaluations.saturating_sub(ledger.scored.len());
+        let over_budget = fresh.len() > room;
+        fresh.truncate(room);
+        if !fresh.is_empty() {
+            let scores = self.problem.evaluate(&fresh);
+            for (design, score) in fresh.into_iter().zip(scores) {
+                let at = ledger.scored.len();
+                ledger.index.insert(key(&design), at);
+                ledger.scored.push(Scored { design, score });
+            }
+        }
+        if over_budget {
+            ledger.stop = Some(Stop::Budget);
+            return Err(Stop::Budget);
+        }
+        Ok(designs
+            .iter()
+            .map(|d| ledger.scored[ledger.index[&key(d)]].score.clone())
+            .collect())
+    }
+
+    /// Score one design in unit coordinates.
+    pub fn score_one(&self, z: &[f64]) -> Result<Score, Stop> {
+        self.score_unit(&[z.to_vec()])
+            .map(|mut v| v.pop().unwrap_or_else(|| Score::failure(0)))
+    }
+
+    /// How many designs have been scored.
+    pub fn evaluations(&self) -> usize {
+        self.lock().scored.len()
+    }
+
+    /// Why the session stopped taking new designs, if it did.
+    pub fn stopped(&self) -> Option<Stop> {
+        self.lock().stop
+    }
+
+    /// The best design so far by Deb's rules (the first of equals), in unit coordinates.
+    pub fn best_unit(&self) -> Option<(Vec<f64>, Score)> {
+        let ledger = self.lock();
+        best_of(&ledger.scored).map(|s| {
+            let z = self
+                .bounds()
+                .iter()
+                .zip(&s.design)
+                .map(|(b, &x)| b.to_unit(x))
+                .collect();
+            (z, s.score.clone())
+        })
+    }
+
+    /// Everything scored, in order.
+    pub fn into_scored(self) -> Vec<Scored> {
+        self.ledger
+            .into_inner()
+            .unwrap_or_else(|e| e.into_inner())
+            .scored
+    }
+}
+
+/// The best of `scored` by Deb's rules; the earliest wins a tie.
+pub fn best_of(scored: &[Scored]) -> Option<&Scored> {
+    scored.iter().reduce(|best, s| {
+        if s.score.deb_cmp(&best.score) == Ordering::Less {
+            s
+        } else {
+            best
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Sphere {
+        bounds: Vec<Bounds>,
+        calls: Mutex<usize>,
+    }
+
+    impl Problem for Sphere {
+        fn bounds(&self) -> &[Bounds] {
+            &self.bounds
+        }
+        fn initial(&self) -> Vec<f64> {
+            vec![0.5; self.bounds.len()]
+        }
+        fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score> {
+            *self.calls.lock().unwrap() += designs.len();
+            designs
+                .iter()
+                .map(|d| Score {
+                    objective: d.iter().map(|x| x * x).sum(),
+                    constraints: vec![],
+                    failed: false,
+                })
+                .collect()
+        }
+    }
+
+    fn sphere() -> Sphere {
+        Sphere {
+            bounds: vec![Bounds::new(-1.0, 1.0); 2],
+            calls: Mutex::new(0),
+        }
+    }
+
+    #[test]
+    fn memo_answers_repeats_and_cap_is_hard() {
+        let p = sphere();
+        let s = Session::new(&p, 3, None);
+        let a = vec![0.5, 0.5];
+        let b = vec![0.25, 0.5];
+        s.score_unit(&[a.clone(), a.clone(), b.clone()]).unwrap();
+        assert_eq!(*p.calls.lock().unwrap(), 2);
+        s.score_unit(&[b.clone()]).unwrap();
+        assert_eq!(*p.calls.lock().unwrap(), 2);
+        let over = s.score_unit(&[vec![0.0, 0.0], vec![1.0, 1.0]]);
+        assert_eq!(over, Err(Stop::Budget));
+        assert_eq!(s.evaluations(), 3);
+        // Memo hits are still answered after the cap.
+        assert!(s.score_unit(&[a]).is_ok());
+        assert_eq!(s.score_one(&[0.7, 0.7]), Err(Stop::Budget));
+    }
+
+    #[test]
+    fn unit_coordinates_are_clamped_into_the_box() {
+        let p = sphere();
+        let s = Session::new(&p, 10, None);
+        assert_eq!(s.design_at(&[-0.5, 1.5]), vec![-1.0, 1.0]);
+        assert_eq!(s.design_at(&[0.5, 0.75]), vec![0.0, 0.5]);
+    }
+
+    #[test]
+    fn deb_rules_order() {
+        let feas = |f: f64| Score {
+            objective: f,
+            constraints: vec![-0.1],
+            failed: false,
+        };
+        let infeas = |g: f64| Score {
+            objective: -100.0,
+            constraints: vec![g],
+            failed: false,
+        };
+        assert_eq!(feas(5.0).deb_cmp(&infeas(0.01)), Ordering::Less);
+        assert_eq!(feas(1.0).deb_cmp(&feas(2.0)), Ordering::Less);
+        assert_eq!(infeas(0.1).deb_cmp(&infeas(0.2)), Ordering::Less);
+        assert_eq!(infeas(1e9).deb_cmp(&Score::failure(1)), Ordering::Less);
+        assert_eq!(Score::failure(1).violation(), f64::INFINITY);
+    }
+
+    #[test]
+    fn cancel_stops_new_designs() {
+        let p = sphere();
+        let flag = AtomicBool::new(true);
+        let s = Session::new(&p, 10, Some(&flag));
+        assert_eq!(s.score_one(&[0.5, 0.5]), Err(Stop::Cancelled));
+        assert_eq!(s.evaluations(), 0);
+    }
+}

@@ -2,6 +2,9 @@
 
 use anyhow::Context;
 use catapult::case::{Case, CaseError, Fidelity, REFERENCE_CASE_JSON};
+use catapult::optimise::{
+    run_study, Evaluation, LocalEvaluator, Sense, Study, StudyError, StudyHooks,
+};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -32,6 +35,18 @@ enum Command {
         /// Write the field frames (axisymmetric runs) as JSON to this file.
         #[arg(long)]
         frames: Option<PathBuf>,
+    },
+    /// Run an optimisation study without a server: progress on stderr, the study result
+    /// JSON (best variables, metrics, the full case to reproduce it) on stdout.
+    Optimise {
+        /// Study document (JSON); `-` reads stdin.
+        study: PathBuf,
+        /// Override the study's `max_evaluations` (a hard cap on designs asked for).
+        #[arg(long)]
+        max_evaluations: Option<usize>,
+        /// Solver threads (0 = one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
     },
     /// Print the reference case (the paper's arrangement) on stdout.
     Example,
@@ -102,6 +117,77 @@ fn run_case(
     Ok(ExitCode::SUCCESS)
 }
 
+fn load_study(path: &PathBuf, max_evaluations: Option<usize>) -> anyhow::Result<Result<Study, CaseError>> {
+    let text = read_input(path)?;
+    let mut value: serde_json::Value = match serde_json::from_str(&text) {
+        Ok(v) => v,
+        Err(e) => return Ok(Err(CaseError::Syntax(e.to_string()))),
+    };
+    if let (Some(n), Some(obj)) = (max_evaluations, value.as_object_mut()) {
+        obj.insert("max_evaluations".into(), serde_json::json!(n));
+    }
+    Ok(Study::from_value(value, &Default::default()))
+}
+
+fn optimise_study(
+    study_path: &PathBuf,
+    max_evaluations: Option<usize>,
+    threads: usize,
+) -> anyhow::Result<ExitCode> {
+    let study = match load_study(study_path, max_evaluations)? {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("invalid study {}:\n{e}", study_path.display());
+            return Ok(ExitCode::from(2));
+        }
+    };
+    let evaluator = LocalEvaluator::new(threads).context("starting the solver threads")?;
+    let bar = indicatif::ProgressBar::new(study.max_evaluations as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} evaluations [{elapsed_precise}] {msg}",
+        )
+        .context("progress bar template")?,
+    );
+    let best = std::sync::Mutex::new(None::<f64>);
+    let sense = study.objective.sense;
+    let on_evaluation = |e: &Evaluation| {
+        bar.inc(1);
+        if let (true, Some(v)) = (e.feasible, e.objective) {
+            let mut best = best.lock().unwrap_or_else(|p| p.into_inner());
+            let better = best.is_none_or(|b| match sense {
+                Sense::Maximize => v > b,
+                Sense::Minimize => v < b,
+            });
+            if better {
+                *best = Some(v);
+                bar.set_message(format!("best feasible {} = {v:.4}", study.objective.metric));
+            }
+        }
+    };
+    let hooks = StudyHooks {
+        on_evaluation: Some(&on_evaluation),
+        cancel: None,
+    };
+    let result = run_study(&study, &evaluator, &hooks);
+    bar.finish();
+    match result {
+        Ok(result) => {
+            eprintln!("{}", result.message);
+            println!("{}", serde_json::to_string_pretty(&result)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(StudyError::Invalid(errors)) => {
+            eprintln!("invalid study {}:\n{errors}", study_path.display());
+            Ok(ExitCode::from(2))
+        }
+        Err(e) => {
+            eprintln!("study failed: {e}");
+            Ok(ExitCode::from(1))
+        }
+    }
+}
+
 fn main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
@@ -111,6 +197,11 @@ fn main() -> anyhow::Result<ExitCode> {
             series,
             frames,
         } => run_case(&case, fidelity, series, frames),
+        Command::Optimise {
+            study,
+            max_evaluations,
+            threads,
+        } => optimise_study(&study, max_evaluations, threads),
         Command::Example => {
             print!("{REFERENCE_CASE_JSON}");
             Ok(ExitCode::SUCCESS)

@@ -68,36 +68,24 @@ impl Study {
                 );
                 continue;
             }
+            if let Err(e) = StudyPath::parse(&case, &v.path) {
+                fail(at("path"), e.to_string());
+                continue;
+            }
             if !case_ok {
                 continue;
             }
-            let start = match v.initial {
-                Some(x) => Ok(x),
-                None => case.number_at(&v.path).map_err(|e| e.to_string()),
-            };
-            let start = match StudyPath::parse(&case, &v.path) {
-                Ok(_) => start,
-                Err(e) => {
-                    fail(at("path"), e.to_string());
-                    continue;
-                }
-            };
-            match start {
-                Ok(x) if !(x >= v.lower && x <= v.upper) => fail(
+            let start = v.initial.or_else(|| case.number_at(&v.path).ok());
+            if let Some(x) = start.filter(|&x| !(x >= v.lower && x <= v.upper)) {
+                let origin = if v.initial.is_none() {
+                    " (taken from the case)"
+                } else {
+                    ""
+                };
+                fail(
                     at("initial"),
-                    format!(
-                        "start value {x} is outside [{}, {}]{}",
-                        v.lower,
-                        v.upper,
-                        if v.initial.is_none() {
-                            " (taken from the case)"
-                        } else {
-                            ""
-                        }
-                    ),
-                ),
-                Ok(_) => {}
-                Err(e) => fail(at("path"), e),
+                    format!("start value {x} is outside [{}, {}]{origin}", v.lower, v.upper),
+                );
             }
             for (field, x) in [("lower", v.lower), ("upper", v.upper)] {
                 if let Err(e) = case.with_number(&v.path, x, budget) {

@@ -1,0 +1,260 @@
+//! Studies over the real lumped solver, through the library: the example studies on the
+//! reference case, the cache and restart, failures, verification, cancel, and the study
+//! document's field errors.
+
+use catapult::case::{Budget, Case, CaseError};
+use catapult::optimise::{
+    run_study, Evaluation, Evaluator, LocalEvaluator, Method, Study, StudyError, StudyHooks,
+};
+use catapult::solver::{self, RunResult};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+fn example(name: &str) -> Study {
+    let path = format!("{}/examples/study-{name}.json", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("example study");
+    Study::from_json(&text, &Budget::default()).expect("example study is valid")
+}
+
+fn evaluator() -> LocalEvaluator {
+    LocalEvaluator::new(0).expect("thread pool")
+}
+
+fn field_errors(value: serde_json::Value) -> Vec<String> {
+    match Study::from_value(value, &Budget::default()) {
+        Err(CaseError::Invalid(errors)) => errors.0.into_iter().map(|e| e.path).collect(),
+        other => panic!("expected field errors, got {other:?}"),
+    }
+}
+
+#[test]
+fn bad_studies_get_one_error_per_field_with_its_path() {
+    let good = serde_json::to_value(example("nelder-mead")).unwrap();
+
+    let mut v = good.clone();
+    v["variables"][1]["upper"] = serde_json::json!(0.005);
+    v["case"]["valves"]["rv1"]["diameter"] = serde_json::json!(-0.03);
+    v["objective"]["metric"] = serde_json::json!("exit_speed");
+    v["constraints"][0]["max"] = serde_json::Value::Null;
+    v["variables"][2]["path"] = serde_json::json!("valves.rv9.diameter");
+    let paths = field_errors(v);
+    for want in [
+        "variables[1].upper",
+        "case.valves.rv1.diameter",
+        "objective.metric",
+        "constraints[0].max",
+        "variables[2].path",
+    ] {
+        assert!(paths.iter().any(|p| p == want), "{want} missing in {paths:?}");
+    }
+
+    let mut v = good.clone();
+    v["method"] = serde_json::json!("simulated-annealing");
+    assert_eq!(field_errors(v), vec!["method"]);
+
+    let mut v = good.clone();
+    v["variables"][0]["lower"] = serde_json::json!(0.8);
+    assert_eq!(field_errors(v), vec!["variables[0].initial"]);
+
+    let mut v = good.clone();
+    v["method"] = serde_json::json!("sweep");
+    v["samples"] = serde_json::json!(5000);
+    assert_eq!(field_errors(v), vec!["samples"]);
+
+    // A bound that makes the case itself invalid: braking length ≥ n·stroke = 11.12 m.
+    let mut v = good;
+    v["variables"][0]["upper"] = serde_json::json!(12.0);
+    assert_eq!(field_errors(v), vec!["variables[0].upper"]);
+}
+
+/// The best (or closest) design re-run through `solver::run` gives the same metrics, and
+/// its case is the study's case with the design's variables.
+fn check_reproducible(study: &Study, evaluation: &Evaluation, case: &Case) {
+    for (v, &x) in study.variables.iter().zip(&evaluation.variables) {
+        assert_eq!(case.number_at(&v.path).unwrap(), x, "{}", v.path);
+    }
+    let rerun = solver::run(case, &Default::default()).expect("re-run");
+    assert_eq!(Some(&rerun.result.metrics), evaluation.metrics.as_ref());
+    assert_eq!(rerun.result.case_hash, evaluation.case_hash);
+}
+
+/// The example studies (case-format.md's three variables and bounds, maximise UAV exit
+/// speed, impact ≤ 1.1 m/s, bounce-back ≤ 5 mm) from the paper's 0.72 m braking length.
+/// Start: impact 7.30 m/s, bounce-back 0.155 m, normalised violation 36.5.
+///
+/// In the lumped model as it stands the box holds no feasible design (dense sweeps find a
+/// least violation of ≈ 0.35, see the report), so what is checked is: at most 300
+/// evaluations, the violation cut by more than 50× from the start, the verdict consistent
+/// (a best design is feasible; otherwise the closest is the least-violating evaluation),
+/// and the reported design reproducible with `solver::run`.
+fn reference_study(method: &str) -> (Study, catapult::optimise::StudyResult) {
+    let study = example(method);
+    let result = run_study(&study, &evaluator(), &StudyHooks::default()).expect("study runs");
+    assert!(result.evaluations.len() <= 300);
+    let start = &result.evaluations[0];
+    assert_eq!(start.variables, vec![0.72, 0.03, 0.06]);
+    assert!(!start.feasible);
+    match (&result.best, &result.closest) {
+        (Some(best), None) => {
+            assert!(best.evaluation.feasible);
+            check_reproducible(&study, &best.evaluation, &best.case);
+            let rerun = solver::run(&best.case, &Default::default()).unwrap();
+            assert!(rerun.result.feasible, "{:?}", rerun.result.constraints);
+        }
+        (None, Some(closest)) => {
+            let least = result
+                .evaluations
+                .iter()
+                .map(|e| e.violation)
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(closest.violation, least);
+            assert!(
+                closest.violation < start.violation / 50.0,
+                "closest {} vs start {}",
+                closest.violation,
+                start.violation
+            );
+            let case = study.design_case(&closest.variables).unwrap();
+            check_reproducible(&study, closest, &case);
+        }
+        other => panic!("inconsistent verdict {other:?}"),
+    }
+    (study, result)
+}
+
+#[test]
+fn nelder_mead_on_the_reference_case() {
+    reference_study("nelder-mead");
+}
+
+#[test]
+fn gradient_on_the_reference_case() {
+    reference_study("gradient");
+}
+
+/// Counts the cases it solves, fails those with a large RV1 diameter.
+struct Flaky {
+    inner: LocalEvaluator,
+    asked: AtomicUsize,
+}
+
+impl Evaluator for Flaky {
+    fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
+        self.asked.fetch_add(cases.len(), Ordering::Relaxed);
+        let (bad, good): (Vec<usize>, Vec<usize>) =
+            (0..cases.len()).partition(|&i| cases[i].valves.rv1.diameter > Some(0.06));
+        let good_cases: Vec<Case> = good.iter().map(|&i| cases[i].clone()).collect();
+        let mut ran = self.inner.evaluate(&good_cases).into_iter();
+        (0..cases.len())
+            .map(|i| {
+                if bad.contains(&i) {
+                    Err("time step underflow (test)".into())
+                } else {
+                    ran.next().unwrap()
+                }
+            })
+            .collect()
+    }
+}
+
+fn small_sweep(samples: usize) -> Study {
+    let mut study = example("sweep");
+    study.samples = Some(samples);
+    study.max_evaluations = samples;
+    study
+}
+
+#[test]
+fn failed_runs_are_infeasible_evaluations_with_their_reason() {
+    let flaky = Flaky {
+        inner: evaluator(),
+        asked: AtomicUsize::new(0),
+    };
+    let result = run_study(&small_sweep(30), &flaky, &StudyHooks::default()).unwrap();
+    assert_eq!(result.evaluations.len(), 30);
+    let failed: Vec<&Evaluation> = result
+        .evaluations
+        .iter()
+        .filter(|e| e.error.is_some())
+        .collect();
+    assert!(!failed.is_empty());
+    for e in failed {
+        assert!(e.variables[1] > 0.06);
+        assert!(!e.feasible && e.violation.is_infinite() && e.metrics.is_none());
+    }
+}
+
+#[test]
+fn a_restarted_study_recomputes_nothing_and_repeats_itself() {
+    let cache = evaluator();
+    let study = example("gradient");
+    let mut study = study;
+    study.max_evaluations = 60;
+    let seen = Mutex::new(Vec::new());
+    let record = |e: &Evaluation| seen.lock().unwrap().push(e.index);
+    let hooks = StudyHooks {
+        on_evaluation: Some(&record),
+        cancel: None,
+    };
+    let first = run_study(&study, &cache, &hooks).unwrap();
+    let solved = cache.solver_runs();
+    assert_eq!(solved, 60);
+    assert_eq!(*seen.lock().unwrap(), (0..60).collect::<Vec<_>>());
+    let second = run_study(&study, &cache, &StudyHooks::default()).unwrap();
+    assert_eq!(cache.solver_runs(), solved, "the restart recomputed designs");
+    assert_eq!(first, second);
+}
+
+#[test]
+fn cancel_ends_the_study_with_the_count_done() {
+    let cancel = AtomicBool::new(false);
+    let stop_after_five = |e: &Evaluation| {
+        if e.index == 4 {
+            cancel.store(true, Ordering::Relaxed);
+        }
+    };
+    let hooks = StudyHooks {
+        on_evaluation: Some(&stop_after_five),
+        cancel: Some(&cancel),
+    };
+    let mut study = example("nelder-mead");
+    study.method = Method::NelderMead;
+    match run_study(&study, &evaluator(), &hooks) {
+        Err(StudyError::Cancelled { evaluations }) => assert!((5..=8).contains(&evaluations)),
+        other => panic!("expected a cancel, got {other:?}"),
+    }
+}
+
+#[test]
+fn the_best_design_is_verified_at_the_other_fidelity() {
+    // Loose limits so that the sweep has feasible designs.
+    let mut study = small_sweep(8);
+    study.constraints = Some(vec![catapult::optimise::ConstraintSpec {
+        metric: "impact_speed".into(),
+        max: Some(20.0),
+        min: None,
+    }]);
+    study.verify_fidelity = Some(catapult::case::Fidelity::Axisymmetric);
+    // A coarse grid keeps the axisymmetric re-run short (the lumped runs ignore it).
+    study.case.solver.cells_radial = 4;
+    study.case.solver.cell_size = 0.05;
+    study.case.solver.frames = 10;
+    let result = run_study(&study, &evaluator(), &StudyHooks::default()).unwrap();
+    let best = result.best.expect("a feasible design");
+    assert_eq!(best.case.solver.fidelity, catapult::case::Fidelity::Lumped);
+    match (&best.verification, &best.verification_error) {
+        (Some(r), None) => {
+            assert_eq!(r.fidelity, catapult::case::Fidelity::Axisymmetric);
+        }
+        (None, Some(reason)) => assert!(!reason.is_empty()),
+        other => panic!("verification missing: {other:?}"),
+    }
+    // The lumped best is the feasible evaluation with the highest exit speed.
+    let top = result
+        .evaluations
+        .iter()
+        .filter(|e| e.feasible)
+        .map(|e| e.objective.unwrap())
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(best.evaluation.objective, Some(top));
+}

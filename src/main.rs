@@ -117,7 +117,10 @@ fn run_case(
     Ok(ExitCode::SUCCESS)
 }
 
-fn load_study(path: &PathBuf, max_evaluations: Option<usize>) -> anyhow::Result<Result<Study, CaseError>> {
+fn load_study(
+    path: &PathBuf,
+    max_evaluations: Option<usize>,
+) -> anyhow::Result<Result<Study, CaseError>> {
     let text = read_input(path)?;
     let mut value: serde_json::Value = match serde_json::from_str(&text) {
         Ok(v) => v,
@@ -127,6 +130,18 @@ fn load_study(path: &PathBuf, max_evaluations: Option<usize>) -> anyhow::Result<
         obj.insert("max_evaluations".into(), serde_json::json!(n));
     }
     Ok(Study::from_value(value, &Default::default()))
+}
+
+/// The study's progress bar on stderr (hidden when stderr is not a terminal).
+fn progress_bar(max_evaluations: usize) -> anyhow::Result<indicatif::ProgressBar> {
+    let bar = indicatif::ProgressBar::new(max_evaluations as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} evaluations [{elapsed_precise}] {msg}",
+        )
+        .context("progress bar template")?,
+    );
+    Ok(bar)
 }
 
 fn optimise_study(
@@ -142,13 +157,7 @@ fn optimise_study(
         }
     };
     let evaluator = LocalEvaluator::new(threads).context("starting the solver threads")?;
-    let bar = indicatif::ProgressBar::new(study.max_evaluations as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} evaluations [{elapsed_precise}] {msg}",
-        )
-        .context("progress bar template")?,
-    );
+    let bar = progress_bar(study.max_evaluations)?;
     let best = std::sync::Mutex::new(None::<f64>);
     let sense = study.objective.sense;
     let on_evaluation = |e: &Evaluation| {
@@ -163,6 +172,15 @@ fn optimise_study(
                 *best = Some(v);
                 bar.set_message(format!("best feasible {} = {v:.4}", study.objective.metric));
             }
+        }
+        // Not a terminal (a batch job's log): a plain line every tenth of the cap.
+        let done = e.index + 1;
+        if bar.is_hidden() && (done % (study.max_evaluations / 10).max(1) == 0) {
+            eprintln!(
+                "{done}/{} evaluations {}",
+                study.max_evaluations,
+                bar.message()
+            );
         }
     };
     let hooks = StudyHooks {

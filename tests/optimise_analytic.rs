@@ -111,7 +111,10 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
 fn nelder_mead_finds_the_rosenbrock_minimum() {
     let p = Analytic::new(&[(-2.0, 2.0), (-2.0, 2.0)], &[-1.2, 1.0], rosenbrock);
     let (x, score, n) = solve(&p, &nelder_mead(), 3000);
-    assert!(distance(&x, &[1.0, 1.0]) < 1e-3, "x = {x:?}, {n} evaluations");
+    assert!(
+        distance(&x, &[1.0, 1.0]) < 1e-3,
+        "x = {x:?}, {n} evaluations"
+    );
     assert!(score.objective < 1e-6, "f = {}", score.objective);
 }
 
@@ -126,7 +129,10 @@ fn gradient_finds_the_rosenbrock_minimum() {
         ..GradientOptions::default()
     });
     let (x, score, n) = solve(&p, &fine, 3000);
-    assert!(distance(&x, &[1.0, 1.0]) < 1e-3, "x = {x:?}, {n} evaluations");
+    assert!(
+        distance(&x, &[1.0, 1.0]) < 1e-3,
+        "x = {x:?}, {n} evaluations"
+    );
     assert!(score.objective < 1e-6, "f = {}", score.objective);
 }
 
@@ -147,8 +153,15 @@ fn nelder_mead_finds_the_constrained_quadratic_optimum() {
     let p = constrained_quadratic();
     let (x, score, n) = solve(&p, &nelder_mead(), 2000);
     assert!(score.feasible());
-    assert!(distance(&x, &[1.5, 0.5]) < 1e-2, "x = {x:?}, {n} evaluations");
-    assert!((score.objective - 0.5).abs() < 1e-2, "f = {}", score.objective);
+    assert!(
+        distance(&x, &[1.5, 0.5]) < 1e-2,
+        "x = {x:?}, {n} evaluations"
+    );
+    assert!(
+        (score.objective - 0.5).abs() < 1e-2,
+        "f = {}",
+        score.objective
+    );
 }
 
 #[test]
@@ -156,8 +169,15 @@ fn gradient_finds_the_constrained_quadratic_optimum() {
     let p = constrained_quadratic();
     let (x, score, n) = solve(&p, &gradient(), 2000);
     assert!(score.feasible());
-    assert!(distance(&x, &[1.5, 0.5]) < 1e-3, "x = {x:?}, {n} evaluations");
-    assert!((score.objective - 0.5).abs() < 1e-3, "f = {}", score.objective);
+    assert!(
+        distance(&x, &[1.5, 0.5]) < 1e-3,
+        "x = {x:?}, {n} evaluations"
+    );
+    assert!(
+        (score.objective - 0.5).abs() < 1e-3,
+        "f = {}",
+        score.objective
+    );
 }
 
 /// min (x+1)² + (y−0.5)² in [0, 2] × [0, 1]: the optimum (0, 0.5) sits on the lower
@@ -188,7 +208,10 @@ fn failed_evaluations_are_infeasible_not_fatal() {
         let mut p = Analytic::new(&[(0.0, 2.0), (0.0, 1.0)], &[0.5, 0.5], |x| -x[0]);
         p.fails = |x| x[0] > 1.5;
         let outcome = search(&p, &strategy, 400, None).unwrap();
-        assert!(outcome.scored.iter().any(|s| s.score.failed), "{strategy:?}");
+        assert!(
+            outcome.scored.iter().any(|s| s.score.failed),
+            "{strategy:?}"
+        );
         let best = outcome.best().unwrap();
         assert!(best.score.feasible());
         assert!(
@@ -246,7 +269,10 @@ fn sweeps_cover_the_box_and_stay_in_it() {
     assert_eq!(n, 100);
     let asked = p.asked.lock().unwrap().clone();
     for corner in [[-2.0, -1.0], [-2.0, 3.0], [2.0, -1.0], [2.0, 3.0]] {
-        assert!(asked.iter().any(|d| d == &corner), "corner {corner:?} missing");
+        assert!(
+            asked.iter().any(|d| d == &corner),
+            "corner {corner:?} missing"
+        );
     }
     let p = Analytic::new(&[(-2.0, 2.0), (-1.0, 3.0)], &[0.0, 0.0], rosenbrock);
     let lhs = Strategy::Sweep {

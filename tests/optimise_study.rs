@@ -45,7 +45,10 @@ fn bad_studies_get_one_error_per_field_with_its_path() {
         "constraints[0].max",
         "variables[2].path",
     ] {
-        assert!(paths.iter().any(|p| p == want), "{want} missing in {paths:?}");
+        assert!(
+            paths.iter().any(|p| p == want),
+            "{want} missing in {paths:?}"
+        );
     }
 
     let mut v = good.clone();
@@ -201,7 +204,11 @@ fn a_restarted_study_recomputes_nothing_and_repeats_itself() {
     assert_eq!(solved, 60);
     assert_eq!(*seen.lock().unwrap(), (0..60).collect::<Vec<_>>());
     let second = run_study(&study, &cache, &StudyHooks::default()).unwrap();
-    assert_eq!(cache.solver_runs(), solved, "the restart recomputed designs");
+    assert_eq!(
+        cache.solver_runs(),
+        solved,
+        "the restart recomputed designs"
+    );
     assert_eq!(first, second);
 }
 

@@ -20,7 +20,9 @@ impl LocalEvaluator {
     /// A pool of `threads` workers (0 = one per core).
     pub fn new(threads: usize) -> Result<LocalEvaluator, rayon::ThreadPoolBuildError> {
         Ok(LocalEvaluator {
-            pool: rayon::ThreadPoolBuilder::new().num_threads(threads).build()?,
+            pool: rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?,
             cache: Mutex::new(HashMap::new()),
             solver_runs: AtomicUsize::new(0),
         })

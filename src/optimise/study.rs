@@ -50,7 +50,10 @@ impl Study {
             }
         };
         if self.variables.is_empty() {
-            fail("variables".into(), "a study needs at least one variable".into());
+            fail(
+                "variables".into(),
+                "a study needs at least one variable".into(),
+            );
         }
         for (i, v) in self.variables.iter().enumerate() {
             let at = |field: &str| format!("variables[{i}].{field}");
@@ -84,7 +87,10 @@ impl Study {
                 };
                 fail(
                     at("initial"),
-                    format!("start value {x} is outside [{}, {}]{origin}", v.lower, v.upper),
+                    format!(
+                        "start value {x} is outside [{}, {}]{origin}",
+                        v.lower, v.upper
+                    ),
                 );
             }
             for (field, x) in [("lower", v.lower), ("upper", v.upper)] {
@@ -122,13 +128,22 @@ impl Study {
         }
         let g = &self.gradient;
         if !(g.step > 0.0 && g.step <= 0.25) {
-            fail("gradient.step".into(), format!("must be in (0, 0.25], got {}", g.step));
+            fail(
+                "gradient.step".into(),
+                format!("must be in (0, 0.25], got {}", g.step),
+            );
         }
         if !(g.margin >= 0.0 && g.margin < 1.0) {
-            fail("gradient.margin".into(), format!("must be in [0, 1), got {}", g.margin));
+            fail(
+                "gradient.margin".into(),
+                format!("must be in [0, 1), got {}", g.margin),
+            );
         }
         if !(g.penalty > 0.0 && g.penalty.is_finite()) {
-            fail("gradient.penalty".into(), format!("must be > 0, got {}", g.penalty));
+            fail(
+                "gradient.penalty".into(),
+                format!("must be > 0, got {}", g.penalty),
+            );
         }
         if !(g.gradient_tolerance > 0.0 && g.gradient_tolerance.is_finite()) {
             fail(
@@ -352,7 +367,11 @@ impl Problem for CaseProblem<'_> {
     fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score> {
         let cases: Vec<Result<Case, String>> =
             designs.iter().map(|d| self.study.design_case(d)).collect();
-        let runnable: Vec<Case> = cases.iter().filter_map(|c| c.as_ref().ok()).cloned().collect();
+        let runnable: Vec<Case> = cases
+            .iter()
+            .filter_map(|c| c.as_ref().ok())
+            .cloned()
+            .collect();
         let mut runs = self.evaluator.evaluate(&runnable).into_iter();
         let mut evaluations = self.evaluations.lock().unwrap_or_else(|e| e.into_inner());
         designs
@@ -407,7 +426,13 @@ pub(super) fn run(
             evaluations: evaluations.len(),
         });
     }
-    Ok(summarise(study, evaluator, evaluations, best, outcome.stopped))
+    Ok(summarise(
+        study,
+        evaluator,
+        evaluations,
+        best,
+        outcome.stopped,
+    ))
 }
 
 fn summarise(
@@ -455,7 +480,11 @@ fn summarise(
     }
 }
 
-fn best_design(study: &Study, evaluator: &dyn Evaluator, evaluation: Evaluation) -> Option<BestDesign> {
+fn best_design(
+    study: &Study,
+    evaluator: &dyn Evaluator,
+    evaluation: Evaluation,
+) -> Option<BestDesign> {
     let case = study.design_case(&evaluation.variables).ok()?;
     let (verification, verification_error) = match study.verify_fidelity {
         None => (None, None),

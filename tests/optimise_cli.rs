@@ -1,0 +1,76 @@
+//! `catapult optimise STUDY.json`: the real binary, its stdout, stderr and exit code.
+
+use std::process::Command;
+
+fn catapult() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_catapult"))
+}
+
+fn example_with(edit: impl FnOnce(&mut serde_json::Value)) -> tempfile::NamedTempFile {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-sweep.json");
+    let mut study: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    edit(&mut study);
+    let file = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(file.path(), serde_json::to_vec(&study).unwrap()).unwrap();
+    file
+}
+
+#[test]
+fn a_batch_sweep_prints_the_study_result_on_stdout() {
+    let file = example_with(|s| s["samples"] = serde_json::json!(12));
+    let out = catapult()
+        .args(["optimise", file.path().to_str().unwrap()])
+        .args(["--max-evaluations", "12"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let result: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert_eq!(result["evaluations"].as_array().unwrap().len(), 12);
+    assert!(result["message"]
+        .as_str()
+        .unwrap()
+        .contains("12 evaluations"));
+    // Either a best design with the full case, or the closest one.
+    let best = &result["best"];
+    if best.is_null() {
+        assert!(result["closest"]["variables"].is_array());
+    } else {
+        assert!(best["case"]["cylinder"]["bore"].is_number());
+    }
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("12/12"), "progress bar on stderr: {stderr}");
+}
+
+#[test]
+fn a_bad_study_names_its_fields_and_exits_2() {
+    let file = example_with(|s| {
+        s["variables"][1]["upper"] = serde_json::json!(0.001);
+        s["case"]["cylinder"]["bore"] = serde_json::json!(-1.0);
+    });
+    let out = catapult()
+        .args(["optimise", file.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("variables[1].upper"), "{stderr}");
+    assert!(stderr.contains("case.cylinder.bore"), "{stderr}");
+}
+
+#[test]
+fn max_evaluations_on_the_command_line_is_checked_too() {
+    let file = example_with(|_| {});
+    let out = catapult()
+        .args(["optimise", file.path().to_str().unwrap()])
+        .args(["--max-evaluations", "10"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("samples"));
+}

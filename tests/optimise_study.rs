@@ -265,3 +265,35 @@ fn the_best_design_is_verified_at_the_other_fidelity() {
         .fold(f64::NEG_INFINITY, f64::max);
     assert_eq!(best.evaluation.objective, Some(top));
 }
+
+/// The example sweep: 1000 Latin-hypercube samples over the three variables on the lumped
+/// solver. Every evaluation is handed to the hook as it finishes, in order, and every
+/// sample is a distinct case inside the bounds.
+#[test]
+fn the_thousand_sample_sweep_finishes_and_reports_every_evaluation() {
+    let study = example("sweep");
+    assert_eq!(study.samples, Some(1000));
+    let seen = Mutex::new(Vec::new());
+    let record = |e: &Evaluation| seen.lock().unwrap().push(e.index);
+    let hooks = StudyHooks {
+        on_evaluation: Some(&record),
+        cancel: None,
+    };
+    let result = run_study(&study, &evaluator(), &hooks).unwrap();
+    assert_eq!(result.evaluations.len(), 1000);
+    assert_eq!(*seen.lock().unwrap(), (0..1000).collect::<Vec<_>>());
+    let mut hashes: Vec<&str> = result
+        .evaluations
+        .iter()
+        .map(|e| e.case_hash.as_str())
+        .collect();
+    hashes.sort_unstable();
+    hashes.dedup();
+    assert_eq!(hashes.len(), 1000);
+    for e in &result.evaluations {
+        for (v, &x) in study.variables.iter().zip(&e.variables) {
+            assert!(x >= v.lower && x <= v.upper, "{} = {x}", v.path);
+        }
+        assert!(e.metrics.is_some(), "{:?}", e.error);
+    }
+}

@@ -296,7 +296,7 @@ fn bfgs_update(
     y: &DVector<f64>,
 ) -> Option<DMatrix<f64>> {
     let sy = s.dot(y);
-    if !(sy > 1e-12 * s.norm() * y.norm()) || !sy.is_finite() {
+    if !sy.is_finite() || sy <= 1e-12 * s.norm() * y.norm() {
         return h;
     }
     let n = s.len();

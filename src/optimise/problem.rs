@@ -327,7 +327,7 @@ mod tests {
         let b = vec![0.25, 0.5];
         s.score_unit(&[a.clone(), a.clone(), b.clone()]).unwrap();
         assert_eq!(*p.calls.lock().unwrap(), 2);
-        s.score_unit(&[b.clone()]).unwrap();
+        s.score_unit(std::slice::from_ref(&b)).unwrap();
         assert_eq!(*p.calls.lock().unwrap(), 2);
         let over = s.score_unit(&[vec![0.0, 0.0], vec![1.0, 1.0]]);
         assert_eq!(over, Err(Stop::Budget));

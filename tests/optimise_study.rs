@@ -83,7 +83,7 @@ fn check_reproducible(study: &Study, evaluation: &Evaluation, case: &Case) {
 
 /// The example studies (case-format.md's three variables and bounds, maximise UAV exit
 /// speed, impact ≤ 1.1 m/s, bounce-back ≤ 5 mm) from the paper's 0.72 m braking length.
-/// Start: impact 7.30 m/s, bounce-back 0.155 m, normalised violation 36.5.
+/// Start: impact 7.30 m/s, bounce-back 0.155 m, normalised violation 35.6.
 ///
 /// In the lumped model as it stands the box holds no feasible design (dense sweeps find a
 /// least violation of ≈ 0.35, see the report), so what is checked is: at most 300

@@ -297,3 +297,20 @@ fn the_thousand_sample_sweep_finishes_and_reports_every_evaluation() {
         assert!(e.metrics.is_some(), "{:?}", e.error);
     }
 }
+
+/// The reference case with RV2 re-opening 50 ms after the reed switch instead of at the
+/// first stop: here the box does hold feasible designs (near braking 3 m, large valves).
+/// Nelder–Mead, started from the best of a 100-design Latin hypercube and the paper's
+/// 0.72 m, ends with a feasible design within 300 evaluations, feasible again when re-run
+/// through `solver::run` with the same metrics.
+#[test]
+fn nelder_mead_finds_a_feasible_design_when_rv2_reopens_after_a_delay() {
+    let (study, result) = reference_study("nelder-mead-rv2-delay");
+    let best = result.best.expect("a feasible design");
+    assert!(best.evaluation.metrics.as_ref().unwrap().impact_speed <= 1.1);
+    assert!(best.evaluation.metrics.as_ref().unwrap().bounce_back <= 0.005);
+    assert_eq!(
+        best.case.control.rv2_reopen, study.case.control.rv2_reopen,
+        "the case reproduces the study's control"
+    );
+}

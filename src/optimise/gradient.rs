@@ -49,6 +49,9 @@ pub struct GradientOptions {
     pub max_rounds: usize,
     /// Most quasi-Newton iterations per round.
     pub max_iterations: usize,
+    /// Latin-hypercube designs scored first (one parallel batch); the search starts from
+    /// the best of them and the start design (0 = start from the start design).
+    pub start_samples: usize,
 }
 
 impl Default for GradientOptions {
@@ -61,6 +64,7 @@ impl Default for GradientOptions {
             gradient_tolerance: 1e-6,
             max_rounds: 12,
             max_iterations: 200,
+            start_samples: 0,
         }
     }
 }
@@ -309,6 +313,7 @@ fn bfgs_update(
 
 /// Run the augmented-Lagrangian loop until converged, the cap, or a cancel.
 pub fn minimise(session: &Session, options: &GradientOptions) -> Result<(), String> {
+    super::sweep::presample(session, options.start_samples);
     let start = session.initial_unit();
     let Ok(first) = session.score_one(&start) else {
         return Ok(());

@@ -31,6 +31,9 @@ pub struct NelderMeadOptions {
     pub sd_tolerance: f64,
     /// Fresh simplices around the best design after the first round.
     pub restarts: usize,
+    /// Latin-hypercube designs scored first (one parallel batch); the search starts from
+    /// the best of them and the start design (0 = start from the start design).
+    pub start_samples: usize,
 }
 
 impl Default for NelderMeadOptions {
@@ -39,6 +42,7 @@ impl Default for NelderMeadOptions {
             initial_step: 0.1,
             sd_tolerance: 1e-10,
             restarts: 4,
+            start_samples: 0,
         }
     }
 }
@@ -96,6 +100,7 @@ fn initial_simplex(start: &[f64], step: f64) -> Vec<Vec<f64>> {
 
 /// Run Nelder–Mead rounds until converged, the cap, or a cancel.
 pub fn minimise(session: &Session, options: &NelderMeadOptions) -> Result<(), String> {
+    super::sweep::presample(session, options.start_samples);
     let mut start = session.initial_unit();
     let scale = match session.score_one(&start) {
         Ok(s) if s.objective.is_finite() && s.objective != 0.0 => s.objective.abs(),

@@ -133,6 +133,8 @@ pub struct Session<'a> {
     max_evaluations: usize,
     cancel: Option<&'a AtomicBool>,
     ledger: Mutex<Ledger>,
+    /// Where the search starts instead of the problem's initial design (unit coordinates).
+    start: Mutex<Option<Vec<f64>>>,
 }
 
 fn key(design: &[f64]) -> Vec<u64> {
@@ -150,6 +152,7 @@ impl<'a> Session<'a> {
             max_evaluations,
             cancel,
             ledger: Mutex::new(Ledger::default()),
+            start: Mutex::new(None),
         }
     }
 
@@ -161,8 +164,12 @@ impl<'a> Session<'a> {
         self.bounds().len()
     }
 
-    /// The start design in unit coordinates.
+    /// The start design in unit coordinates: the problem's initial design, or the best
+    /// design so far after [`Session::start_from_best`].
     pub fn initial_unit(&self) -> Vec<f64> {
+        if let Some(start) = self.start.lock().unwrap_or_else(|e| e.into_inner()).clone() {
+            return start;
+        }
         let initial = self.problem.initial();
         self.bounds()
             .iter()
@@ -261,6 +268,13 @@ impl<'a> Session<'a> {
                 .collect();
             (z, s.score.clone())
         })
+    }
+
+    /// Start the search from the best design scored so far (Deb's rules).
+    pub fn start_from_best(&self) {
+        if let Some((z, _)) = self.best_unit() {
+            *self.start.lock().unwrap_or_else(|e| e.into_inner()) = Some(z);
+        }
     }
 
     /// Everything scored, in order.

@@ -164,6 +164,20 @@ impl Study {
                 format!("must be ≥ 0, got {}", nm.sd_tolerance),
             );
         }
+        for (path, n) in [
+            ("nelder_mead.start_samples", nm.start_samples),
+            ("gradient.start_samples", g.start_samples),
+        ] {
+            if n >= self.max_evaluations {
+                fail(
+                    path.into(),
+                    format!(
+                        "must be < max_evaluations = {}, got {n}",
+                        self.max_evaluations
+                    ),
+                );
+            }
+        }
         if errors.is_empty() {
             Ok(())
         } else {

@@ -87,6 +87,20 @@ pub fn run(session: &Session, kind: SweepKind, samples: usize, seed: u64) {
     }
 }
 
+/// Score the start design and a Latin hypercube of `samples` designs (seed 0) in one
+/// batch, then start the search from the best of them: a space-filling first look for the
+/// local methods on a landscape with several basins. Nothing happens for `samples = 0`.
+pub fn presample(session: &Session, samples: usize) {
+    if samples == 0 {
+        return;
+    }
+    let mut points = vec![session.initial_unit()];
+    points.extend(unit_points(SweepKind::Lhs, session.dimension(), samples, 0));
+    if session.score_unit(&points).is_ok() {
+        session.start_from_best();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

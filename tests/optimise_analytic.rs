@@ -283,3 +283,35 @@ fn sweeps_cover_the_box_and_stay_in_it() {
     let (_, _, n) = solve(&p, &lhs, 200);
     assert_eq!(n, 200);
 }
+
+// Two basins on [0, 1]: f = min((x−0.2)², (x−0.8)² − 0.5), global minimum −0.5 at x = 0.8,
+// a local one (0 at 0.2) next to the start 0.1. With a 20-design Latin hypercube first
+// (`start_samples`), both methods end in the global basin. Tolerance 1e-3 in x.
+#[test]
+fn start_samples_lead_both_methods_to_the_global_basin() {
+    let two_basins: Objective = |x| ((x[0] - 0.2).powi(2)).min((x[0] - 0.8).powi(2) - 0.5);
+    let strategies = [
+        Strategy::NelderMead(NelderMeadOptions {
+            start_samples: 20,
+            ..NelderMeadOptions::default()
+        }),
+        Strategy::Gradient(GradientOptions {
+            start_samples: 20,
+            ..GradientOptions::default()
+        }),
+    ];
+    for strategy in strategies {
+        let p = Analytic::new(&[(0.0, 1.0)], &[0.1], two_basins);
+        let (x, score, n) = solve(&p, &strategy, 500);
+        assert!(
+            (x[0] - 0.8).abs() < 1e-3,
+            "{strategy:?}: x = {x:?}, {n} evaluations"
+        );
+        assert!((score.objective + 0.5).abs() < 1e-6);
+        assert_eq!(
+            p.asked.lock().unwrap()[0],
+            vec![0.1],
+            "the start is scored first"
+        );
+    }
+}

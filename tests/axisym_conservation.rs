@@ -56,7 +56,10 @@ fn uniform_state_stays_uniform_with_the_axisymmetric_source() {
         for iz in 0..chamber.cells_axial() {
             for ir in 0..chamber.cells_radial() {
                 let w = chamber.primitive(iz, ir);
-                assert!((w.p / state.p - 1.0).abs() < 1e-12, "p {w:?} at ({iz},{ir})");
+                assert!(
+                    (w.p / state.p - 1.0).abs() < 1e-12,
+                    "p {w:?} at ({iz},{ir})"
+                );
                 assert!((w.rho / state.rho - 1.0).abs() < 1e-12, "ρ {w:?}");
                 assert!(w.u_r.abs() < 1e-9 && w.u_z.abs() < 1e-9, "u {w:?}");
             }
@@ -92,8 +95,8 @@ fn closed_ports_conserve_mass_and_energy_while_the_piston_moves() {
                 v0: speed(t),
                 v1: speed(t + dt),
             };
-            work += (view.drive_face * a_drive - view.cushion_face * a_cush)
-                * (motion.x1 - motion.x0);
+            work +=
+                (view.drive_face * a_drive - view.cushion_face * a_cush) * (motion.x1 - motion.x0);
             peak_work = peak_work.max(work.abs());
             chambers
                 .advance(t, dt, &motion, &PortDeliveries::default())
@@ -112,7 +115,10 @@ fn closed_ports_conserve_mass_and_energy_while_the_piston_moves() {
         let closure = (d1.energy + c1.energy + work - e0) / e0;
         println!("order {order}: remaps {remaps}, peak work {peak_work:.1} J of {e0:.1} J, closure {closure:.2e}");
         assert!(closure.abs() < 1e-12, "energy closure {closure}");
-        assert!(peak_work > 1e-3 * e0, "the piston must do real work: {peak_work} J");
+        assert!(
+            peak_work > 1e-3 * e0,
+            "the piston must do real work: {peak_work} J"
+        );
     }
 }
 

@@ -23,7 +23,8 @@ fn ideal_gun(t: f64) -> (f64, f64) {
     let g = GAMMA;
     let base = 1.0 + 0.5 * (g + 1.0) * tb;
     let u = 2.0 * a0 / (g - 1.0) * (1.0 - base.powf(-(g - 1.0) / (g + 1.0)));
-    let x = 2.0 / (g - 1.0) * (MASS * a0 * a0 / (P0 * area()))
+    let x = 2.0 / (g - 1.0)
+        * (MASS * a0 * a0 / (P0 * area()))
         * (1.0 + tb - base.powf(2.0 / (g + 1.0)));
     (x, u)
 }
@@ -61,11 +62,10 @@ fn gun_case(order: u8, cell_size: f64) -> Case {
 
 fn at(out: &RunOutput, t: f64) -> (f64, f64) {
     let s = &out.series;
-    let i = s
-        .t
-        .iter()
-        .position(|&ti| (ti - t).abs() < 1e-9)
-        .unwrap_or_else(|| panic!("no series row at t = {t}"));
+    let i =
+        s.t.iter()
+            .position(|&ti| (ti - t).abs() < 1e-9)
+            .unwrap_or_else(|| panic!("no series row at t = {t}"));
     (s.x[i], s.v[i])
 }
 
@@ -74,15 +74,24 @@ fn at(out: &RunOutput, t: f64) -> (f64, f64) {
 #[test]
 fn ideal_gun_matches_the_lagrange_solution() {
     let (x40, u40) = ideal_gun(0.04);
-    assert!((x40 - 6.550).abs() < 1e-3 && (u40 - 276.65).abs() < 1e-2, "{x40} {u40}");
+    assert!(
+        (x40 - 6.550).abs() < 1e-3 && (u40 - 276.65).abs() < 1e-2,
+        "{x40} {u40}"
+    );
     for order in [1u8, 2] {
         let out = run(&gun_case(order, 0.01), &RunHooks::default()).expect("run");
         for t in [0.01, 0.02, 0.04] {
             let (x, v) = at(&out, t);
             let (xe, ve) = ideal_gun(t);
             println!("order {order}, t = {t}: x {x:.4} (exact {xe:.4}), v {v:.3} (exact {ve:.3})");
-            assert!((x / xe - 1.0).abs() < 0.01, "order {order} t {t}: x {x} vs {xe}");
-            assert!((v / ve - 1.0).abs() < 0.01, "order {order} t {t}: v {v} vs {ve}");
+            assert!(
+                (x / xe - 1.0).abs() < 0.01,
+                "order {order} t {t}: x {x} vs {xe}"
+            );
+            assert!(
+                (v / ve - 1.0).abs() < 0.01,
+                "order {order} t {t}: v {v} vs {ve}"
+            );
         }
         let stats = &out.result.stats;
         assert!(stats.cell_updates > stats.steps * 1000, "{stats:?}");

@@ -27,7 +27,10 @@ fn both(case: &Case) -> (Metrics, Metrics) {
     let hooks = RunHooks::default();
     let l = run(&lumped, &hooks).expect("lumped run");
     let f = run(&field, &hooks).expect("axisymmetric run");
-    println!("lumped {:?}\naxisym {:?}", l.result.metrics, f.result.metrics);
+    println!(
+        "lumped {:?}\naxisym {:?}",
+        l.result.metrics, f.result.metrics
+    );
     (l.result.metrics, f.result.metrics)
 }
 
@@ -76,8 +79,14 @@ fn reference_case_exit_speed_agrees_with_the_lumped_model() {
 #[test]
 fn stopping_damper_peak_cushion_pressure_agrees_with_the_lumped_model() {
     let (l, f) = both(&stopping_damper());
-    assert_eq!(l.impact_speed, 0.0, "the lumped design must stop before the cover");
-    assert_eq!(f.impact_speed, 0.0, "the axisymmetric run must stop before the cover");
+    assert_eq!(
+        l.impact_speed, 0.0,
+        "the lumped design must stop before the cover"
+    );
+    assert_eq!(
+        f.impact_speed, 0.0,
+        "the axisymmetric run must stop before the cover"
+    );
     let r = peak_ratio(&l, &f);
     assert!((r - 1.0).abs() < 0.10, "peak cushion pressure ratio {r}");
 }
@@ -89,8 +98,14 @@ fn stopping_damper_peak_cushion_pressure_agrees_with_the_lumped_model() {
 fn remaining_agreement_criteria() {
     let (l, f) = both(&on_test_grid(Case::reference()));
     let r = peak_ratio(&l, &f);
-    assert!((r - 1.0).abs() < 0.10, "reference peak cushion pressure ratio {r}");
+    assert!(
+        (r - 1.0).abs() < 0.10,
+        "reference peak cushion pressure ratio {r}"
+    );
     let (l, f) = both(&stopping_damper());
     let r = exit_ratio(&l, &f);
-    assert!((r - 1.0).abs() < 0.02, "stopping-damper exit speed ratio {r}");
+    assert!(
+        (r - 1.0).abs() < 0.02,
+        "stopping-damper exit speed ratio {r}"
+    );
 }

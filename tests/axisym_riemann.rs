@@ -6,7 +6,13 @@ use catapult::solver::axisym::grid::{Chamber, ChamberGeometry, PistonEnd, Scheme
 
 const GAMMA: f64 = 1.4;
 
-fn tube(name: &'static str, cells: usize, length: f64, order: u8, piston_end: PistonEnd) -> Chamber {
+fn tube(
+    name: &'static str,
+    cells: usize,
+    length: f64,
+    order: u8,
+    piston_end: PistonEnd,
+) -> Chamber {
     let geometry = ChamberGeometry {
         name,
         inner_radius: 0.0,
@@ -168,7 +174,11 @@ fn sod_l1_error_falls_at_the_expected_rate() {
     let (r1, r2) = (mean(&rates[0]), mean(&rates[1]));
     assert!((0.5..=1.05).contains(&r1), "first-order rate {r1}");
     for i in 0..4 {
-        assert!(errors[1][i] < errors[0][i], "order 2 not better at {}", cells[i]);
+        assert!(
+            errors[1][i] < errors[0][i],
+            "order 2 not better at {}",
+            cells[i]
+        );
     }
     assert!(r2 > r1, "second-order rate {r2} not above first-order {r1}");
     // Absolute level: first order at 400 cells is within a few 1e-3 (Toro fig. 6.x).
@@ -226,8 +236,14 @@ fn piston_driven_shock_speed_and_pressure() {
             "order {order}: W_s {speed:.5} (exact {ws:.5}), p2 {p_plateau:.5} (exact {p2:.5}), face {:.5}",
             tube.piston_face_pressure()
         );
-        assert!((speed / ws - 1.0).abs() < 0.01, "order {order}: W_s {speed} vs {ws}");
-        assert!((p_plateau / p2 - 1.0).abs() < 0.01, "order {order}: p2 {p_plateau} vs {p2}");
+        assert!(
+            (speed / ws - 1.0).abs() < 0.01,
+            "order {order}: W_s {speed} vs {ws}"
+        );
+        assert!(
+            (p_plateau / p2 - 1.0).abs() < 0.01,
+            "order {order}: p2 {p_plateau} vs {p2}"
+        );
         assert!((tube.piston_face_pressure() / p2 - 1.0).abs() < 0.01);
     }
 }

@@ -148,10 +148,7 @@ impl Chamber {
 
     /// Set every cell from a function of its centre `(z, r)` (m) (initial data for
     /// the gas-dynamics tests).
-    pub fn fill(
-        &mut self,
-        state: impl Fn(f64, f64) -> Primitive,
-    ) -> Result<(), SolverError> {
+    pub fn fill(&mut self, state: impl Fn(f64, f64) -> Primitive) -> Result<(), SolverError> {
         for iz in 0..self.nz {
             let z = self.cell_centre_z(iz);
             for ir in 0..self.nr {
@@ -268,7 +265,7 @@ impl Chamber {
     }
 
     /// Gas speed into the piston relative to it (m/s), for the wall problem.
-    fn into_piston(&self, w: &Primitive, piston_speed: f64) -> f64 {
+    fn speed_into_piston(&self, w: &Primitive, piston_speed: f64) -> f64 {
         match self.piston_end {
             PistonEnd::High => w.u_z - piston_speed,
             PistonEnd::Low => piston_speed - w.u_z,
@@ -278,7 +275,8 @@ impl Chamber {
     /// The wall-problem pressure of each piston-face ring at the given piston speed.
     fn piston_ring_pressure(&self, ir: usize, piston_speed: f64) -> f64 {
         let w = &self.prim[self.piston_row() * self.nr + ir];
-        self.gas.wall_pressure(w, self.into_piston(w, piston_speed))
+        self.gas
+            .wall_pressure(w, self.speed_into_piston(w, piston_speed))
     }
 
     /// Area-weighted mean wall pressure on the piston face at the current piston
@@ -369,7 +367,7 @@ impl Chamber {
     ) -> Result<(), SolverError> {
         let length0 = self.length();
         let length1 = self.length_at(piston_z1);
-        if !(length1 > 0.0) {
+        if length1.is_nan() || length1 <= 0.0 {
             return Err(SolverError::NonPhysical {
                 t,
                 location: format!("{} chamber", self.name),
@@ -438,10 +436,7 @@ impl Chamber {
                     w,
                 );
                 let a = self.ring_area[ir] * dt;
-                for c in 0..4 {
-                    self.change[lo][c] -= f[c] * a;
-                    self.change[hi][c] += f[c] * a;
-                }
+                transfer(&mut self.change, lo, hi, &f, a);
             }
         }
         // The cover (fixed wall) and the piston (moving wall).
@@ -478,10 +473,7 @@ impl Chamber {
                     0.0,
                 );
                 let a = self.r_faces[j] * side_area;
-                for c in 0..4 {
-                    self.change[lo][c] -= f[c] * a;
-                    self.change[hi][c] += f[c] * a;
-                }
+                transfer(&mut self.change, lo, hi, &f, a);
             }
             let inner = self.r_faces[0];
             if inner > 0.0 {
@@ -643,5 +635,13 @@ impl Chamber {
             field.u_z.push(w.u_z);
         }
         field
+    }
+}
+
+/// Move `flux × area_dt` out of cell `lo` and into cell `hi`.
+fn transfer(change: &mut [Conserved], lo: usize, hi: usize, flux: &Conserved, area_dt: f64) {
+    for (c, f) in flux.iter().enumerate() {
+        change[lo][c] -= f * area_dt;
+        change[hi][c] += f * area_dt;
     }
 }

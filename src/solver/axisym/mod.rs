@@ -145,7 +145,9 @@ fn mean(chamber: &Chamber) -> GasState {
 
 impl FieldChambers for AxisymChambers {
     fn max_dt(&self) -> f64 {
-        self.drive.max_dt(self.cfl).min(self.cushion.max_dt(self.cfl))
+        self.drive
+            .max_dt(self.cfl)
+            .min(self.cushion.max_dt(self.cfl))
     }
 
     fn view(&self) -> ChambersView {
@@ -171,7 +173,8 @@ impl FieldChambers for AxisymChambers {
         let updates = self.cells() as u64;
         self.drive.transport(t, dt, piston.x1, piston.v0)?;
         self.cushion.transport(t, dt, piston.x1, piston.v0)?;
-        self.drive.add_delivery(&self.supply, &deliveries.supply, dt);
+        self.drive
+            .add_delivery(&self.supply, &deliveries.supply, dt);
         self.drive.add_delivery(&self.rv1, &deliveries.rv1, dt);
         self.cushion.add_delivery(&self.rv2, &deliveries.rv2, dt);
         self.drive.finish(t + dt, piston.v1)?;

@@ -42,7 +42,7 @@ impl PortFootprint {
         let mut rings: Vec<(usize, f64)> = (0..r_faces.len() - 1)
             .filter_map(|j| {
                 let (a, b) = (r_faces[j].max(lo), r_faces[j + 1].min(hi));
-                (b > a).then(|| (j, b * b - a * a))
+                (b > a).then_some((j, b * b - a * a))
             })
             .collect();
         if rings.is_empty() {
@@ -115,8 +115,11 @@ impl Chamber {
         let rows = self.cover_rows();
         let per_row = 1.0 / rows.len() as f64;
         let cells = || {
-            rows.clone()
-                .flat_map(|iz| port.rings.iter().map(move |&(ir, share)| (iz, ir, share * per_row)))
+            rows.clone().flat_map(|iz| {
+                port.rings
+                    .iter()
+                    .map(move |&(ir, share)| (iz, ir, share * per_row))
+            })
         };
         let inflow = delivery.mass > 0.0;
         // Mass weights: cover area for inflow, cell mass for outflow.
@@ -146,8 +149,8 @@ impl Chamber {
                 } else {
                     delta[AXIAL] = mass * w.u_z;
                     delta[RADIAL] = mass * w.u_r;
-                    delta[3] = delivery.energy * weight(iz, ir, s) * self.gas().temperature(&w)
-                        / enthalpy;
+                    delta[3] =
+                        delivery.energy * weight(iz, ir, s) * self.gas().temperature(&w) / enthalpy;
                 }
                 (iz, ir, delta)
             })

@@ -142,6 +142,11 @@ async fn a_study_is_cancelled_and_one_stopped_midway_continues_after_restart() {
     }
     let (_, c) = server.get_json(&cancelled).await;
     assert_eq!(c["status"], "cancelled");
-    assert_eq!(c["evaluations"], 0);
+    assert!(c["result"].is_null());
+    // It may have started before the cancel arrived; runs it had cut short are not stored.
+    let (_, evals) = server.get_json(&format!("{cancelled}/evaluations")).await;
+    for e in evals["items"].as_array().unwrap() {
+        assert_ne!(e["error"], "cancelled", "{e}");
+    }
     server.stop().await;
 }

@@ -276,7 +276,7 @@ async fn a_full_queue_answers_429_and_stores_nothing() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_invalid_study_names_its_paths_with_the_case_prefix() {
-    let server = start(|_| {}).await;
+    let server = start(|c| c.max_study_evaluations = 5).await;
     let mut case = reference();
     case["valves"]["rv1"]["diameter"] = json!(-1.0);
     let study = json!({
@@ -314,6 +314,18 @@ async fn an_invalid_study_names_its_paths_with_the_case_prefix() {
     let (status, body) = server.post_json("/api/v1/studies", &study3).await;
     assert_eq!(status, 422);
     assert_eq!(body["errors"][0]["path"], "method");
+    // A valid study asking for more evaluations than the service allows.
+    let mut study4 = study.clone();
+    study4["case"] = reference();
+    study4["variables"] = json!([{"path": "control.braking_length", "lower": 0.3, "upper": 4.0}]);
+    study4["objective"]["metric"] = json!("uav_exit_speed");
+    let (status, body) = server.post_json("/api/v1/studies", &study4).await;
+    assert_eq!(status, 422, "{body}");
+    assert_eq!(body["errors"][0]["path"], "max_evaluations");
+    assert!(body["errors"][0]["message"]
+        .as_str()
+        .unwrap()
+        .contains("max_study_evaluations"));
     let (_, list) = server.get_json("/api/v1/studies").await;
     assert_eq!(list["total"], 0);
     server.stop().await;

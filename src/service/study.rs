@@ -8,9 +8,9 @@
 use super::jobs::supervise;
 use super::pool::{Progress, RunFailure};
 use super::ServiceState;
-use crate::case::{Budget, Case, FieldError, StudyPath, ValidationErrors};
+use crate::case::{Budget, Case, CaseError, FieldError, ValidationErrors};
 use crate::optimise::{run_study, Evaluation, Evaluator, Sense, Study, StudyError, StudyHooks};
-use crate::solver::{Metrics, RunResult};
+use crate::solver::RunResult;
 use crate::store::{ClaimedJob, JobKind, JobStatus, ResultPart};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -23,89 +23,32 @@ fn field(path: impl Into<String>, message: impl Into<String>) -> FieldError {
     }
 }
 
-/// Parse and validate a study document: serde errors name their path; the case is
-/// validated against `budget` with its paths prefixed `case.`; then the variables,
-/// objective, constraints and evaluation count.
+/// Parse and validate a study document ([`Study::from_value`]: serde errors name their
+/// path, the case's paths are prefixed `case.`), then the service's evaluation limit.
 pub fn parse_study(
     value: serde_json::Value,
     budget: &Budget,
     max_evaluations: usize,
 ) -> Result<Study, ValidationErrors> {
-    let mut study: Study = serde_path_to_error::deserialize(value).map_err(|e| {
-        let path = e.path().to_string();
-        let path = if path == "." { String::new() } else { path };
-        ValidationErrors(vec![field(path, e.into_inner().to_string())])
+    let study = Study::from_value(value, budget).map_err(|e| match e {
+        CaseError::Invalid(errors) => errors,
+        CaseError::Syntax(message) => ValidationErrors(vec![field("", message)]),
     })?;
-    study.case.fill_defaults();
-    let mut errors: Vec<FieldError> = match study.case.validate(budget) {
-        Ok(()) => Vec::new(),
-        Err(ValidationErrors(errs)) => errs
-            .into_iter()
-            .map(|e| field(format!("case.{}", e.path), e.message))
-            .collect(),
-    };
-    check_study(&study, max_evaluations, &mut errors);
-    if errors.is_empty() {
-        Ok(study)
-    } else {
-        Err(ValidationErrors(errors))
-    }
-}
-
-fn check_metric(path: String, metric: &str, errors: &mut Vec<FieldError>) {
-    if !Metrics::NAMES.contains(&metric) {
-        let known = Metrics::NAMES.join(", ");
-        errors.push(field(
-            path,
-            format!("unknown metric `{metric}` (one of {known})"),
-        ));
-    }
-}
-
-fn check_study(study: &Study, max_evaluations: usize, errors: &mut Vec<FieldError>) {
-    if study.variables.is_empty() {
-        errors.push(field("variables", "needs at least one design variable"));
-    }
-    for (i, v) in study.variables.iter().enumerate() {
-        if let Err(e) = StudyPath::parse(&study.case, &v.path) {
-            errors.push(field(format!("variables[{i}].path"), e.to_string()));
-        }
-        if !(v.lower.is_finite() && v.upper.is_finite() && v.lower < v.upper) {
-            errors.push(field(
-                format!("variables[{i}].upper"),
-                format!(
-                    "bounds must be finite with lower < upper, got [{}, {}]",
-                    v.lower, v.upper
-                ),
-            ));
-        }
-        if let Some(x) = v.initial.filter(|x| !(v.lower..=v.upper).contains(x)) {
-            errors.push(field(
-                format!("variables[{i}].initial"),
-                format!("must lie in [{}, {}], got {x}", v.lower, v.upper),
-            ));
-        }
-    }
-    check_metric("objective.metric".into(), &study.objective.metric, errors);
-    for (i, c) in study.constraints.iter().flatten().enumerate() {
-        check_metric(format!("constraints[{i}].metric"), &c.metric, errors);
-        if c.max.is_none() && c.min.is_none() {
-            errors.push(field(format!("constraints[{i}]"), "needs `max` or `min`"));
-        }
-    }
-    if study.max_evaluations == 0 || study.max_evaluations > max_evaluations {
-        errors.push(field(
+    if study.max_evaluations > max_evaluations {
+        return Err(ValidationErrors(vec![field(
             "max_evaluations",
             format!(
-                "must be in 1..={max_evaluations} (the service's max_study_evaluations), got {}",
+                "exceeds the service's max_study_evaluations = {max_evaluations}, got {}",
                 study.max_evaluations
             ),
-        ));
+        )]));
     }
-    if study.samples == Some(0) {
-        errors.push(field("samples", "must be at least 1"));
-    }
+    Ok(study)
 }
+
+/// The error of an evaluation whose run was cancelled with its study: not a result, so
+/// it is not stored (a restarted study runs it again).
+const CANCELLED_RUN: &str = "cancelled";
 
 /// Whether `candidate` beats `best` on the objective in the study's sense.
 fn better(sense: Sense, candidate: f64, best: f64) -> bool {
@@ -157,7 +100,7 @@ impl CachedEvaluator<'_> {
                 }
                 Ok(result)
             }
-            Ok(Err(RunFailure::Cancelled)) => Err("cancelled".into()),
+            Ok(Err(RunFailure::Cancelled)) => Err(CANCELLED_RUN.into()),
             Ok(Err(RunFailure::Failed(reason))) => Err(reason),
             Err(_) => Err("solver thread lost".into()),
         }
@@ -219,6 +162,9 @@ impl StudyProgress {
 
     /// Store one finished evaluation, update the best so far, broadcast both.
     fn record(&self, evaluation: &Evaluation) {
+        if evaluation.error.as_deref() == Some(CANCELLED_RUN) {
+            return;
+        }
         let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
         let Ok(value) = serde_json::to_value(evaluation) else {
             return;
@@ -339,8 +285,9 @@ pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
     state.running.remove(id);
     let status = match outcome {
         Ok(Ok(result)) => match serde_json::to_string(&result) {
-            Ok(json) => match state.store.set_study_result(id, &json).await {
-                Ok(()) => finish_study(state, id, JobStatus::Succeeded, None).await,
+            Ok(json) => match state.store.set_study_result(id, &state.owner, &json).await {
+                Ok(true) => finish_study(state, id, JobStatus::Succeeded, None).await,
+                Ok(false) => None,
                 Err(e) => {
                     tracing::error!(error = %e, study = id, "storing a study result failed");
                     None

@@ -369,13 +369,23 @@ impl Store {
         Ok(())
     }
 
-    /// Record the result of a study (before [`Store::finish`] marks it succeeded).
-    pub async fn set_study_result(&self, id: &str, result: &str) -> Result<(), StoreError> {
-        sqlx::query("UPDATE studies SET result = ?1 WHERE id = ?2")
-            .bind(result)
-            .bind(id)
-            .execute(self.pool())
-            .await?;
-        Ok(())
+    /// Record the result of `owner`'s running study (before [`Store::finish`] marks it
+    /// succeeded). False when it is no longer that owner's (cancelled meanwhile).
+    pub async fn set_study_result(
+        &self,
+        id: &str,
+        owner: &str,
+        result: &str,
+    ) -> Result<bool, StoreError> {
+        let done = sqlx::query(
+            "UPDATE studies SET result = ?1
+             WHERE id = ?2 AND status = 'running' AND lease_owner = ?3",
+        )
+        .bind(result)
+        .bind(id)
+        .bind(owner)
+        .execute(self.pool())
+        .await?;
+        Ok(done.rows_affected() == 1)
     }
 }

@@ -50,13 +50,25 @@ fn paper_chamber(order: u8) -> Chamber {
     chamber
 }
 
-/// Million cell updates per second over `steps` steps of a moving piston.
-fn cell_rate(order: u8, steps: usize) -> f64 {
+/// CPU time of this process so far (s), from /proc/self/stat (Linux; `None`
+/// elsewhere), so a rate is per core even when other jobs share the machine.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// Million cell updates per second of wall time and of CPU time over `steps` steps
+/// of a moving piston.
+fn cell_rate(order: u8, steps: usize) -> (f64, Option<f64>) {
     let mut chamber = paper_chamber(order);
     let speed = 5.0;
     let (mut t, mut z) = (0.0, 1.55);
     let mut updates = 0u64;
     let started = Instant::now();
+    let cpu0 = cpu_seconds();
     for _ in 0..steps {
         let dt = chamber.max_dt(0.8);
         z += speed * dt;
@@ -65,7 +77,10 @@ fn cell_rate(order: u8, steps: usize) -> f64 {
         chamber.finish(t + dt, speed).expect("step");
         t += dt;
     }
-    updates as f64 / started.elapsed().as_secs_f64() / 1e6
+    let wall = started.elapsed().as_secs_f64();
+    let cpu = cpu_seconds().zip(cpu0).map(|(c1, c0)| c1 - c0);
+    let mega = updates as f64 / 1e6;
+    (mega / wall, cpu.filter(|&c| c > 0.0).map(|c| mega / c))
 }
 
 fn main() {
@@ -73,8 +88,9 @@ fn main() {
     println!("paper grid: 20 × 155 cells of 10 mm, one core");
     for order in [1u8, 2] {
         let _ = cell_rate(order, 50); // warm-up
-        let rate = cell_rate(order, 2000);
-        println!("order {order}: {rate:.2} M cell updates/s");
+        let (wall, cpu) = cell_rate(order, 2000);
+        let cpu = cpu.map_or("n/a".to_string(), |c| format!("{c:.2}"));
+        println!("order {order}: {wall:.2} M cell updates/s (wall), {cpu} M/s per CPU second");
     }
     if quick {
         return;
@@ -83,6 +99,7 @@ fn main() {
         let mut case = Case::reference();
         case.solver.fidelity = Fidelity::Axisymmetric;
         case.solver.order = order;
+        let cpu0 = cpu_seconds();
         let out = match run(&case, &RunHooks::default()) {
             Ok(out) => out,
             Err(e) => {
@@ -90,10 +107,11 @@ fn main() {
                 continue;
             }
         };
+        let cpu = cpu_seconds().zip(cpu0).map_or(f64::NAN, |(c1, c0)| c1 - c0);
         let s = &out.result.stats;
         let m = &out.result.metrics;
         println!(
-            "reference case (axisymmetric, order {order}): wall {:.2} s, {} steps, {:.3e} cell updates, {:.2} M cell updates/s; exit speed {:.3} m/s, peak cushion {:.3} bar",
+            "reference case (axisymmetric, order {order}): wall {:.2} s (CPU {cpu:.2} s), {} steps, {:.3e} cell updates, {:.2} M cell updates/s; exit speed {:.3} m/s, peak cushion {:.3} bar",
             s.wall_time_s,
             s.steps,
             s.cell_updates as f64,

@@ -177,3 +177,23 @@ fn a_non_physical_cell_fails_with_its_location() {
         other => panic!("expected NonPhysical, got {other:?}"),
     }
 }
+
+/// What the axisymmetric chambers cannot model is refused with the field named.
+#[test]
+fn unsupported_inputs_name_the_field() {
+    let mut case = reference(1);
+    case.cylinder.dead_volume_cushion = 0.0;
+    let err = AxisymChambers::new(&case).unwrap_err();
+    assert!(
+        err.to_string().contains("cylinder.dead_volume_cushion"),
+        "{err}"
+    );
+    let mut case = reference(1);
+    case.cylinder.heat_transfer_coefficient = 50.0;
+    let err = AxisymChambers::new(&case).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("cylinder.heat_transfer_coefficient"),
+        "{err}"
+    );
+}

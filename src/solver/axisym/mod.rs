@@ -47,6 +47,24 @@ impl AxisymChambers {
             cell_size: s.cell_size,
         };
         let cyl = &case.cylinder;
+        if cyl.heat_transfer_coefficient != 0.0 {
+            return Err(SolverError::Unsupported(
+                "cylinder.heat_transfer_coefficient: the axisymmetric chambers have adiabatic \
+                 walls; set it to 0 or use fidelity `lumped`"
+                    .into(),
+            ));
+        }
+        for (field, volume) in [
+            ("cylinder.dead_volume_drive", cyl.dead_volume_drive),
+            ("cylinder.dead_volume_cushion", cyl.dead_volume_cushion),
+        ] {
+            if volume <= 0.0 {
+                return Err(SolverError::Unsupported(format!(
+                    "{field}: the axisymmetric model needs a positive dead volume (its gas \
+                     column at the cover), got {volume}"
+                )));
+            }
+        }
         let (bore_radius, rod_radius) = (0.5 * cyl.bore, 0.5 * cyl.rod_diameter);
         let (drive_inner, cushion_inner) = match cyl.drive_side {
             DriveSide::Rod => (rod_radius, 0.0),

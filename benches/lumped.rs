@@ -13,14 +13,30 @@ fn reference(c: &mut Criterion) {
         b.iter(|| catapult::solver::run(std::hint::black_box(&case), &Default::default()).unwrap())
     });
     group.finish();
-    // One explicit rate line, for the README.
-    let n = 200;
-    let start = std::time::Instant::now();
+    // One explicit rate line, for the README: per wall second and per CPU second of this
+    // (single-threaded) process, which stays meaningful on a loaded machine.
+    let n = 400;
+    let (wall, cpu) = (std::time::Instant::now(), cpu_seconds());
     for _ in 0..n {
         catapult::solver::run(&case, &Default::default()).unwrap();
     }
-    let rate = n as f64 / start.elapsed().as_secs_f64();
-    println!("lumped reference case: {rate:.0} runs/s on one core");
+    let wall = wall.elapsed().as_secs_f64();
+    let line = match (cpu, cpu_seconds()) {
+        (Some(a), Some(b)) => format!(", {:.0} runs per CPU second", n as f64 / (b - a)),
+        _ => String::new(),
+    };
+    println!(
+        "lumped reference case: {:.0} runs/s wall{line}",
+        n as f64 / wall
+    );
+}
+
+/// User + system CPU time of this process (s), from /proc (Linux); None elsewhere.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let fields: Vec<&str> = stat.rsplit(')').next()?.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
 
 criterion_group!(benches, reference);

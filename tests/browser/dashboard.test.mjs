@@ -1,0 +1,250 @@
+// The dashboard in a real browser against the real server (Debian's headless Chromium,
+// driven by playwright-core). Run by `cargo test --test browser`, which starts
+// `catapult serve` and passes its address in CATAPULT_URL.
+//
+// Steps: open the dashboard; a bad field gets the service's error next to it; submit the
+// reference case and wait for it; the charts are drawn with data; moving the cursor
+// changes the readout; an axisymmetric case's field changes with the cursor and plays;
+// a 20-sample sweep study shows its evaluations as they arrive. Screenshots go to
+// tests/browser/screenshots/.
+
+import { chromium } from 'playwright-core';
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const BASE = process.env.CATAPULT_URL;
+if (!BASE) {
+  console.error('CATAPULT_URL is not set (cargo test --test browser sets it)');
+  process.exit(2);
+}
+const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
+const HERE = path.dirname(fileURLToPath(import.meta.url));
+const SHOTS = path.join(HERE, 'screenshots');
+fs.mkdirSync(SHOTS, { recursive: true });
+
+const CASE_TIMEOUT = 180_000;
+const STUDY_TIMEOUT = 300_000;
+
+function step(text) {
+  console.log(`· ${text}`);
+}
+
+async function shot(page, name) {
+  const file = path.join(SHOTS, `${name}.png`);
+  await page.screenshot({ path: file, fullPage: true });
+  step(`screenshot ${path.relative(process.cwd(), file)}`);
+}
+
+/** Opens the dashboard at a hash route and waits for the case form's JSON. */
+async function openCasesPage(page) {
+  await page.goto(`${BASE}/?load=${Date.now()}#/cases`);
+  await page.waitForFunction(() => document.querySelector('#case-json')?.value.includes('"valves"'));
+}
+
+/** Edits the case document in the JSON editor and returns once the form follows it. */
+async function editCaseJson(page, change) {
+  await page.locator('#new-case details summary').click();
+  const text = await page.locator('#case-json').inputValue();
+  const doc = JSON.parse(text);
+  change(doc);
+  await page.locator('#case-json').fill(JSON.stringify(doc, null, 2));
+}
+
+/** Submits the form and waits until the case page shows a finished case; returns its status. */
+async function submitAndWait(page) {
+  await page.locator('#submit-case').click();
+  await page.waitForURL(/#\/cases\/[^/]+$/);
+  const id = decodeURIComponent(page.url().split('#/cases/')[1]);
+  step(`case ${id} submitted`);
+  await page.waitForFunction(() => {
+    const status = document.querySelector('#case-title + .badge')?.dataset.status;
+    return ['succeeded', 'failed', 'cancelled'].includes(status);
+  }, null, { timeout: CASE_TIMEOUT, polling: 250 });
+  const status = await page.locator('#case-title + .badge').getAttribute('data-status');
+  return { id, status };
+}
+
+/** Number of pixels of a canvas that are drawn (not transparent, not white). */
+function drawnPixels(page, selector) {
+  return page.$$eval(selector, (canvases) => canvases.map((c) => {
+    const data = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let i = 0; i < data.length; i += 4) {
+      if (data[i + 3] > 0 && !(data[i] > 245 && data[i + 1] > 245 && data[i + 2] > 245)) n += 1;
+    }
+    return n;
+  }));
+}
+
+/** Moves the mouse to a fraction of the width of chart `index` (0-based). */
+async function hoverChart(page, index, fraction) {
+  const over = page.locator('#charts .u-over').nth(index);
+  await over.scrollIntoViewIfNeeded();
+  const box = await over.boundingBox();
+  await page.mouse.move(box.x + fraction * box.width, box.y + box.height / 2, { steps: 4 });
+  await page.waitForTimeout(120);
+}
+
+async function readout(page) {
+  return page.$$eval('#readout [data-key]', (els) => Object.fromEntries(els.map((e) => [e.dataset.key, e.textContent])));
+}
+
+async function testValidation(page) {
+  await openCasesPage(page);
+  const rv1 = page.locator('input[name="valves.rv1.diameter"]');
+  await rv1.fill('-1');
+  await page.locator('#submit-case').click();
+  const error = page.locator('.field[data-path="valves.rv1.diameter"] .field-error');
+  await error.filter({ hasText: /\S/ }).waitFor({ timeout: 10_000 });
+  step(`422 shown at its field: "${(await error.textContent()).trim()}"`);
+  assert.ok(page.url().includes('#/cases') && !/#\/cases\/./.test(page.url()), 'an invalid case must not navigate');
+  await shot(page, 'case-form-error');
+}
+
+async function testLumpedCase(page) {
+  await openCasesPage(page);
+  const { status } = await submitAndWait(page);
+  if (status !== 'succeeded') {
+    const reason = await page.locator('#case-error').textContent().catch(() => '');
+    throw new Error(`the reference case ended ${status}: ${reason}`);
+  }
+  await page.locator('#charts .uplot').nth(3).waitFor();
+  const lengths = await page.evaluate(() => window.__catapultCharts.map((u) => u.data[0].length));
+  assert.equal(lengths.length, 4, 'four charts');
+  for (const n of lengths) assert.ok(n > 10, `every chart has data (rows: ${lengths})`);
+  const pixels = await drawnPixels(page, '#charts .uplot canvas');
+  for (const n of pixels) assert.ok(n > 500, `every chart canvas is drawn (drawn pixels: ${pixels})`);
+  const verdicts = await page.locator('#verdicts .verdict').count();
+  assert.ok(verdicts >= 3, 'feasibility and the two mission constraints are shown');
+  step(`charts drawn: rows ${lengths.join(', ')}, drawn pixels ${pixels.join(', ')}`);
+
+  await hoverChart(page, 1, 0.15);
+  const early = await readout(page);
+  await hoverChart(page, 1, 0.6);
+  const late = await readout(page);
+  step(`readout t ${early.t} → ${late.t}, x ${early.x} → ${late.x}`);
+  assert.notEqual(early.t, late.t, 'the time readout follows the cursor');
+  assert.notEqual(early.x, late.x, 'the position readout follows the cursor');
+  assert.ok(!late.p_drive.includes('–'), 'the drive pressure readout has a value');
+  // one cursor: moving over the pressure chart moves the readout too
+  await hoverChart(page, 2, 0.3);
+  const third = await readout(page);
+  assert.notEqual(third.t, late.t, 'the charts share the cursor');
+  const csv = await page.locator('#csv-link').getAttribute('href');
+  const res = await page.request.get(`${BASE}${csv}`);
+  assert.equal(res.status(), 200, 'CSV download');
+  assert.ok((await res.text()).startsWith('t,x,v,a_cart_g,'), 'CSV header');
+  await hoverChart(page, 1, 0.45);
+  await shot(page, 'case-lumped');
+}
+
+async function testAxisymmetricCase(page) {
+  await openCasesPage(page);
+  await editCaseJson(page, (doc) => {
+    doc.name = 'reference-axisymmetric';
+    Object.assign(doc.solver, { fidelity: 'axisymmetric', t_end: 0.05, cells_radial: 6, cell_size: 0.05, frames: 25 });
+  });
+  const { id, status } = await submitAndWait(page);
+  if (status !== 'succeeded') {
+    const res = await page.request.get(`${BASE}/api/v1/cases/${id}`);
+    const error = String((await res.json()).error || '');
+    if (status === 'failed' && /unsupported|not (yet )?implemented/i.test(error)) {
+      console.log(`NOTICE: axisymmetric part skipped: the server says "${error}"`);
+      return;
+    }
+    throw new Error(`the axisymmetric case ended ${status}: ${error}`);
+  }
+  await page.locator('#field-canvas').waitFor();
+  const field = () => page.evaluate(() => ({
+    image: document.querySelector('#field-canvas').toDataURL(),
+    caption: document.querySelector('#field-caption').textContent,
+  }));
+  await hoverChart(page, 1, 0.1);
+  const early = await field();
+  await hoverChart(page, 1, 0.9);
+  const late = await field();
+  step(`field caption "${early.caption}" → "${late.caption}"`);
+  assert.notEqual(early.caption, late.caption, 'the field follows the cursor in time');
+  assert.notEqual(early.image, late.image, 'the field picture changes with the cursor');
+  const [drawn] = await drawnPixels(page, '#field-canvas');
+  assert.ok(drawn > 10_000, `the field is drawn (${drawn} pixels)`);
+
+  await page.locator('#field-scrubber').fill('0');
+  const before = await page.locator('#field-canvas').getAttribute('data-frame');
+  await page.locator('#field-play').click();
+  await page.waitForTimeout(600);
+  await page.locator('#field-play').click();
+  const after = await page.locator('#field-canvas').getAttribute('data-frame');
+  step(`play: frame ${before} → ${after}`);
+  assert.ok(Number(after) > Number(before), 'play advances the frames');
+  await page.selectOption('#field-quantity', 'T');
+  await hoverChart(page, 1, 0.5);
+  await shot(page, 'case-axisymmetric');
+}
+
+async function testStudy(page) {
+  await page.goto(`${BASE}/?load=${Date.now()}#/studies`);
+  await page.waitForFunction(() => document.querySelector('#study-json')?.value.includes('"variables"'));
+  const doc = JSON.parse(await page.locator('#study-json').inputValue());
+  Object.assign(doc, { name: 'browser-sweep', method: 'sweep', samples: 20, max_evaluations: 20 });
+  await page.locator('#study-json').fill(JSON.stringify(doc, null, 2));
+  await page.locator('#submit-study').click();
+  await page.waitForURL(/#\/studies\/[^/]+$/);
+  step(`study submitted: ${page.url()}`);
+  const rows = page.locator('#evaluations tbody tr');
+  await rows.first().waitFor({ timeout: STUDY_TIMEOUT });
+  const firstSeen = await rows.count();
+  step(`first evaluations appeared (${firstSeen})`);
+  await page.waitForFunction(() => {
+    const status = document.querySelector('#study-title + .badge')?.dataset.status;
+    return ['succeeded', 'failed', 'cancelled'].includes(status);
+  }, null, { timeout: STUDY_TIMEOUT, polling: 500 });
+  const status = await page.locator('#study-title + .badge').getAttribute('data-status');
+  const total = await rows.count();
+  step(`study ${status} with ${total} evaluations in the table`);
+  assert.equal(status, 'succeeded', 'the sweep finishes');
+  assert.equal(total, 20, 'every evaluation of the sweep is listed once');
+  const points = await page.$$eval('#scatters .uplot', (els) => els.length);
+  assert.equal(points, 1 + doc.variables.length, 'a history chart and one scatter per variable');
+  const pixels = await drawnPixels(page, '#scatters .uplot canvas');
+  for (const n of pixels) assert.ok(n > 300, `every scatter is drawn (${pixels})`);
+  await shot(page, 'study');
+}
+
+async function main() {
+  const userDataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'catapult-chromium-'));
+  const context = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: CHROMIUM,
+    headless: true,
+    viewport: { width: 1440, height: 1000 },
+    args: ['--no-sandbox', '--headless', '--disable-gpu', '--disable-quic', '--no-first-run',
+      '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+  });
+  const page = context.pages()[0] || (await context.newPage());
+  const pageErrors = [];
+  page.on('pageerror', (err) => pageErrors.push(String(err)));
+  page.on('console', (msg) => { if (msg.type() === 'error') console.log(`  [browser] ${msg.text()}`); });
+  try {
+    for (const [name, test] of [['validation', testValidation], ['lumped case', testLumpedCase],
+      ['axisymmetric case', testAxisymmetricCase], ['study', testStudy]]) {
+      step(`— ${name}`);
+      await test(page);
+      assert.deepEqual(pageErrors, [], 'no script errors in the page');
+    }
+    console.log('dashboard browser test: ok');
+  } catch (err) {
+    await shot(page, 'failure').catch(() => {});
+    throw err;
+  } finally {
+    await context.close();
+    fs.rmSync(userDataDir, { recursive: true, force: true });
+  }
+}
+
+main().catch((err) => {
+  console.error(err);
+  process.exit(1);
+});

@@ -1,0 +1,147 @@
+// The studies page: submit a study (JSON editor prefilled from the reference case and the
+// three damper variables of case-format.md), and the list with live progress.
+
+import { api, problemText } from './api.js';
+import { badge, fmt, h, progressBar, replace, setProgress, unitOfMetric, when } from './dom.js';
+
+const FINISHED = ['succeeded', 'failed', 'cancelled'];
+
+/** The study of case-format.md over a given case. */
+export function defaultStudy(example) {
+  const limits = example.limits || {};
+  return {
+    name: 'reference-damper',
+    case: example,
+    variables: [
+      { path: 'control.braking_length', lower: 0.3, upper: 4.0 },
+      { path: 'valves.rv1.diameter', lower: 0.01, upper: 0.08 },
+      { path: 'valves.rv2.diameter', lower: 0.02, upper: 0.10 },
+    ],
+    objective: { metric: 'uav_exit_speed', sense: 'maximize' },
+    constraints: [
+      { metric: 'impact_speed', max: limits.impact_speed ?? 1.1 },
+      { metric: 'bounce_back', max: limits.bounce_back ?? 0.005 },
+    ],
+    method: 'nelder-mead',
+    max_evaluations: 60,
+  };
+}
+
+export function renderStudies(root, _param, ctx) {
+  replace(root, h('div', { class: 'columns' },
+    h('section', { class: 'panel form-panel' }, studyForm()),
+    h('section', { class: 'panel grow' }, studyList(ctx))));
+}
+
+function studyForm() {
+  const editor = h('textarea', { id: 'study-json', class: 'json', spellcheck: 'false', rows: 26 });
+  const errors = h('ul', { class: 'field-errors', id: 'study-errors' });
+  const message = h('p', { class: 'message', id: 'study-message' });
+  const submit = h('button', { type: 'submit', class: 'primary', id: 'submit-study' }, 'Submit study');
+
+  function edit(change) {
+    try {
+      const doc = JSON.parse(editor.value);
+      change(doc);
+      editor.value = JSON.stringify(doc, null, 2);
+    } catch (err) {
+      replace(errors, h('li', {}, `JSON: ${err.message}`));
+    }
+  }
+  const preset = (label, change) => h('button', { type: 'button', class: 'chip', onclick: () => edit(change) }, label);
+
+  async function load() {
+    const res = await api('/api/v1/example');
+    if (!res.ok) {
+      message.className = 'message error';
+      message.textContent = `Could not load the reference case: ${problemText(res)}`;
+      return;
+    }
+    editor.value = JSON.stringify(defaultStudy(res.body), null, 2);
+  }
+
+  async function onSubmit(ev) {
+    ev.preventDefault();
+    replace(errors);
+    message.className = 'message';
+    message.textContent = '';
+    let body;
+    try {
+      body = JSON.parse(editor.value);
+    } catch (err) {
+      replace(errors, h('li', {}, `JSON: ${err.message}`));
+      return;
+    }
+    submit.disabled = true;
+    const res = await api('/api/v1/studies', { method: 'POST', body });
+    submit.disabled = false;
+    if (res.ok) {
+      location.hash = `#/studies/${res.body.id}`;
+      return;
+    }
+    message.className = 'message error';
+    message.textContent = problemText(res);
+    for (const err of res.body?.errors || []) errors.append(h('li', {}, h('code', {}, err.path || '(document)'), ' ', err.message));
+  }
+
+  load();
+  return h('form', { id: 'new-study', onsubmit: onSubmit, novalidate: true },
+    h('div', { class: 'panel-head' }, h('h2', {}, 'New study'), h('span', { class: 'spacer' }),
+      h('button', { type: 'button', class: 'link', onclick: load }, 'reset')),
+    h('div', { class: 'chips' }, h('span', { class: 'muted small' }, 'method:'),
+      preset('Nelder–Mead', (d) => { d.method = 'nelder-mead'; delete d.samples; }),
+      preset('Gradient', (d) => { d.method = 'gradient'; delete d.samples; }),
+      preset('Sweep × 20', (d) => { d.method = 'sweep'; d.samples = 20; d.max_evaluations = Math.max(20, d.max_evaluations || 0); })),
+    editor, errors, message, h('div', { class: 'actions' }, submit));
+}
+
+function studyList(ctx) {
+  const body = h('tbody');
+  const rows = new Map();
+  async function load() {
+    const res = await api('/api/v1/studies?limit=50');
+    if (!res.ok) {
+      replace(body, h('tr', {}, h('td', { colspan: 7, class: 'error' }, problemText(res))));
+      return;
+    }
+    rows.clear();
+    replace(body, res.body.items.map((item) => {
+      const row = studyRow(item);
+      rows.set(item.id, row);
+      return row.tr;
+    }));
+    if (!res.body.items.length) body.append(h('tr', {}, h('td', { colspan: 7, class: 'muted' }, 'No studies yet.')));
+  }
+  let timer = null;
+  ctx.on('study', (ev) => {
+    const row = rows.get(ev.id);
+    if (row && !FINISHED.includes(ev.status)) row.update(ev);
+    else if (!timer) timer = setTimeout(() => { timer = null; load(); }, 300);
+  });
+  ctx.every(10000, load);
+  load();
+  return h('div', {}, h('div', { class: 'panel-head' }, h('h2', {}, 'Studies')),
+    h('table', { class: 'table', id: 'study-list' },
+      h('thead', {}, h('tr', {}, ['Name', 'Status', 'Method', 'Progress', 'Evaluations', 'Best objective', 'Created'].map((c) => h('th', {}, c)))),
+      body));
+}
+
+function studyRow(item) {
+  const status = h('td', {}, badge(item.status));
+  const bar = progressBar(item.status === 'succeeded' ? 1 : item.progress);
+  const count = h('td', {}, `${item.evaluations ?? 0} / ${item.max_evaluations ?? '–'}`);
+  const best = item.best?.objective;
+  const tr = h('tr', { class: 'clickable', onclick: () => { location.hash = `#/studies/${item.id}`; } },
+    h('td', {}, h('a', { href: `#/studies/${encodeURIComponent(item.id)}` }, item.name || item.id.slice(0, 8))),
+    status, h('td', {}, item.method || '–'), h('td', {}, bar), count,
+    h('td', {}, best == null ? '–' : fmt(best, item.objective_metric ? unitOfMetric(item.objective_metric) : 'none')),
+    h('td', { class: 'muted' }, when(item.created_at)));
+  return {
+    tr,
+    update(ev) {
+      replace(status, badge(ev.status));
+      setProgress(bar, ev.progress);
+      if (ev.evaluations != null) count.textContent = `${ev.evaluations} / ${item.max_evaluations ?? '–'}`;
+    },
+  };
+}

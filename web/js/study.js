@@ -1,0 +1,175 @@
+// The study page: live progress, every evaluation (variables, objective, violation,
+// feasibility), the best feasible design with a link to its case, and each variable
+// against the objective with feasible and infeasible designs told apart.
+
+import { api, problemText } from './api.js';
+import { scatterChart } from './charts.js';
+import { badge, fmt, h, num, progressBar, replace, setPath, setProgress, unitOfMetric, unitOfPath, UNITS, when } from './dom.js';
+
+const FINISHED = ['succeeded', 'failed', 'cancelled'];
+
+export function renderStudy(root, id, ctx) {
+  const state = { id, study: null, summary: null, evaluations: [], charts: [], shownStatus: null };
+  const head = h('section', { class: 'panel' });
+  const best = h('section', { class: 'panel', id: 'best' });
+  const chartsBox = h('section', { class: 'panel scatter-grid', id: 'scatters' });
+  const tableBody = h('tbody');
+  const table = h('section', { class: 'panel' }, h('h3', {}, 'Evaluations'),
+    h('div', { class: 'table-scroll' }, h('table', { class: 'table compact', id: 'evaluations' }, h('thead'), tableBody)));
+  replace(root, head, best, chartsBox, table);
+
+  async function loadSummary() {
+    const res = await api(`/api/v1/studies/${encodeURIComponent(id)}`);
+    if (!res.ok) {
+      replace(head, h('p', { class: 'error' }, problemText(res)));
+      return;
+    }
+    const first = !state.study;
+    state.summary = res.body;
+    state.study = res.body.study;
+    if (first) setupCharts(state, chartsBox, table);
+    renderHead(head, state);
+    renderBest(best, state, ctx);
+    if (state.shownStatus !== res.body.status && FINISHED.includes(res.body.status)) await loadEvaluations();
+    state.shownStatus = res.body.status;
+  }
+
+  let fetching = false;
+  async function loadEvaluations() {
+    if (fetching || !state.study) return;
+    fetching = true;
+    const last = state.evaluations.length ? state.evaluations[state.evaluations.length - 1].index : null;
+    const res = await api(`/api/v1/studies/${encodeURIComponent(id)}/evaluations${last == null ? '' : `?after=${last}`}`);
+    fetching = false;
+    if (!res.ok) return;
+    const fresh = res.body.items.filter((e) => last == null || e.index > last);
+    if (!fresh.length) return;
+    state.evaluations.push(...fresh);
+    for (const ev of fresh) tableBody.prepend(evaluationRow(state.study, ev));
+    updateCharts(state);
+  }
+
+  let pending = null;
+  const soon = (fn) => { if (!pending) pending = setTimeout(() => { pending = null; fn(); }, 250); };
+  ctx.on('evaluation', (ev) => { if (ev.study_id === id) soon(loadEvaluations); });
+  ctx.on('study', (ev) => {
+    if (ev.id !== id) return;
+    if (FINISHED.includes(ev.status)) loadSummary();
+    else {
+      const bar = head.querySelector('.progress');
+      if (bar) setProgress(bar, ev.progress);
+      const count = head.querySelector('#study-count');
+      if (count && ev.evaluations != null) count.textContent = `${ev.evaluations} / ${state.summary?.max_evaluations ?? '–'} evaluations`;
+    }
+  });
+  ctx.every(2000, () => {
+    if (FINISHED.includes(state.shownStatus)) return;
+    loadSummary();
+    loadEvaluations();
+  });
+  ctx.onLeave(() => { for (const c of state.charts) c.chart.destroy(); });
+  loadSummary().then(loadEvaluations);
+}
+
+function renderHead(head, state) {
+  const s = state.summary;
+  const actions = FINISHED.includes(s.status) ? null : h('button', {
+    class: 'danger', onclick: async () => {
+      const res = await api(`/api/v1/studies/${encodeURIComponent(s.id)}/cancel`, { method: 'POST' });
+      if (!res.ok) alert(problemText(res));
+    },
+  }, 'Cancel');
+  const objective = state.study.objective;
+  replace(head,
+    h('div', { class: 'panel-head' }, h('a', { href: '#/studies', class: 'back' }, '← studies'),
+      h('h2', { id: 'study-title' }, s.name || 'study'), badge(s.status), h('span', { class: 'muted mono' }, s.method),
+      h('span', { class: 'spacer' }), h('span', { id: 'study-count' }, `${s.evaluations ?? 0} / ${s.max_evaluations ?? '–'} evaluations`), actions),
+    FINISHED.includes(s.status) ? null : progressBar(s.progress),
+    h('div', { class: 'muted small' },
+      `${objective.sense} ${objective.metric} · subject to ${constraintText(state.study)} · created ${when(s.created_at)}`),
+    s.error ? h('p', { class: 'error' }, s.error) : null,
+    s.result?.message ? h('p', { class: 'muted' }, s.result.message) : null);
+}
+
+function constraintText(study) {
+  const list = study.constraints || [];
+  if (!list.length) return 'the case limits';
+  return list.map((c) => {
+    const unit = unitOfMetric(c.metric);
+    return [c.min != null ? `${c.metric} ≥ ${fmt(c.min, unit)}` : null, c.max != null ? `${c.metric} ≤ ${fmt(c.max, unit)}` : null].filter(Boolean).join(', ');
+  }).join('; ');
+}
+
+function renderBest(box, state, ctx) {
+  const s = state.summary;
+  const bestEval = s.result?.best?.evaluation || s.best;
+  const study = state.study;
+  if (!bestEval) {
+    const closest = s.result?.closest;
+    replace(box, h('h3', {}, 'Best feasible design'),
+      h('p', { class: 'muted', id: 'best-none' }, FINISHED.includes(s.status) ? 'No feasible design was found.' : 'None feasible yet.'),
+      closest ? h('p', { class: 'muted' }, `Closest: evaluation ${closest.index}, violation ${num(closest.violation, 3)}`) : null);
+    return;
+  }
+  const unit = unitOfMetric(study.objective.metric);
+  const open = h('button', { class: 'primary', id: 'open-best' }, 'Open its case');
+  open.addEventListener('click', async () => {
+    open.disabled = true;
+    const res = await api('/api/v1/cases', { method: 'POST', body: s.result?.best?.case || caseOf(study, bestEval) });
+    open.disabled = false;
+    if (res.ok) location.hash = `#/cases/${res.body.id}`;
+    else alert(problemText(res));
+  });
+  replace(box, h('div', { class: 'panel-head' }, h('h3', {}, `Best feasible design · evaluation ${bestEval.index}`), h('span', { class: 'spacer' }), open),
+    h('div', { class: 'metrics' },
+      h('div', { class: 'metric' }, h('div', { class: 'metric-label' }, study.objective.metric), h('div', { class: 'metric-value', id: 'best-objective' }, fmt(bestEval.objective, unit))),
+      study.variables.map((v, i) => h('div', { class: 'metric' }, h('div', { class: 'metric-label' }, v.path), h('div', { class: 'metric-value' }, fmt(bestEval.variables[i], unitOfPath(v.path)))))));
+  void ctx;
+}
+
+/** The study's case with a design's variables applied. */
+function caseOf(study, evaluation) {
+  const doc = structuredClone(study.case);
+  study.variables.forEach((v, i) => setPath(doc, v.path, evaluation.variables[i]));
+  doc.name = `${study.name || 'study'} #${evaluation.index}`;
+  return doc;
+}
+
+function setupCharts(state, box, table) {
+  const study = state.study;
+  const objUnit = unitOfMetric(study.objective.metric);
+  const yLabel = `${study.objective.metric}${UNITS[objUnit].label ? ` (${UNITS[objUnit].label})` : ''}`;
+  const width = Math.max(320, Math.floor((box.clientWidth - 48) / 2));
+  const make = (title, xLabel) => {
+    const holder = h('div', { class: 'scatter' });
+    box.append(holder);
+    return scatterChart(holder, { title, xLabel, yLabel, width });
+  };
+  state.charts = [
+    { ...make('Objective by evaluation', 'evaluation'), x: (e) => e.index },
+    ...study.variables.map((v, i) => {
+      const unit = unitOfPath(v.path);
+      const label = `${v.path}${UNITS[unit].label ? ` (${UNITS[unit].label})` : ''}`;
+      return { ...make(`${v.path} against objective`, label), x: (e) => e.variables[i] * UNITS[unit].scale };
+    }),
+  ];
+  table.querySelector('thead').append(h('tr', {}, ['#', ...study.variables.map((v) => `${v.path} (${UNITS[unitOfPath(v.path)].label || '–'})`),
+    `${study.objective.metric} (${UNITS[objUnit].label || '–'})`, 'violation', 'feasible'].map((c) => h('th', {}, c))));
+}
+
+function updateCharts(state) {
+  const scale = UNITS[unitOfMetric(state.study.objective.metric)].scale;
+  for (const c of state.charts) {
+    c.setPoints(state.evaluations.filter((e) => e.objective != null).map((e) => ({ x: c.x(e), y: e.objective * scale, feasible: e.feasible })));
+  }
+}
+
+function evaluationRow(study, ev) {
+  const objUnit = unitOfMetric(study.objective.metric);
+  return h('tr', { class: ev.feasible ? 'feasible' : 'infeasible', dataset: { index: ev.index } },
+    h('td', {}, ev.index),
+    study.variables.map((v, i) => h('td', {}, num(ev.variables[i] * UNITS[unitOfPath(v.path)].scale, 4))),
+    h('td', {}, ev.objective == null ? (ev.error || 'failed') : num(ev.objective * UNITS[objUnit].scale, 4)),
+    h('td', {}, Number.isFinite(ev.violation) ? num(ev.violation, 3) : '∞'),
+    h('td', {}, ev.feasible ? h('span', { class: 'ok' }, '● yes') : h('span', { class: 'bad' }, '○ no')));
+}

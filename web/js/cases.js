@@ -143,6 +143,7 @@ function newCaseForm() {
         target.error.parentElement.classList.add('invalid');
       } else {
         editorErrors.append(h('li', {}, h('code', {}, err.path || '(document)'), ' ', err.message));
+        editor.closest('details').open = true;
       }
     }
   }

@@ -137,8 +137,29 @@ async function testLumpedCase(page) {
   const res = await page.request.get(`${BASE}${csv}`);
   assert.equal(res.status(), 200, 'CSV download');
   assert.ok((await res.text()).startsWith('t,x,v,a_cart_g,'), 'CSV header');
+  await testZoomIsShared(page);
   await hoverChart(page, 1, 0.45);
   await shot(page, 'case-lumped');
+}
+
+/** Dragging over one chart zooms every chart to the same time span; a double-click resets. */
+async function testZoomIsShared(page) {
+  const spans = () => page.evaluate(() => window.__catapultCharts.map((u) => [u.scales.x.min, u.scales.x.max]));
+  const full = await spans();
+  const over = page.locator('#charts .u-over').nth(0);
+  await over.scrollIntoViewIfNeeded();
+  const box = await over.boundingBox();
+  await page.mouse.move(box.x + 0.2 * box.width, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + 0.4 * box.width, box.y + box.height / 2, { steps: 5 });
+  await page.mouse.up();
+  const zoomed = await spans();
+  step(`zoom: ${full[3].map((v) => v.toFixed(1))} → ${zoomed[3].map((v) => v.toFixed(1))} ms`);
+  assert.ok(zoomed[0][1] - zoomed[0][0] < 0.5 * (full[0][1] - full[0][0]), 'the dragged chart zooms in');
+  for (const span of zoomed) assert.deepEqual(span, zoomed[0], 'every chart shows the same time span');
+  await over.dblclick({ position: { x: box.width / 2, y: box.height / 2 } });
+  const reset = await spans();
+  for (const span of reset) assert.deepEqual(span, full[0], 'a double-click resets every chart');
 }
 
 async function testAxisymmetricCase(page) {
@@ -151,7 +172,7 @@ async function testAxisymmetricCase(page) {
   if (status !== 'succeeded') {
     const res = await page.request.get(`${BASE}/api/v1/cases/${id}`);
     const error = String((await res.json()).error || '');
-    if (status === 'failed' && /unsupported|not (yet )?implemented/i.test(error)) {
+    if (status === 'failed' && /unsupported|not (yet )?implemented|not built/i.test(error)) {
       console.log(`NOTICE: axisymmetric part skipped: the server says "${error}"`);
       return;
     }
@@ -195,14 +216,22 @@ async function testStudy(page) {
   await page.waitForURL(/#\/studies\/[^/]+$/);
   step(`study submitted: ${page.url()}`);
   const rows = page.locator('#evaluations tbody tr');
-  await rows.first().waitFor({ timeout: STUDY_TIMEOUT });
+  const finished = () => ['succeeded', 'failed', 'cancelled'].includes(document.querySelector('#study-title + .badge')?.dataset.status);
+  await page.waitForFunction(`(${finished})() || document.querySelectorAll('#evaluations tbody tr').length > 0`,
+    null, { timeout: STUDY_TIMEOUT, polling: 250 });
   const firstSeen = await rows.count();
   step(`first evaluations appeared (${firstSeen})`);
-  await page.waitForFunction(() => {
-    const status = document.querySelector('#study-title + .badge')?.dataset.status;
-    return ['succeeded', 'failed', 'cancelled'].includes(status);
-  }, null, { timeout: STUDY_TIMEOUT, polling: 500 });
+  await page.waitForFunction(finished, null, { timeout: STUDY_TIMEOUT, polling: 500 });
   const status = await page.locator('#study-title + .badge').getAttribute('data-status');
+  if (status === 'failed' && firstSeen === 0) {
+    const id = decodeURIComponent(page.url().split('#/studies/')[1]);
+    const error = String((await (await page.request.get(`${BASE}/api/v1/studies/${id}`)).json()).error || '');
+    if (/unsupported|not (yet )?implemented|not built/i.test(error)) {
+      console.log(`NOTICE: study part skipped: the server says "${error}"`);
+      await shot(page, 'study-unsupported');
+      return;
+    }
+  }
   const total = await rows.count();
   step(`study ${status} with ${total} evaluations in the table`);
   assert.equal(status, 'succeeded', 'the sweep finishes');

@@ -155,7 +155,14 @@ function bench(body, series, events, frames, ctx) {
   };
   const width = Math.max(400, chartBox.clientWidth - 8);
   const specs = chartSpecs(series);
-  const charts = specs.map((spec) => timeChart(h('div', { class: 'chart' }), time, spec, { events: marks, syncKey: 'case', width, onCursor }));
+  let charts = [];
+  const onZoom = (source) => { // one time axis: a zoom on one chart zooms them all
+    const { min, max } = source.scales.x;
+    for (const c of charts) {
+      if (c !== source && (c.scales.x.min !== min || c.scales.x.max !== max)) c.setScale('x', { min, max });
+    }
+  };
+  charts = specs.map((spec) => timeChart(h('div', { class: 'chart' }), time, spec, { events: marks, syncKey: 'case', width, onCursor, onZoom }));
   chartBox.append(...charts.map((c) => c.root.parentElement));
   readout.show(series, 0);
   window.__catapultCharts = charts;

@@ -31,7 +31,7 @@ function eventMarkers(events) {
           ctx.stroke();
           if (ev.label) {
             // stagger labels of events close together so they stay readable
-            row = x - lastX < 60 * devicePixelRatio ? (row + 1) % 3 : 0;
+            row = x - lastX < 60 * devicePixelRatio ? (row + 1) % 5 : 0;
             lastX = x;
             ctx.fillStyle = ctx.strokeStyle;
             ctx.fillText(ev.label, x + 3 * devicePixelRatio, bbox.top + (2 + 12 * row) * devicePixelRatio);
@@ -47,7 +47,7 @@ function eventMarkers(events) {
  * One time chart. `spec` = {title, series: [{label, values, scale?, colour?}], axes:
  * [{scale, label}]}. Charts with the same `syncKey` share the cursor.
  */
-export function timeChart(container, time, spec, { events = [], syncKey, width, onCursor }) {
+export function timeChart(container, time, spec, { events = [], syncKey, width, onCursor, onZoom }) {
   const scales = { x: { time: false } };
   for (const axis of spec.axes) scales[axis.scale] = { auto: true };
   const opts = {
@@ -76,7 +76,10 @@ export function timeChart(container, time, spec, { events = [], syncKey, width, 
       })),
     ],
     plugins: [eventMarkers(events)],
-    hooks: { setCursor: onCursor ? [(u) => onCursor(u)] : [] },
+    hooks: {
+      setCursor: onCursor ? [(u) => onCursor(u)] : [],
+      setScale: onZoom ? [(u, key) => { if (key === 'x') onZoom(u); }] : [],
+    },
   };
   return new uPlot(opts, [time, ...spec.series.map((s) => s.values)], container);
 }

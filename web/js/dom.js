@@ -56,7 +56,9 @@ export function num(value, digits = 4) {
 export function fmt(value, unit = 'none', digits = 4) {
   const u = UNITS[unit];
   if (value == null || !Number.isFinite(value)) return '–';
-  const text = num(value * u.scale, digits);
+  const scaled = value * u.scale;
+  // in a reading unit, anything below a millionth is round-off (a piston "at 1e-19 mm")
+  const text = num(Math.abs(scaled) < 1e-6 ? 0 : scaled, digits);
   return u.label ? `${text} ${u.label}` : text;
 }
 

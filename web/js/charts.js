@@ -74,6 +74,9 @@ export function timeChart(container, time, spec, { events = [], syncKey, width, 
         scale: axis.scale, label: axis.label, labelSize: 20, size: 56,
         side: i === 0 ? 3 : 1, grid: { show: i === 0 },
       })),
+      // an empty right axis on single-axis charts keeps every plot area the same width,
+      // so the shared cursor lines up down the page
+      ...(spec.axes.length === 1 ? [{ scale: spec.axes[0].scale, side: 1, size: 76, grid: { show: false }, ticks: { show: false }, values: () => [] }] : []),
     ],
     plugins: [eventMarkers(events)],
     hooks: {

@@ -97,11 +97,17 @@ mod tests {
                 .filter_map(|l| l.strip_suffix("';"))
             {
                 let target = format!("js/{}", import.trim_start_matches("./"));
-                assert!(Assets::get(&target).is_some(), "{file} imports missing {import}");
+                assert!(
+                    Assets::get(&target).is_some(),
+                    "{file} imports missing {import}"
+                );
                 checked += 1;
             }
         }
-        assert!(checked >= 10, "only {checked} imports found: is the parser stale?");
+        assert!(
+            checked >= 10,
+            "only {checked} imports found: is the parser stale?"
+        );
     }
 
     /// No user text inserted as HTML: the dashboard's own scripts build the DOM from text
@@ -111,7 +117,12 @@ mod tests {
         for file in Assets::iter().filter(|f| f.starts_with("js/")) {
             let source = Assets::get(&file).expect("asset").data;
             let source = String::from_utf8_lossy(&source);
-            for sink in ["innerHTML", "outerHTML", "insertAdjacentHTML", "document.write"] {
+            for sink in [
+                "innerHTML",
+                "outerHTML",
+                "insertAdjacentHTML",
+                "document.write",
+            ] {
                 assert!(!source.contains(sink), "{file} uses {sink}");
             }
         }

@@ -220,7 +220,8 @@ async function testStudy(page) {
   await page.waitForFunction(`(${finished})() || document.querySelectorAll('#evaluations tbody tr').length > 0`,
     null, { timeout: STUDY_TIMEOUT, polling: 250 });
   const firstSeen = await rows.count();
-  step(`first evaluations appeared (${firstSeen})`);
+  const statusThen = await page.locator('#study-title + .badge').getAttribute('data-status');
+  if (firstSeen > 0) step(`first evaluations shown: ${firstSeen} (study ${statusThen})`);
   await page.waitForFunction(finished, null, { timeout: STUDY_TIMEOUT, polling: 500 });
   const status = await page.locator('#study-title + .badge').getAttribute('data-status');
   if (status === 'failed' && firstSeen === 0) {
@@ -236,10 +237,21 @@ async function testStudy(page) {
   step(`study ${status} with ${total} evaluations in the table`);
   assert.equal(status, 'succeeded', 'the sweep finishes');
   assert.equal(total, 20, 'every evaluation of the sweep is listed once');
+  const live = await page.evaluate(() => window.__catapultEvents);
+  step(`server-sent events received: ${JSON.stringify(live)}`);
+  assert.ok(live.evaluation >= 1 && live.study >= 1, 'evaluations and study progress arrive live (SSE)');
   const points = await page.$$eval('#scatters .uplot', (els) => els.length);
   assert.equal(points, 1 + doc.variables.length, 'a history chart and one scatter per variable');
   const pixels = await drawnPixels(page, '#scatters .uplot canvas');
   for (const n of pixels) assert.ok(n > 300, `every scatter is drawn (${pixels})`);
+  const design = page.locator('#open-best, #open-closest');
+  assert.equal(await design.count(), 1, 'the best (or, with none feasible, the closest) design is offered');
+  await design.click();
+  await page.waitForURL(/#\/cases\/[^/]+$/);
+  await page.locator('#verdicts').waitFor({ timeout: CASE_TIMEOUT });
+  step(`its case opens: ${page.url()}`);
+  await page.goBack();
+  await page.locator('#evaluations tbody tr').first().waitFor();
   await shot(page, 'study');
 }
 

@@ -47,6 +47,9 @@ const listeners = new Map(); // event name → Set of callbacks
 let source = null;
 let connected = false;
 const statusListeners = new Set();
+/** Count of events received by name (shown to the browser test as window.__catapultEvents). */
+const received = {};
+window.__catapultEvents = received;
 
 function ensureSource() {
   if (source) return;
@@ -61,6 +64,7 @@ function ensureSource() {
       } catch {
         return;
       }
+      received[name] = (received[name] || 0) + 1;
       for (const fn of listeners.get(name) || []) fn(data);
     });
   }

@@ -29,7 +29,7 @@ export function renderStudy(root, id, ctx) {
     state.study = res.body.study;
     if (first) setupCharts(state, chartsBox, table);
     renderHead(head, state);
-    renderBest(best, state, ctx);
+    renderBest(best, state);
     if (state.shownStatus !== res.body.status && FINISHED.includes(res.body.status)) await loadEvaluations();
     state.shownStatus = res.body.status;
   }
@@ -100,31 +100,33 @@ function constraintText(study) {
   }).join('; ');
 }
 
-function renderBest(box, state, ctx) {
+function renderBest(box, state) {
   const s = state.summary;
-  const bestEval = s.result?.best?.evaluation || s.best;
   const study = state.study;
-  if (!bestEval) {
-    const closest = s.result?.closest;
+  const best = s.result?.best?.evaluation || s.best;
+  const closest = best ? null : s.result?.closest;
+  if (!best && !closest) {
     replace(box, h('h3', {}, 'Best feasible design'),
-      h('p', { class: 'muted', id: 'best-none' }, FINISHED.includes(s.status) ? 'No feasible design was found.' : 'None feasible yet.'),
-      closest ? h('p', { class: 'muted' }, `Closest: evaluation ${closest.index}, violation ${num(closest.violation, 3)}`) : null);
+      h('p', { class: 'muted', id: 'best-none' }, FINISHED.includes(s.status) ? 'No design was evaluated.' : 'None feasible yet.'));
     return;
   }
+  const design = best || closest;
   const unit = unitOfMetric(study.objective.metric);
-  const open = h('button', { class: 'primary', id: 'open-best' }, 'Open its case');
+  const open = h('button', { class: 'primary', id: best ? 'open-best' : 'open-closest' }, 'Open its case');
   open.addEventListener('click', async () => {
     open.disabled = true;
-    const res = await api('/api/v1/cases', { method: 'POST', body: s.result?.best?.case || caseOf(study, bestEval) });
+    const res = await api('/api/v1/cases', { method: 'POST', body: (best && s.result?.best?.case) || caseOf(study, design) });
     open.disabled = false;
     if (res.ok) location.hash = `#/cases/${res.body.id}`;
     else alert(problemText(res));
   });
-  replace(box, h('div', { class: 'panel-head' }, h('h3', {}, `Best feasible design · evaluation ${bestEval.index}`), h('span', { class: 'spacer' }), open),
+  const title = best
+    ? `Best feasible design · evaluation ${design.index}`
+    : `No feasible design · the closest is evaluation ${design.index} (violation ${num(design.violation, 3)})`;
+  replace(box, h('div', { class: 'panel-head' }, h('h3', {}, title), h('span', { class: 'spacer' }), open),
     h('div', { class: 'metrics' },
-      h('div', { class: 'metric' }, h('div', { class: 'metric-label' }, study.objective.metric), h('div', { class: 'metric-value', id: 'best-objective' }, fmt(bestEval.objective, unit))),
-      study.variables.map((v, i) => h('div', { class: 'metric' }, h('div', { class: 'metric-label' }, v.path), h('div', { class: 'metric-value' }, fmt(bestEval.variables[i], unitOfPath(v.path)))))));
-  void ctx;
+      h('div', { class: 'metric' }, h('div', { class: 'metric-label' }, study.objective.metric), h('div', { class: 'metric-value', id: 'best-objective' }, fmt(design.objective, unit))),
+      study.variables.map((v, i) => h('div', { class: 'metric' }, h('div', { class: 'metric-label' }, v.path), h('div', { class: 'metric-value' }, fmt(design.variables[i], unitOfPath(v.path)))))));
 }
 
 /** The study's case with a design's variables applied. */

@@ -46,7 +46,7 @@ async function openCasesPage(page) {
 
 /** Edits the case document in the JSON editor and returns once the form follows it. */
 async function editCaseJson(page, change) {
-  await page.locator('#new-case details summary').click();
+  await page.evaluate(() => { document.querySelector('#new-case details').open = true; });
   const text = await page.locator('#case-json').inputValue();
   const doc = JSON.parse(text);
   change(doc);
@@ -101,6 +101,12 @@ async function testValidation(page) {
   await error.filter({ hasText: /\S/ }).waitFor({ timeout: 10_000 });
   step(`422 shown at its field: "${(await error.textContent()).trim()}"`);
   assert.ok(page.url().includes('#/cases') && !/#\/cases\/./.test(page.url()), 'an invalid case must not navigate');
+  // a field the form does not show: its error is listed by path beside the JSON editor
+  await editCaseJson(page, (doc) => { doc.gas.gamma = 0.9; });
+  await page.locator('#submit-case').click();
+  const listed = page.locator('#case-json-errors li', { hasText: 'gas.gamma' });
+  await listed.waitFor({ timeout: 10_000 });
+  step(`422 listed by the editor: "${(await listed.textContent()).trim()}"`);
   await shot(page, 'case-form-error');
 }
 

@@ -41,6 +41,14 @@ export function problemText(res) {
   return `HTTP ${res.status}${b ? `: ${String(b).slice(0, 200)}` : ''}`;
 }
 
+/** The message above a rejected form: a 422's field errors are shown at the fields. */
+export function fieldErrorSummary(res) {
+  const errors = res.body?.errors;
+  if (res.status !== 422 || !Array.isArray(errors) || !errors.length) return problemText(res);
+  const count = errors.length === 1 ? '1 field error' : `${errors.length} field errors`;
+  return `${res.body.title || 'Invalid document'}: ${count}, shown at the fields.`;
+}
+
 // --- Server-Sent Events -------------------------------------------------------------
 
 const listeners = new Map(); // event name → Set of callbacks

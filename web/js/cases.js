@@ -1,7 +1,7 @@
 // The cases page: the list with live status, and the new-case form (common fields plus a
 // JSON editor for the whole document), with the service's field errors next to fields.
 
-import { api, problemText } from './api.js';
+import { api, fieldErrorSummary, problemText } from './api.js';
 import { badge, fmt, getPath, h, num, progressBar, replace, setPath, setProgress, UNITS, when } from './dom.js';
 
 /** The common fields of the form: case path, label, display unit, input kind. */
@@ -166,7 +166,7 @@ function newCaseForm() {
       return;
     }
     message.className = 'message error';
-    message.textContent = problemText(res);
+    message.textContent = fieldErrorSummary(res);
     if (res.status === 422 && Array.isArray(res.body?.errors)) showErrors(res.body.errors);
   }
 

@@ -1,7 +1,7 @@
 // The studies page: submit a study (JSON editor prefilled from the reference case and the
 // three damper variables of case-format.md), and the list with live progress.
 
-import { api, problemText } from './api.js';
+import { api, fieldErrorSummary, problemText } from './api.js';
 import { badge, fmt, h, progressBar, replace, setProgress, unitOfMetric, when } from './dom.js';
 
 const FINISHED = ['succeeded', 'failed', 'cancelled'];
@@ -80,7 +80,7 @@ function studyForm() {
       return;
     }
     message.className = 'message error';
-    message.textContent = problemText(res);
+    message.textContent = fieldErrorSummary(res);
     for (const err of res.body?.errors || []) errors.append(h('li', {}, h('code', {}, err.path || '(document)'), ' ', err.message));
   }
 

@@ -44,6 +44,7 @@ impl SolverPool {
         let threads = rayon::ThreadPoolBuilder::new()
             .num_threads(workers)
             .thread_name(|i| format!("solver-{i}"))
+            .start_handler(|_| yield_to_the_api())
             .build()?;
         Ok(SolverPool { threads })
     }
@@ -70,6 +71,17 @@ impl SolverPool {
             let _ = tx.send(outcome);
         });
         rx
+    }
+}
+
+/// Lower this solver thread's scheduling priority (nice +10, Linux, this thread only), so
+/// the API's threads stay responsive while every worker is busy. Best effort.
+fn yield_to_the_api() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: gettid and setpriority take plain integers and touch no memory of ours.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
     }
 }
 

@@ -36,6 +36,36 @@ pub struct NonPhysicalCell {
     pub p: f64,
 }
 
+/// One side of a Riemann problem with the derived quantities the HLLC flux needs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RiemannSide {
+    pub rho: f64,
+    pub u_z: f64,
+    pub u_r: f64,
+    pub p: f64,
+    /// Total energy per unit volume (J/m³).
+    pub e: f64,
+    /// Sound speed (m/s).
+    pub a: f64,
+    /// √ρ.
+    pub sqrt_rho: f64,
+    /// Total specific enthalpy (J/kg).
+    pub h: f64,
+    /// Total energy per unit mass, E/ρ (J/kg).
+    pub e_per_mass: f64,
+}
+
+impl RiemannSide {
+    #[inline(always)]
+    fn normal_tangential(&self, normal: usize) -> (f64, f64) {
+        if normal == AXIAL {
+            (self.u_z, self.u_r)
+        } else {
+            (self.u_r, self.u_z)
+        }
+    }
+}
+
 /// The ideal gas.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IdealGas {
@@ -48,6 +78,7 @@ pub struct IdealGas {
 impl IdealGas {
     /// Primitive from conserved, or an error if density or pressure is not positive
     /// and finite.
+    #[inline]
     pub fn try_to_primitive(&self, u: &Conserved) -> Result<Primitive, NonPhysicalCell> {
         let rho = u[0];
         let (u_z, u_r) = (u[AXIAL] / rho, u[RADIAL] / rho);
@@ -60,6 +91,7 @@ impl IdealGas {
     }
 
     /// Conserved from primitive.
+    #[inline]
     pub fn to_conserved(&self, w: &Primitive) -> Conserved {
         let kinetic = 0.5 * w.rho * (w.u_z * w.u_z + w.u_r * w.u_r);
         [
@@ -71,11 +103,13 @@ impl IdealGas {
     }
 
     /// Temperature (K).
+    #[inline]
     pub fn temperature(&self, w: &Primitive) -> f64 {
         w.p / (w.rho * self.gas_constant)
     }
 
     /// Sound speed (m/s).
+    #[inline]
     pub fn sound_speed(&self, w: &Primitive) -> f64 {
         (self.gamma * w.p / w.rho).sqrt()
     }
@@ -84,6 +118,7 @@ impl IdealGas {
     /// toward the wall relative to the wall (m/s). Compression gives the reflected
     /// shock (`p₂ = p₁ + ρ₁ W_s u`, physics.md), expansion the rarefaction
     /// (vacuum-limited at 0).
+    #[inline]
     pub fn wall_pressure(&self, w: &Primitive, u_into: f64) -> f64 {
         let g = self.gamma;
         let a = self.sound_speed(w);
@@ -100,10 +135,29 @@ impl IdealGas {
         }
     }
 
+    /// The quantities of one side of a Riemann problem that the HLLC flux needs,
+    /// computed once per state (a first-order cell's state serves four faces).
+    #[inline]
+    pub fn riemann_side(&self, w: &Primitive) -> RiemannSide {
+        let e = w.p / (self.gamma - 1.0) + 0.5 * w.rho * (w.u_z * w.u_z + w.u_r * w.u_r);
+        RiemannSide {
+            rho: w.rho,
+            u_z: w.u_z,
+            u_r: w.u_r,
+            p: w.p,
+            e,
+            a: self.sound_speed(w),
+            sqrt_rho: w.rho.sqrt(),
+            h: (e + w.p) / w.rho,
+            e_per_mass: e / w.rho,
+        }
+    }
+
     /// The ALE Godunov flux `F(U) − w U` through a face of normal `normal` ([`AXIAL`]
     /// or [`RADIAL`]) moving at `w` (m/s) along that normal, from the HLLC solution of
     /// the Riemann problem between `left` (the lower side) and `right`, with Einfeldt
     /// wave-speed bounds.
+    #[inline]
     pub fn hllc_flux(
         &self,
         left: &Primitive,
@@ -111,20 +165,34 @@ impl IdealGas {
         normal: usize,
         w: f64,
     ) -> Conserved {
+        self.hllc_flux_sides(
+            &self.riemann_side(left),
+            &self.riemann_side(right),
+            normal,
+            w,
+        )
+    }
+
+    /// [`IdealGas::hllc_flux`] from precomputed sides.
+    #[inline]
+    pub fn hllc_flux_sides(
+        &self,
+        left: &RiemannSide,
+        right: &RiemannSide,
+        normal: usize,
+        w: f64,
+    ) -> Conserved {
         let g = self.gamma;
         let tangent = AXIAL + RADIAL - normal;
-        let (unl, utl) = normal_tangential(left, normal);
-        let (unr, utr) = normal_tangential(right, normal);
-        let el = left.p / (g - 1.0) + 0.5 * left.rho * (unl * unl + utl * utl);
-        let er = right.p / (g - 1.0) + 0.5 * right.rho * (unr * unr + utr * utr);
-        let (al, ar) = (self.sound_speed(left), self.sound_speed(right));
+        let (unl, utl) = left.normal_tangential(normal);
+        let (unr, utr) = right.normal_tangential(normal);
+        let (el, er) = (left.e, right.e);
+        let (al, ar) = (left.a, right.a);
         // Roe averages for the Einfeldt bounds.
-        let (sl_rho, sr_rho) = (left.rho.sqrt(), right.rho.sqrt());
+        let (sl_rho, sr_rho) = (left.sqrt_rho, right.sqrt_rho);
         let inv = 1.0 / (sl_rho + sr_rho);
         let u_roe = (sl_rho * unl + sr_rho * unr) * inv;
-        let h_l = (el + left.p) / left.rho;
-        let h_r = (er + right.p) / right.rho;
-        let h_roe = (sl_rho * h_l + sr_rho * h_r) * inv;
+        let h_roe = (sl_rho * left.h + sr_rho * right.h) * inv;
         let v2_roe = u_roe * u_roe + {
             let ut = (sl_rho * utl + sr_rho * utr) * inv;
             ut * ut
@@ -142,9 +210,9 @@ impl IdealGas {
         } else if w >= s_r {
             physical_minus_w(right.rho, unr, utr, right.p, er, w)
         } else if w <= s_star {
-            star_flux(left.rho, unl, utl, left.p, el, s_l, s_star, w)
+            star_flux(left, unl, utl, dl, s_l, s_star, w)
         } else {
-            star_flux(right.rho, unr, utr, right.p, er, s_r, s_star, w)
+            star_flux(right, unr, utr, dr, s_r, s_star, w)
         };
         let mut flux = [local[0], 0.0, 0.0, local[3]];
         flux[normal] = local[1];
@@ -154,21 +222,15 @@ impl IdealGas {
 
     /// Largest signal rate of a cell, `(|u_z − w| + a)/Δz + (|u_r| + a)/Δr` (1/s), with
     /// `w` the grid speed.
+    #[inline]
     pub fn signal_rate(&self, w: &Primitive, grid_speed: f64, dz: f64, dr: f64) -> f64 {
         let a = self.sound_speed(w);
         ((w.u_z - grid_speed).abs() + a) / dz + (w.u_r.abs() + a) / dr
     }
 }
 
-fn normal_tangential(w: &Primitive, normal: usize) -> (f64, f64) {
-    if normal == AXIAL {
-        (w.u_z, w.u_r)
-    } else {
-        (w.u_r, w.u_z)
-    }
-}
-
 /// `F(U) − wU` of one state, in the face's local frame.
+#[inline(always)]
 fn physical_minus_w(rho: f64, un: f64, ut: f64, p: f64, e: f64, w: f64) -> [f64; 4] {
     let rel = un - w;
     [
@@ -179,25 +241,26 @@ fn physical_minus_w(rho: f64, un: f64, ut: f64, p: f64, e: f64, w: f64) -> [f64;
     ]
 }
 
-/// `F_K + S_K (U*_K − U_K) − w U*_K` for the star region on side K.
-#[allow(clippy::too_many_arguments)]
+/// `F_K + S_K (U*_K − U_K) − w U*_K` for the star region on side K, with
+/// `d = ρ_K (S_K − u_K)`.
+#[inline(always)]
 fn star_flux(
-    rho: f64,
+    side: &RiemannSide,
     un: f64,
     ut: f64,
-    p: f64,
-    e: f64,
+    d: f64,
     s_k: f64,
     s_star: f64,
     w: f64,
 ) -> [f64; 4] {
+    let (rho, p, e) = (side.rho, side.p, side.e);
     let f = physical_minus_w(rho, un, ut, p, e, 0.0);
-    let factor = rho * (s_k - un) / (s_k - s_star);
+    let factor = d / (s_k - s_star);
     let star = [
         factor,
         factor * s_star,
         factor * ut,
-        factor * (e / rho + (s_star - un) * (s_star + p / (rho * (s_k - un)))),
+        factor * (side.e_per_mass + (s_star - un) * (s_star + p / d)),
     ];
     let u = [rho, rho * un, rho * ut, e];
     let mut out = [0.0; 4];

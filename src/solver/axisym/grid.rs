@@ -4,7 +4,7 @@
 //! the conservative remap onto a new axial cell count when the cells get too long or
 //! too short.
 
-use super::euler::{Conserved, IdealGas, Primitive, AXIAL, RADIAL};
+use super::euler::{Conserved, IdealGas, Primitive, RiemannSide, AXIAL, RADIAL};
 use super::muscl::{predict_cell, CellGeometry, FaceStates, R_HI, R_LO, Z_HI, Z_LO};
 use crate::solver::chambers::ChamberTotals;
 use crate::solver::{ChamberField, SolverError};
@@ -71,6 +71,8 @@ pub struct Chamber {
     cons: Vec<Conserved>,
     /// Primitive state per cell, consistent with `cons` between steps.
     prim: Vec<Primitive>,
+    /// First order: each cell's Riemann-problem side, consistent with `prim`.
+    sides: Vec<RiemannSide>,
     /// Per-cell accumulator of the step's change of conserved × volume.
     change: Vec<Conserved>,
     /// Second order: face states and half-step pressure per cell.
@@ -123,6 +125,7 @@ impl Chamber {
             piston_speed: 0.0,
             cons: Vec::new(),
             prim: Vec::new(),
+            sides: Vec::new(),
             change: Vec::new(),
             faces: Vec::new(),
             half_pressure: Vec::new(),
@@ -172,6 +175,8 @@ impl Chamber {
         if self.scheme.order >= 2 {
             self.faces.resize(n, [Primitive::default(); 4]);
             self.half_pressure.resize(n, 0.0);
+        } else {
+            self.sides.resize(n, RiemannSide::default());
         }
     }
 
@@ -415,6 +420,16 @@ impl Chamber {
         }
     }
 
+    /// The Riemann-problem side cell `idx` presents at face `slot`.
+    #[inline]
+    fn face_side(&self, idx: usize, slot: usize) -> RiemannSide {
+        if self.scheme.order >= 2 {
+            self.gas.riemann_side(&self.faces[idx][slot])
+        } else {
+            self.sides[idx]
+        }
+    }
+
     fn face_state(&self, idx: usize, slot: usize) -> &Primitive {
         if self.scheme.order >= 2 {
             &self.faces[idx][slot]
@@ -429,9 +444,9 @@ impl Chamber {
             let w = self.grid_speed(k as f64 / nz as f64, piston_velocity);
             for ir in 0..nr {
                 let (lo, hi) = ((k - 1) * nr + ir, k * nr + ir);
-                let f = self.gas.hllc_flux(
-                    self.face_state(lo, Z_HI),
-                    self.face_state(hi, Z_LO),
+                let f = self.gas.hllc_flux_sides(
+                    &self.face_side(lo, Z_HI),
+                    &self.face_side(hi, Z_LO),
                     AXIAL,
                     w,
                 );
@@ -466,9 +481,9 @@ impl Chamber {
             let row = iz * nr;
             for j in 1..nr {
                 let (lo, hi) = (row + j - 1, row + j);
-                let f = self.gas.hllc_flux(
-                    self.face_state(lo, R_HI),
-                    self.face_state(hi, R_LO),
+                let f = self.gas.hllc_flux_sides(
+                    &self.face_side(lo, R_HI),
+                    &self.face_side(hi, R_LO),
                     RADIAL,
                     0.0,
                 );
@@ -535,6 +550,7 @@ impl Chamber {
         let dz = self.dz();
         let mut max_rate: f64 = 0.0;
         let mut peak: f64 = 0.0;
+        let order1 = self.scheme.order < 2;
         for iz in 0..nz {
             let grid_speed = self.grid_speed((iz as f64 + 0.5) / nz as f64, self.piston_speed);
             for ir in 0..nr {
@@ -555,6 +571,9 @@ impl Chamber {
                 max_rate = max_rate.max(self.gas.signal_rate(&w, grid_speed, dz, dr));
                 peak = peak.max(w.p);
                 self.prim[idx] = w;
+                if order1 {
+                    self.sides[idx] = self.gas.riemann_side(&w);
+                }
             }
         }
         self.max_rate = max_rate;

@@ -15,6 +15,7 @@ pub const R_HI: usize = 3;
 pub type FaceStates = [Primitive; 4];
 
 /// The monotonised-central limiter of one difference pair (in cell units).
+#[inline(always)]
 fn limited(back: f64, fwd: f64) -> f64 {
     if back * fwd <= 0.0 {
         0.0
@@ -26,6 +27,7 @@ fn limited(back: f64, fwd: f64) -> f64 {
     }
 }
 
+#[inline(always)]
 fn limited_slope(back: &Primitive, c: &Primitive, fwd: &Primitive) -> Primitive {
     Primitive {
         rho: limited(c.rho - back.rho, fwd.rho - c.rho),
@@ -52,6 +54,7 @@ pub struct CellGeometry {
 /// are zero (first order next to the walls). Returns the face states and the
 /// half-step centre pressure (the geometric source uses it), or `None` if an
 /// extrapolated state is not physical (the caller then falls back to first order).
+#[inline]
 pub fn predict_cell(
     gas: &IdealGas,
     centre: &Primitive,

@@ -81,7 +81,8 @@ impl IdealGas {
     #[inline]
     pub fn try_to_primitive(&self, u: &Conserved) -> Result<Primitive, NonPhysicalCell> {
         let rho = u[0];
-        let (u_z, u_r) = (u[AXIAL] / rho, u[RADIAL] / rho);
+        let inv_rho = 1.0 / rho;
+        let (u_z, u_r) = (u[AXIAL] * inv_rho, u[RADIAL] * inv_rho);
         let p = (self.gamma - 1.0) * (u[3] - 0.5 * rho * (u_z * u_z + u_r * u_r));
         if rho > 0.0 && p > 0.0 && rho.is_finite() && p.is_finite() {
             Ok(Primitive { rho, u_z, u_r, p })
@@ -137,19 +138,20 @@ impl IdealGas {
 
     /// The quantities of one side of a Riemann problem that the HLLC flux needs,
     /// computed once per state (a first-order cell's state serves four faces).
-    #[inline]
+    #[inline(always)]
     pub fn riemann_side(&self, w: &Primitive) -> RiemannSide {
         let e = w.p / (self.gamma - 1.0) + 0.5 * w.rho * (w.u_z * w.u_z + w.u_r * w.u_r);
+        let inv_rho = 1.0 / w.rho;
         RiemannSide {
             rho: w.rho,
             u_z: w.u_z,
             u_r: w.u_r,
             p: w.p,
             e,
-            a: self.sound_speed(w),
+            a: (self.gamma * w.p * inv_rho).sqrt(),
             sqrt_rho: w.rho.sqrt(),
-            h: (e + w.p) / w.rho,
-            e_per_mass: e / w.rho,
+            h: (e + w.p) * inv_rho,
+            e_per_mass: e * inv_rho,
         }
     }
 
@@ -174,7 +176,7 @@ impl IdealGas {
     }
 
     /// [`IdealGas::hllc_flux`] from precomputed sides.
-    #[inline]
+    #[inline(always)]
     pub fn hllc_flux_sides(
         &self,
         left: &RiemannSide,

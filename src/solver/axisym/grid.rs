@@ -391,12 +391,17 @@ impl Chamber {
         self.change.fill([0.0; 4]);
         self.axial_fluxes(dt, piston_velocity);
         self.radial_fluxes(dt, dz_mid);
-        for (i, u) in self.cons.iter_mut().enumerate() {
-            let ir = i % self.nr;
-            let (v0, v1) = (self.ring_area[ir] * dz0, self.ring_area[ir] * dz1);
-            let d = &self.change[i];
-            for k in 0..4 {
-                u[k] = (u[k] * v0 + d[k]) / v1;
+        let nr = self.nr;
+        for (row, changes) in self
+            .cons
+            .chunks_exact_mut(nr)
+            .zip(self.change.chunks_exact(nr))
+        {
+            for ((u, d), &area) in row.iter_mut().zip(changes).zip(&self.ring_area) {
+                let (v0, inv_v1) = (area * dz0, 1.0 / (area * dz1));
+                for k in 0..4 {
+                    u[k] = (u[k] * v0 + d[k]) * inv_v1;
+                }
             }
         }
         self.piston_z = piston_z1;

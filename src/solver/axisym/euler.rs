@@ -140,7 +140,8 @@ impl IdealGas {
     /// computed once per state (a first-order cell's state serves four faces).
     #[inline(always)]
     pub fn riemann_side(&self, w: &Primitive) -> RiemannSide {
-        let e = w.p / (self.gamma - 1.0) + 0.5 * w.rho * (w.u_z * w.u_z + w.u_r * w.u_r);
+        // 1/(γ − 1) is loop-invariant where this is inlined: one division fewer.
+        let e = w.p * (1.0 / (self.gamma - 1.0)) + 0.5 * w.rho * (w.u_z * w.u_z + w.u_r * w.u_r);
         let inv_rho = 1.0 / w.rho;
         RiemannSide {
             rho: w.rho,

@@ -76,10 +76,11 @@ pub fn predict_cell(
     let (kz, kr) = (half_dt / geom.dz, half_dt / geom.dr);
     let div = kz * sz.u_z + kr * sr.u_r + half_dt * w.u_r / geom.r_c.max(f64::MIN_POSITIVE);
     let uz_rel = w.u_z - geom.grid_speed;
+    let inv_rho = 1.0 / w.rho;
     let pred = Primitive {
         rho: w.rho - (uz_rel * kz * sz.rho + w.u_r * kr * sr.rho) - w.rho * div,
-        u_z: w.u_z - (uz_rel * kz * sz.u_z + w.u_r * kr * sr.u_z) - kz * sz.p / w.rho,
-        u_r: w.u_r - (uz_rel * kz * sz.u_r + w.u_r * kr * sr.u_r) - kr * sr.p / w.rho,
+        u_z: w.u_z - (uz_rel * kz * sz.u_z + w.u_r * kr * sr.u_z) - kz * sz.p * inv_rho,
+        u_r: w.u_r - (uz_rel * kz * sz.u_r + w.u_r * kr * sr.u_r) - kr * sr.p * inv_rho,
         p: w.p - (uz_rel * kz * sz.p + w.u_r * kr * sr.p) - gas.gamma * w.p * div,
     };
     let shifted = |s: &Primitive, sign: f64| Primitive {

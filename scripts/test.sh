@@ -28,6 +28,5 @@ if cargo nextest --version >/dev/null 2>&1; then
 else
   cargo test --lib --bins --tests --no-fail-fast
 fi
-if [ -f tests/contract/run.sh ]; then
-  bash tests/contract/run.sh
-fi
+# The contract test serves the binary the test run just built (no extra release build).
+bash tests/contract/run.sh "${CARGO_TARGET_DIR:-target}/debug/catapult"

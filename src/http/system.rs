@@ -1,21 +1,20 @@
 //! `/healthz` and the example case.
 
 use super::{ApiError, AppState};
-use crate::store::JobKind;
 use axum::extract::State;
 use axum::http::header;
 use axum::response::IntoResponse;
 use axum::Json;
 use serde_json::{json, Value};
 
-/// `GET /healthz`: queued and running jobs (cases + studies) and worker threads.
+/// `GET /healthz`: queued and running jobs (cases + studies, counted at most 200 ms
+/// ago) and worker threads. Never waits on the database.
 pub(super) async fn health(State(state): State<AppState>) -> Result<Json<Value>, ApiError> {
-    let (cq, cr) = state.store.counts(JobKind::Case).await?;
-    let (sq, sr) = state.store.counts(JobKind::Study).await?;
+    use std::sync::atomic::Ordering::Relaxed;
     Ok(Json(json!({
         "status": "ok",
-        "queued": cq + sq,
-        "running": cr + sr,
+        "queued": state.queue_counts.queued.load(Relaxed),
+        "running": state.queue_counts.running.load(Relaxed),
         "workers": state.pool.workers(),
     })))
 }

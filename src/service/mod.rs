@@ -79,7 +79,36 @@ pub struct ServiceState {
     pub wake: Notify,
     /// Identity of this process as a lease owner.
     pub owner: String,
+    /// Queued and running jobs as last counted (refreshed every 200 ms), so `/healthz`
+    /// answers without waiting on the database while the queue is busy.
+    pub queue_counts: QueueCounts,
     shutdown: watch::Receiver<bool>,
+}
+
+/// Job counts kept in memory for `/healthz`.
+#[derive(Debug, Default)]
+pub struct QueueCounts {
+    pub queued: std::sync::atomic::AtomicI64,
+    pub running: std::sync::atomic::AtomicI64,
+}
+
+/// Keep [`ServiceState::queue_counts`] fresh until shutdown.
+async fn refresh_queue_counts(state: Arc<ServiceState>) {
+    use crate::store::JobKind;
+    use std::sync::atomic::Ordering::Relaxed;
+    let mut tick = tokio::time::interval(std::time::Duration::from_millis(200));
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = state.on_shutdown() => return,
+        }
+        let cases = state.store.counts(JobKind::Case).await;
+        let studies = state.store.counts(JobKind::Study).await;
+        if let (Ok((cq, cr)), Ok((sq, sr))) = (cases, studies) {
+            state.queue_counts.queued.store(cq + sq, Relaxed);
+            state.queue_counts.running.store(cr + sr, Relaxed);
+        }
+    }
 }
 
 impl ServiceState {
@@ -124,6 +153,7 @@ impl Service {
             wake: Notify::new(),
             owner: format!("catapult-{}", uuid::Uuid::new_v4()),
             pool,
+            queue_counts: QueueCounts::default(),
             shutdown,
             config,
         });
@@ -135,6 +165,7 @@ impl Service {
             tasks.spawn(jobs::job_loop(state.clone(), JobKind::Study));
         }
         tasks.spawn(jobs::reaper(state.clone()));
+        tasks.spawn(refresh_queue_counts(state.clone()));
         Ok(Service { state, stop, tasks })
     }
 

@@ -224,8 +224,11 @@ impl Controller {
             Trigger::ContactStart(cover) => {
                 launcher.mode.contact = Some(cover);
                 self.impact_speed = self.impact_speed.max(v.abs());
-                let detail = format!("{} at {:.3} m/s", cover.name(), v.abs());
-                self.log(t, y, EventKind::Contact, &detail);
+                // Resting on a cover (re-touching it at zero speed) is no impact to report.
+                if v.abs() > 1e-6 {
+                    let detail = format!("{} at {:.3} m/s", cover.name(), v.abs());
+                    self.log(t, y, EventKind::Contact, &detail);
+                }
             }
             Trigger::ContactEnd(_) => launcher.mode.contact = None,
             Trigger::Reverse => launcher.mode.forward = !launcher.mode.forward,

@@ -178,10 +178,6 @@ async function testAxisymmetricCase(page) {
   if (status !== 'succeeded') {
     const res = await page.request.get(`${BASE}/api/v1/cases/${id}`);
     const error = String((await res.json()).error || '');
-    if (status === 'failed' && /unsupported|not (yet )?implemented|not built/i.test(error)) {
-      console.log(`NOTICE: axisymmetric part skipped: the server says "${error}"`);
-      return;
-    }
     throw new Error(`the axisymmetric case ended ${status}: ${error}`);
   }
   await page.locator('#field-canvas').waitFor();
@@ -230,15 +226,6 @@ async function testStudy(page) {
   if (firstSeen > 0) step(`first evaluations shown: ${firstSeen} (study ${statusThen})`);
   await page.waitForFunction(finished, null, { timeout: STUDY_TIMEOUT, polling: 500 });
   const status = await page.locator('#study-title + .badge').getAttribute('data-status');
-  if (status === 'failed' && firstSeen === 0) {
-    const id = decodeURIComponent(page.url().split('#/studies/')[1]);
-    const error = String((await (await page.request.get(`${BASE}/api/v1/studies/${id}`)).json()).error || '');
-    if (/unsupported|not (yet )?implemented|not built/i.test(error)) {
-      console.log(`NOTICE: study part skipped: the server says "${error}"`);
-      await shot(page, 'study-unsupported');
-      return;
-    }
-  }
   const total = await rows.count();
   step(`study ${status} with ${total} evaluations in the table`);
   assert.equal(status, 'succeeded', 'the sweep finishes');

@@ -384,6 +384,21 @@ pub enum CaseError {
     Invalid(ValidationErrors),
 }
 
+/// Deserialize a document, turning a type error, unknown or missing field into a
+/// [`FieldError`] that names its dot path.
+pub fn deserialize_document<T: serde::de::DeserializeOwned>(
+    value: serde_json::Value,
+) -> Result<T, CaseError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        let path = if path == "." { String::new() } else { path };
+        CaseError::Invalid(ValidationErrors(vec![FieldError {
+            path,
+            message: e.into_inner().to_string(),
+        }]))
+    })
+}
+
 impl Case {
     /// Parse a case document, fill defaults that depend on other fields, and validate it
     /// against the default [`Budget`].
@@ -400,14 +415,7 @@ impl Case {
 
     /// Parse an already-decoded JSON value (the HTTP layer's path).
     pub fn from_value(value: serde_json::Value, budget: &Budget) -> Result<Case, CaseError> {
-        let mut case: Case = serde_path_to_error::deserialize(value).map_err(|e| {
-            let path = e.path().to_string();
-            let path = if path == "." { String::new() } else { path };
-            CaseError::Invalid(ValidationErrors(vec![FieldError {
-                path,
-                message: e.into_inner().to_string(),
-            }]))
-        })?;
+        let mut case: Case = deserialize_document(value)?;
         case.fill_defaults();
         case.validate(budget).map_err(CaseError::Invalid)?;
         Ok(case)

@@ -21,14 +21,7 @@ impl Study {
 
     /// Like [`Study::from_json`] for an already-decoded document.
     pub fn from_value(value: serde_json::Value, budget: &Budget) -> Result<Study, CaseError> {
-        let mut study: Study = serde_path_to_error::deserialize(value).map_err(|e| {
-            let path = e.path().to_string();
-            let path = if path == "." { String::new() } else { path };
-            CaseError::Invalid(ValidationErrors(vec![FieldError {
-                path,
-                message: e.into_inner().to_string(),
-            }]))
-        })?;
+        let mut study: Study = crate::case::deserialize_document(value)?;
         study.case.fill_defaults();
         study.validate(budget).map_err(CaseError::Invalid)?;
         Ok(study)

@@ -701,6 +701,34 @@ components:
           oneOf:
             - { $ref: "#/components/schemas/Fidelity" }
             - { type: "null" }
+        sweep:
+          type: string
+          enum: [grid, lhs]
+          default: lhs
+          description: How a sweep places its samples (full factorial or seeded Latin hypercube).
+        seed: { type: integer, minimum: 0, description: Seed of the Latin hypercube samples. }
+        nelder_mead:
+          type: object
+          additionalProperties: false
+          description: Options of the Nelder–Mead method.
+          properties:
+            initial_step: { type: number, description: "Initial simplex edge, fraction of each variable's range." }
+            sd_tolerance: { type: number, description: "Stop a round when the simplex's encoded costs spread below this." }
+            restarts: { type: integer, minimum: 0 }
+            start_samples: { type: integer, minimum: 0, description: "Latin-hypercube designs scored first; start from the best." }
+        gradient:
+          type: object
+          additionalProperties: false
+          description: Options of the gradient method (finite differences, augmented Lagrangian, projected BFGS).
+          properties:
+            step: { type: number, description: "Finite-difference step, fraction of each variable's range." }
+            difference: { type: string, enum: [central, forward] }
+            margin: { type: number }
+            penalty: { type: number }
+            gradient_tolerance: { type: number }
+            max_rounds: { type: integer, minimum: 1 }
+            max_iterations: { type: integer, minimum: 1 }
+            start_samples: { type: integer, minimum: 0 }
     MetricName:
       type: string
       enum: [uav_exit_speed, release_time, switch_time, peak_rod_speed, impact_speed, bounce_back,

@@ -3,18 +3,22 @@
 //! mechanics, valves and control code); tolerances from issue 3: exit speed 2%, peak
 //! cushion pressure 10%.
 //!
-//! Measured (10 radial cells of the paper's 10 mm axial grid, order 2, t_end 0.45 s):
-//! - reference: exit speed 47.67 vs 48.51 m/s (−1.7%, holds); peak cushion 9.06 vs
-//!   2.46 bar (does NOT hold: the piston hits the cover at 7 m/s, not a slow case; the
-//!   gas film left at the cover is ~1 mm thick and throttles the flow to RV2 on the
-//!   axis, which the lumped chamber cannot see).
-//! - stopping damper: exit speed 45.33 vs 46.37 m/s (−2.25%, just outside); peak
-//!   cushion 25.7 vs 27.7 bar (−7.5%, holds).
+//! Measured (10 radial cells of the paper's 10 mm axial grid, order 2, t_end 0.45 s,
+//! `cargo nextest run --test axisym_lumped_agreement --no-capture`):
+//! - reference: exit speed 48.05 vs 48.51 m/s (−0.95%, holds); peak cushion 9.09 vs
+//!   2.46 bar (does NOT hold). The piston hits the cover at 7 m/s and runs 8 mm into the
+//!   end stop, leaving a ~1 mm gas film of the 10 mm dead length; that film must reach
+//!   RV2 on the axis by a near-sonic radial flow, which throttles it (the chamber's
+//!   *mean* pressure peaks at 8.35 bar too), while the lumped chamber vents through the
+//!   60 mm orifice at once. The case is slow for the piston, not for the gas.
+//! - stopping damper: exit speed 45.82 vs 46.37 m/s (−1.2%, holds); peak cushion 26.5
+//!   vs 27.7 bar (−4.3%, holds).
 //!
-//! The exit-speed deficit is grid-independent (order 1 on the paper's 20-cell grid gives
-//! 47.79 m/s): the supply orifice sees the pressure of the cells at its port, ~1% above
-//! the chamber mean while the supply is subsonic, so ~1% less air flows than in the
-//! lumped model, and the face pressure lags the mean by ~0.4%.
+//! The remaining exit-speed deficit: the supply orifice sees the pressure of the cells
+//! at its port, slightly above the chamber mean while the supply is subsonic, so a
+//! little less air flows than in the lumped model. (Depositing the ports' flows at the
+//! end of a step, as the first version did, biased the port cells by the step's own
+//! deposit and cost another 1%: they are deposited between the two sweeps.)
 
 use catapult::case::{Case, Fidelity};
 use catapult::solver::{run, Metrics, RunHooks};
@@ -74,10 +78,10 @@ fn reference_case_exit_speed_agrees_with_the_lumped_model() {
     assert!((r - 1.0).abs() < 0.02, "exit speed ratio {r}");
 }
 
-/// Stopping damper: peak cushion pressure within 10%, and both models stop the piston
-/// before the cover.
+/// Stopping damper: exit speed within 2% and peak cushion pressure within 10%, and
+/// both models stop the piston before the cover.
 #[test]
-fn stopping_damper_peak_cushion_pressure_agrees_with_the_lumped_model() {
+fn stopping_damper_agrees_with_the_lumped_model() {
     let (l, f) = both(&stopping_damper());
     assert_eq!(
         l.impact_speed, 0.0,
@@ -87,25 +91,21 @@ fn stopping_damper_peak_cushion_pressure_agrees_with_the_lumped_model() {
         f.impact_speed, 0.0,
         "the axisymmetric run must stop before the cover"
     );
+    let r = exit_ratio(&l, &f);
+    assert!((r - 1.0).abs() < 0.02, "exit speed ratio {r}");
     let r = peak_ratio(&l, &f);
     assert!((r - 1.0).abs() < 0.10, "peak cushion pressure ratio {r}");
 }
 
-/// The issue's remaining criteria, which the model does not meet (see the module
-/// docs for the measured values and why).
+/// The issue's remaining criterion, which the reference case does not meet because it
+/// is not slow at the cushion (see the module docs for the measured values and why).
 #[test]
-#[ignore = "known discrepancy: reference peak cushion 9.1 vs 2.5 bar (7 m/s impact, not slow); stopping-damper exit speed −2.25%"]
-fn remaining_agreement_criteria() {
+#[ignore = "reference peak cushion 9.1 vs 2.5 bar: the 7 m/s impact squeezes a ~1 mm film at the cover, which the lumped chamber cannot see"]
+fn reference_peak_cushion_pressure() {
     let (l, f) = both(&on_test_grid(Case::reference()));
     let r = peak_ratio(&l, &f);
     assert!(
         (r - 1.0).abs() < 0.10,
         "reference peak cushion pressure ratio {r}"
-    );
-    let (l, f) = both(&stopping_damper());
-    let r = exit_ratio(&l, &f);
-    assert!(
-        (r - 1.0).abs() < 0.02,
-        "stopping-damper exit speed ratio {r}"
     );
 }

@@ -223,12 +223,13 @@ impl IdealGas {
         flux
     }
 
-    /// Largest signal rate of a cell, `(|u_z − w| + a)/Δz + (|u_r| + a)/Δr` (1/s), with
-    /// `w` the grid speed.
+    /// Largest signal rate of a cell for the dimensionally split scheme (each sweep is
+    /// one-dimensional): `max((|u_z − w| + a)/Δz, (|u_r| + a)/Δr)` (1/s), with `w` the
+    /// grid speed.
     #[inline]
     pub fn signal_rate(&self, w: &Primitive, grid_speed: f64, dz: f64, dr: f64) -> f64 {
         let a = self.sound_speed(w);
-        ((w.u_z - grid_speed).abs() + a) / dz + (w.u_r.abs() + a) / dr
+        (((w.u_z - grid_speed).abs() + a) / dz).max((w.u_r.abs() + a) / dr)
     }
 }
 

@@ -1,12 +1,20 @@
 //! One chamber's (r, z) grid: fixed radial faces, axial faces moving linearly between
 //! the fixed cover and the moving piston (every cell stretches uniformly, so the
-//! geometric conservation law holds by construction), the unsplit Godunov update, and
-//! the conservative remap onto a new axial cell count when the cells get too long or
-//! too short.
+//! geometric conservation law holds by construction), the dimensionally split Godunov
+//! update, and the conservative remap onto a new axial cell count when the cells get
+//! too long or too short.
+//!
+//! Splitting: each step is an axial sweep (the moving grid, the cover and the piston)
+//! and a radial sweep (the rod or axis, the bore, the geometric source), in alternating
+//! order. Each sweep is a one-dimensional Godunov (order 1) or MUSCL–Hancock (order 2)
+//! update and conservative on its own, so mass and energy are kept to round-off, and
+//! the step is bounded by the larger of the two directions' Courant rates instead of
+//! their sum (Toro, *Riemann Solvers and Numerical Methods for Fluid Dynamics*, §16.2).
 
-use super::euler::{Conserved, IdealGas, Primitive, RiemannSide, AXIAL, RADIAL};
-use super::muscl::{predict_cell, CellGeometry, FaceStates, R_HI, R_LO, Z_HI, Z_LO};
-use crate::solver::chambers::ChamberTotals;
+use super::euler::{Conserved, IdealGas, NonPhysicalCell, Primitive, RiemannSide, AXIAL, RADIAL};
+use super::muscl::{predict_axial, predict_radial, FaceStates, HI, LO};
+use super::ports::PortFootprint;
+use crate::solver::chambers::{ChamberTotals, Delivery, PistonMotion};
 use crate::solver::{ChamberField, SolverError};
 use std::f64::consts::PI;
 
@@ -61,6 +69,8 @@ pub struct Chamber {
     ring_area: Vec<f64>,
     /// Centroid radius of each ring (m).
     ring_centroid: Vec<f64>,
+    /// 2/(r₊² − r₋²) of each ring (1/m²): the radial sweep's face-area-over-volume.
+    radial_metric: Vec<f64>,
     nr: usize,
     nz: usize,
     cover_z: f64,
@@ -73,11 +83,18 @@ pub struct Chamber {
     prim: Vec<Primitive>,
     /// First order: each cell's Riemann-problem side, consistent with `prim`.
     sides: Vec<RiemannSide>,
-    /// Per-cell accumulator of the step's change of conserved × volume.
-    change: Vec<Conserved>,
-    /// Second order: face states and half-step pressure per cell.
+    /// Second order: each cell's face states in the current sweep direction, and its
+    /// half-step pressure in the radial sweep.
     faces: Vec<FaceStates>,
     half_pressure: Vec<f64>,
+    /// Scratch rows of face fluxes.
+    flux_a: Vec<Conserved>,
+    flux_b: Vec<Conserved>,
+    /// The piston-face wall pressure per ring at the start of the current coupling
+    /// step (Pa): the piston's energy flux (see [`Chamber::advance`]).
+    frozen_piston: Vec<f64>,
+    /// Whether the next step sweeps axially first.
+    axial_first: bool,
     /// Largest CFL rate (1/s) of the current state.
     max_rate: f64,
     /// Largest relative mass change rate a port gave a cell in the last step (1/s).
@@ -110,6 +127,9 @@ impl Chamber {
                 2.0 / 3.0 * (b.powi(3) - a.powi(3)) / (b * b - a * a)
             })
             .collect();
+        let radial_metric = (0..nr)
+            .map(|j| 2.0 / (r_faces[j + 1].powi(2) - r_faces[j].powi(2)))
+            .collect();
         let mut chamber = Chamber {
             name: geometry.name,
             gas,
@@ -118,6 +138,7 @@ impl Chamber {
             r_faces,
             ring_area,
             ring_centroid,
+            radial_metric,
             nr,
             nz: 0,
             cover_z: geometry.cover_z,
@@ -126,9 +147,12 @@ impl Chamber {
             cons: Vec::new(),
             prim: Vec::new(),
             sides: Vec::new(),
-            change: Vec::new(),
             faces: Vec::new(),
             half_pressure: Vec::new(),
+            flux_a: Vec::new(),
+            flux_b: Vec::new(),
+            frozen_piston: Vec::new(),
+            axial_first: true,
             max_rate: 0.0,
             source_rate: 0.0,
             peak_pressure: 0.0,
@@ -145,7 +169,7 @@ impl Chamber {
         chamber.resize(nz);
         let u0 = gas.to_conserved(&initial);
         chamber.cons.fill(u0);
-        chamber.refresh(0.0)?;
+        chamber.refresh::<true>(0.0)?;
         Ok(chamber)
     }
 
@@ -159,7 +183,7 @@ impl Chamber {
                 self.cons[iz * self.nr + ir] = self.gas.to_conserved(&w);
             }
         }
-        self.refresh(0.0)
+        self.refresh::<true>(0.0)
     }
 
     fn target_cells(&self, length: f64) -> usize {
@@ -171,9 +195,8 @@ impl Chamber {
         let n = nz * self.nr;
         self.cons.resize(n, [0.0; 4]);
         self.prim.resize(n, Primitive::default());
-        self.change.resize(n, [0.0; 4]);
         if self.scheme.order >= 2 {
-            self.faces.resize(n, [Primitive::default(); 4]);
+            self.faces.resize(n, [Primitive::default(); 2]);
             self.half_pressure.resize(n, 0.0);
         } else {
             self.sides.resize(n, RiemannSide::default());
@@ -298,12 +321,26 @@ impl Chamber {
         self.peak_pressure
     }
 
-    /// Largest stable step (s) for the given Courant number.
+    /// Largest stable step (s) for the given Courant number: what one step of the
+    /// gas update allows ([`Chamber::cfl_dt`]) and what the coupling to the piston and
+    /// the ports allows ([`Chamber::coupling_dt`]).
     pub fn max_dt(&self, cfl: f64) -> f64 {
+        self.cfl_dt(cfl).min(self.coupling_dt())
+    }
+
+    /// The Courant step of the split scheme (s): `cfl` over the largest of each cell's
+    /// axial and radial signal rates.
+    pub fn cfl_dt(&self, cfl: f64) -> f64 {
+        cfl / self.max_rate
+    }
+
+    /// The longest coupling step (s) (substeps do not relax it): the piston may close
+    /// at most a quarter of the chamber's length, and a port may take or add at most a
+    /// fifth of a cell's mass.
+    pub fn coupling_dt(&self) -> f64 {
         let collapse = 0.25 * self.length() / self.piston_speed.abs().max(1e-300);
-        // A port may take or add at most a fifth of a cell's mass per step.
         let source = 0.2 / self.source_rate.max(1e-300);
-        (cfl / self.max_rate).min(collapse).min(source)
+        collapse.min(source)
     }
 
     /// Volume (m³) of a cell in ring `ir` at axial length `dz`.
@@ -370,7 +407,78 @@ impl Chamber {
         piston_z1: f64,
         piston_speed0: f64,
     ) -> Result<(), SolverError> {
-        let length0 = self.length();
+        self.source_rate = 0.0;
+        self.transport_with(t, dt, piston_z1, piston_speed0, false, &[])
+    }
+
+    /// Advance over one coupling step of `dt` (s) in `substeps` equal substeps: the
+    /// piston moves linearly from its position to `piston.x1` (its speed interpolated
+    /// linearly from `v0` to `v1` for the wall problem), and each port's delivery is
+    /// shared equally among the substeps. The piston face's energy flux is the wall
+    /// pressure of the step's start state for the whole step, so the work the gas
+    /// does is exactly what the mechanics integrated from
+    /// [`Chamber::piston_face_pressure`]; its momentum flux follows each substep's
+    /// state. Returns the cell updates done.
+    pub fn advance(
+        &mut self,
+        t: f64,
+        dt: f64,
+        piston: &PistonMotion,
+        deliveries: &[(&PortFootprint, &Delivery)],
+        substeps: usize,
+    ) -> Result<u64, SolverError> {
+        let k = substeps.max(1);
+        let nr = self.nr;
+        let mut frozen = std::mem::take(&mut self.frozen_piston);
+        frozen.clear();
+        frozen.extend((0..nr).map(|ir| self.piston_ring_pressure(ir, piston.v0)));
+        self.frozen_piston = frozen;
+        self.source_rate = 0.0;
+        let (z0, h) = (self.piston_z, dt / k as f64);
+        let shares: Vec<(&PortFootprint, Delivery)> = deliveries
+            .iter()
+            .map(|&(port, d)| {
+                let share = Delivery {
+                    mass: d.mass / k as f64,
+                    energy: d.energy / k as f64,
+                };
+                (port, share)
+            })
+            .collect();
+        let mut updates = 0u64;
+        for j in 0..k {
+            let s1 = (j + 1) as f64 / k as f64;
+            let (z1, v1) = if j + 1 == k {
+                (piston.x1, piston.v1)
+            } else {
+                (
+                    z0 + (piston.x1 - z0) * s1,
+                    piston.v0 + (piston.v1 - piston.v0) * s1,
+                )
+            };
+            let v_start = piston.v0 + (piston.v1 - piston.v0) * (j as f64 / k as f64);
+            let t_start = t + j as f64 * h;
+            updates += self.cells() as u64;
+            self.transport_with(t_start, h, z1, v_start, true, &shares)?;
+            self.finish(t_start + h, v1)?;
+        }
+        Ok(updates)
+    }
+
+    /// One split step: the axial and the radial sweep, in alternating order from step
+    /// to step (Strang's second-order pairing over two steps), with the ports'
+    /// deliveries deposited between them (mid-step) and the primitives recomputed
+    /// before the second sweep. `frozen` takes the piston's energy flux from
+    /// `frozen_piston` (see [`Chamber::advance`]).
+    fn transport_with(
+        &mut self,
+        t: f64,
+        dt: f64,
+        piston_z1: f64,
+        piston_speed0: f64,
+        frozen: bool,
+        deliveries: &[(&PortFootprint, Delivery)],
+    ) -> Result<(), SolverError> {
         let length1 = self.length_at(piston_z1);
         if length1.is_nan() || length1 <= 0.0 {
             return Err(SolverError::NonPhysical {
@@ -380,31 +488,22 @@ impl Chamber {
             });
         }
         self.piston_speed = piston_speed0;
-        self.source_rate = 0.0;
-        let nz = self.nz as f64;
-        let (dz0, dz1) = (length0 / nz, length1 / nz);
-        let dz_mid = 0.5 * (dz0 + dz1);
-        let piston_velocity = (piston_z1 - self.piston_z) / dt;
-        if self.scheme.order >= 2 {
-            self.reconstruct(dt, dz0, piston_velocity);
+        if self.axial_first {
+            self.axial_sweep(dt, piston_z1, frozen);
+        } else {
+            self.radial_sweep(dt);
         }
-        self.change.fill([0.0; 4]);
-        self.axial_fluxes(dt, piston_velocity);
-        self.radial_fluxes(dt, dz_mid);
-        let nr = self.nr;
-        for (row, changes) in self
-            .cons
-            .chunks_exact_mut(nr)
-            .zip(self.change.chunks_exact(nr))
-        {
-            for ((u, d), &area) in row.iter_mut().zip(changes).zip(&self.ring_area) {
-                let (v0, inv_v1) = (area * dz0, 1.0 / (area * dz1));
-                for k in 0..4 {
-                    u[k] = (u[k] * v0 + d[k]) * inv_v1;
-                }
-            }
+        for (port, delivery) in deliveries {
+            self.add_delivery(port, delivery, dt);
         }
-        self.piston_z = piston_z1;
+        // A cell that fails here failed within the step ending at t + dt.
+        self.refresh::<false>(t + dt)?;
+        if self.axial_first {
+            self.radial_sweep(dt);
+        } else {
+            self.axial_sweep(dt, piston_z1, frozen);
+        }
+        self.axial_first = !self.axial_first;
         Ok(())
     }
 
@@ -414,10 +513,11 @@ impl Chamber {
     pub fn finish(&mut self, t_end: f64, piston_speed: f64) -> Result<(), SolverError> {
         self.piston_speed = piston_speed;
         self.remap_if_needed();
-        self.refresh(t_end)
+        self.refresh::<true>(t_end)
     }
 
     /// Axial grid speed (m/s) at a fraction `s` ∈ [0, 1] of the length from the low end.
+    #[inline]
     fn grid_speed(&self, s: f64, piston_velocity: f64) -> f64 {
         match self.piston_end {
             PistonEnd::High => s * piston_velocity,
@@ -425,8 +525,8 @@ impl Chamber {
         }
     }
 
-    /// The Riemann-problem side cell `idx` presents at face `slot`.
-    #[inline]
+    /// The Riemann-problem side cell `idx` presents at its face `slot` of the sweep.
+    #[inline(always)]
     fn face_side(&self, idx: usize, slot: usize) -> RiemannSide {
         if self.scheme.order >= 2 {
             self.gas.riemann_side(&self.faces[idx][slot])
@@ -435,6 +535,7 @@ impl Chamber {
         }
     }
 
+    #[inline(always)]
     fn face_state(&self, idx: usize, slot: usize) -> &Primitive {
         if self.scheme.order >= 2 {
             &self.faces[idx][slot]
@@ -443,114 +544,174 @@ impl Chamber {
         }
     }
 
-    fn axial_fluxes(&mut self, dt: f64, piston_velocity: f64) {
-        let (nr, nz) = (self.nr, self.nz);
-        for k in 1..nz {
-            let w = self.grid_speed(k as f64 / nz as f64, piston_velocity);
-            for ir in 0..nr {
-                let (lo, hi) = ((k - 1) * nr + ir, k * nr + ir);
-                let f = self.gas.hllc_flux_sides(
-                    &self.face_side(lo, Z_HI),
-                    &self.face_side(hi, Z_LO),
-                    AXIAL,
-                    w,
-                );
-                let a = self.ring_area[ir] * dt;
-                transfer(&mut self.change, lo, hi, &f, a);
-            }
-        }
-        // The cover (fixed wall) and the piston (moving wall).
-        let cover_row = self.cover_row();
-        let piston_row = self.piston_row();
-        let cover_sign = self.inward_from_cover();
-        for ir in 0..nr {
-            let a = self.ring_area[ir] * dt;
-            let idx = cover_row * nr + ir;
-            let slot = if cover_sign > 0.0 { Z_LO } else { Z_HI };
-            let w = self.face_state(idx, slot);
-            let p_cover = self.gas.wall_pressure(w, -cover_sign * w.u_z);
-            self.change[idx][AXIAL] += cover_sign * p_cover * a;
+    /// The flux through the cover (a fixed wall) in ring `ir`, in +z.
+    fn cover_flux(&self, ir: usize) -> Conserved {
+        let cover_low = self.piston_end == PistonEnd::High;
+        let idx = self.cover_row() * self.nr + ir;
+        let w = self.face_state(idx, if cover_low { LO } else { HI });
+        let into = if cover_low { -w.u_z } else { w.u_z };
+        [0.0, self.gas.wall_pressure(w, into), 0.0, 0.0]
+    }
 
-            let idx = piston_row * nr + ir;
-            let p_piston = self.piston_ring_pressure(ir, self.piston_speed);
-            // The piston pushes the gas toward the cover side: −inward of the cover.
-            self.change[idx][AXIAL] -= cover_sign * p_piston * a;
-            self.change[idx][3] -= cover_sign * p_piston * piston_velocity * a;
+    /// The ALE flux through the piston face (a wall moving at `piston_velocity`) in
+    /// ring `ir`, in +z: momentum from the wall problem now, energy from the frozen
+    /// pressure when `frozen`.
+    fn piston_flux(&self, ir: usize, piston_velocity: f64, frozen: bool) -> Conserved {
+        let p = self.piston_ring_pressure(ir, self.piston_speed);
+        let p_work = if frozen { self.frozen_piston[ir] } else { p };
+        [0.0, p, 0.0, p_work * piston_velocity]
+    }
+
+    /// The flux through axial face `k` (0 ..= nz) of every ring into `out`, in +z.
+    fn axial_face_fluxes(
+        &self,
+        k: usize,
+        piston_velocity: f64,
+        frozen: bool,
+        out: &mut [Conserved],
+    ) {
+        let (nr, nz) = (self.nr, self.nz);
+        if k == 0 || k == nz {
+            let piston_face = (k == 0) == (self.piston_end == PistonEnd::Low);
+            for (ir, f) in out.iter_mut().enumerate() {
+                *f = if piston_face {
+                    self.piston_flux(ir, piston_velocity, frozen)
+                } else {
+                    self.cover_flux(ir)
+                };
+            }
+            return;
+        }
+        let w = self.grid_speed(k as f64 / nz as f64, piston_velocity);
+        let (lo_row, hi_row) = ((k - 1) * nr, k * nr);
+        for (ir, f) in out.iter_mut().enumerate() {
+            *f = self.gas.hllc_flux_sides(
+                &self.face_side(lo_row + ir, HI),
+                &self.face_side(hi_row + ir, LO),
+                AXIAL,
+                w,
+            );
         }
     }
 
-    fn radial_fluxes(&mut self, dt: f64, dz_mid: f64) {
-        let nr = self.nr;
-        let side_area = 2.0 * PI * dz_mid * dt;
-        for iz in 0..self.nz {
+    /// The axial sweep: the piston moves to `piston_z1` over `dt`, every cell stretches
+    /// with the grid, `U₁Δz₁ = U₀Δz₀ − Δt (F₊ − F₋)` (the ring area cancels).
+    fn axial_sweep(&mut self, dt: f64, piston_z1: f64, frozen: bool) {
+        let (nr, nz) = (self.nr, self.nz);
+        let dz0 = self.length() / nz as f64;
+        let dz1 = self.length_at(piston_z1) / nz as f64;
+        let piston_velocity = (piston_z1 - self.piston_z) / dt;
+        if self.scheme.order >= 2 {
+            self.reconstruct_axial(dt, dz0, piston_velocity);
+        }
+        let (ratio, k_dt) = (dz0 / dz1, dt / dz1);
+        let mut lower = std::mem::take(&mut self.flux_a);
+        let mut upper = std::mem::take(&mut self.flux_b);
+        lower.resize(nr, [0.0; 4]);
+        upper.resize(nr, [0.0; 4]);
+        self.axial_face_fluxes(0, piston_velocity, frozen, &mut lower);
+        for iz in 0..nz {
+            self.axial_face_fluxes(iz + 1, piston_velocity, frozen, &mut upper);
+            let row = &mut self.cons[iz * nr..(iz + 1) * nr];
+            for ((u, lo), hi) in row.iter_mut().zip(&lower).zip(&upper) {
+                for c in 0..4 {
+                    u[c] = u[c] * ratio - k_dt * (hi[c] - lo[c]);
+                }
+            }
+            std::mem::swap(&mut lower, &mut upper);
+        }
+        self.flux_a = lower;
+        self.flux_b = upper;
+        self.piston_z = piston_z1;
+    }
+
+    /// The radial sweep on the fixed radial faces, with the geometric source `p ∂A/∂r`:
+    /// `U₁ = U₀ − Δt·2/(r₊² − r₋²)·(r₊F₊ − r₋F₋ − p (r₊ − r₋) ê_r)` (the axial cell
+    /// length cancels).
+    fn radial_sweep(&mut self, dt: f64) {
+        let (nr, nz) = (self.nr, self.nz);
+        let order2 = self.scheme.order >= 2;
+        if order2 {
+            self.reconstruct_radial(dt);
+        }
+        let mut flux = std::mem::take(&mut self.flux_a);
+        flux.resize(nr + 1, [0.0; 4]);
+        let r_in = self.r_faces[0];
+        for iz in 0..nz {
             let row = iz * nr;
-            for j in 1..nr {
-                let (lo, hi) = (row + j - 1, row + j);
-                let f = self.gas.hllc_flux_sides(
-                    &self.face_side(lo, R_HI),
-                    &self.face_side(hi, R_LO),
+            flux[0] = if r_in > 0.0 {
+                let w = self.face_state(row, LO);
+                [0.0, 0.0, self.gas.wall_pressure(w, -w.u_r), 0.0]
+            } else {
+                [0.0; 4]
+            };
+            for (j, f) in flux.iter_mut().enumerate().take(nr).skip(1) {
+                *f = self.gas.hllc_flux_sides(
+                    &self.face_side(row + j - 1, HI),
+                    &self.face_side(row + j, LO),
                     RADIAL,
                     0.0,
                 );
-                let a = self.r_faces[j] * side_area;
-                transfer(&mut self.change, lo, hi, &f, a);
             }
-            let inner = self.r_faces[0];
-            if inner > 0.0 {
-                let w = self.face_state(row, R_LO);
-                let p = self.gas.wall_pressure(w, -w.u_r);
-                self.change[row][RADIAL] += p * inner * side_area;
-            }
-            let last = row + nr - 1;
-            let w = self.face_state(last, R_HI);
-            let p = self.gas.wall_pressure(w, w.u_r);
-            self.change[last][RADIAL] -= p * self.r_faces[nr] * side_area;
-            // The geometric source p·∂A/∂r: balances the pressure part of the radial
-            // fluxes exactly for a uniform state.
+            let w = self.face_state(row + nr - 1, HI);
+            flux[nr] = [0.0, 0.0, self.gas.wall_pressure(w, w.u_r), 0.0];
             for j in 0..nr {
-                let p = if self.scheme.order >= 2 {
+                let (r_lo, r_hi) = (self.r_faces[j], self.r_faces[j + 1]);
+                let g = dt * self.radial_metric[j];
+                let p = if order2 {
                     self.half_pressure[row + j]
                 } else {
                     self.prim[row + j].p
                 };
-                self.change[row + j][RADIAL] +=
-                    p * (self.r_faces[j + 1] - self.r_faces[j]) * side_area;
+                let (lo, hi) = (&flux[j], &flux[j + 1]);
+                let u = &mut self.cons[row + j];
+                for c in 0..4 {
+                    u[c] -= g * (hi[c] * r_hi - lo[c] * r_lo);
+                }
+                u[RADIAL] += g * p * (r_hi - r_lo);
             }
         }
+        self.flux_a = flux;
     }
 
-    fn reconstruct(&mut self, dt: f64, dz: f64, piston_velocity: f64) {
+    fn reconstruct_axial(&mut self, dt: f64, dz: f64, piston_velocity: f64) {
         let (nr, nz) = (self.nr, self.nz);
+        let k = 0.5 * dt / dz;
         for iz in 0..nz {
             let grid_speed = self.grid_speed((iz as f64 + 0.5) / nz as f64, piston_velocity);
             for ir in 0..nr {
                 let idx = iz * nr + ir;
                 let centre = &self.prim[idx];
-                let zn = (
-                    (iz > 0).then(|| &self.prim[idx - nr]),
-                    (iz + 1 < nz).then(|| &self.prim[idx + nr]),
-                );
-                let rn = (
-                    (ir > 0).then(|| &self.prim[idx - 1]),
-                    (ir + 1 < nr).then(|| &self.prim[idx + 1]),
-                );
-                let geom = CellGeometry {
-                    dz,
-                    dr: self.r_faces[ir + 1] - self.r_faces[ir],
-                    r_c: self.ring_centroid[ir],
-                    grid_speed,
-                };
-                let (faces, p) = predict_cell(&self.gas, centre, zn, rn, &geom, 0.5 * dt)
-                    .unwrap_or(([*centre; 4], centre.p));
+                let back = (iz > 0).then(|| &self.prim[idx - nr]);
+                let fwd = (iz + 1 < nz).then(|| &self.prim[idx + nr]);
+                self.faces[idx] = predict_axial(&self.gas, back, centre, fwd, k, grid_speed)
+                    .unwrap_or([*centre; 2]);
+            }
+        }
+    }
+
+    fn reconstruct_radial(&mut self, dt: f64) {
+        let (nr, nz) = (self.nr, self.nz);
+        let half_dt = 0.5 * dt;
+        for iz in 0..nz {
+            for ir in 0..nr {
+                let idx = iz * nr + ir;
+                let centre = &self.prim[idx];
+                let back = (ir > 0).then(|| &self.prim[idx - 1]);
+                let fwd = (ir + 1 < nr).then(|| &self.prim[idx + 1]);
+                let k = half_dt / (self.r_faces[ir + 1] - self.r_faces[ir]);
+                let r_c = self.ring_centroid[ir];
+                let (faces, p) = predict_radial(&self.gas, back, centre, fwd, k, half_dt, r_c)
+                    .unwrap_or(([*centre; 2], centre.p));
                 self.faces[idx] = faces;
                 self.half_pressure[idx] = p;
             }
         }
     }
 
-    /// Recompute primitives, the CFL rate and the peak pressure; fail on the first
-    /// non-physical cell, naming it.
-    fn refresh(&mut self, t: f64) -> Result<(), SolverError> {
+    /// Recompute primitives (and the first-order Riemann sides); when `FULL`, also the
+    /// CFL rate and the peak pressure. Fails on the first non-physical cell, naming it.
+    fn refresh<const FULL: bool>(&mut self, t: f64) -> Result<(), SolverError> {
         let (nr, nz) = (self.nr, self.nz);
         let dz = self.dz();
         let mut max_rate: f64 = 0.0;
@@ -560,30 +721,42 @@ impl Chamber {
             let grid_speed = self.grid_speed((iz as f64 + 0.5) / nz as f64, self.piston_speed);
             for ir in 0..nr {
                 let idx = iz * nr + ir;
-                let w = self.gas.try_to_primitive(&self.cons[idx]).map_err(|e| {
-                    SolverError::NonPhysical {
-                        t,
-                        location: format!("{} cell ({iz}, {ir})", self.name),
-                        detail: format!(
-                            "{e} (chamber {:.4e} m long in {nz} × {nr} cells, piston at {:.6} m moving {:.4} m/s)",
-                            self.length(),
-                            self.piston_z,
-                            self.piston_speed
-                        ),
-                    }
-                })?;
-                let dr = self.r_faces[ir + 1] - self.r_faces[ir];
-                max_rate = max_rate.max(self.gas.signal_rate(&w, grid_speed, dz, dr));
-                peak = peak.max(w.p);
+                let w = match self.gas.try_to_primitive(&self.cons[idx]) {
+                    Ok(w) => w,
+                    Err(e) => return Err(self.non_physical(t, iz, ir, &e)),
+                };
+                if FULL {
+                    let dr = self.r_faces[ir + 1] - self.r_faces[ir];
+                    max_rate = max_rate.max(self.gas.signal_rate(&w, grid_speed, dz, dr));
+                    peak = peak.max(w.p);
+                }
                 self.prim[idx] = w;
                 if order1 {
                     self.sides[idx] = self.gas.riemann_side(&w);
                 }
             }
         }
-        self.max_rate = max_rate;
-        self.peak_pressure = peak;
+        if FULL {
+            self.max_rate = max_rate;
+            self.peak_pressure = peak;
+        }
         Ok(())
+    }
+
+    #[cold]
+    fn non_physical(&self, t: f64, iz: usize, ir: usize, e: &NonPhysicalCell) -> SolverError {
+        SolverError::NonPhysical {
+            t,
+            location: format!("{} cell ({iz}, {ir})", self.name),
+            detail: format!(
+                "{e} (chamber {:.4e} m long in {} × {} cells, piston at {:.6} m moving {:.4} m/s)",
+                self.length(),
+                self.nz,
+                self.nr,
+                self.piston_z,
+                self.piston_speed
+            ),
+        }
     }
 
     fn remap_if_needed(&mut self) {
@@ -659,13 +832,5 @@ impl Chamber {
             field.u_z.push(w.u_z);
         }
         field
-    }
-}
-
-/// Move `flux × area_dt` out of cell `lo` and into cell `hi`.
-fn transfer(change: &mut [Conserved], lo: usize, hi: usize, flux: &Conserved, area_dt: f64) {
-    for (c, f) in flux.iter().enumerate() {
-        change[lo][c] -= f * area_dt;
-        change[hi][c] += f * area_dt;
     }
 }

@@ -161,11 +161,30 @@ fn mean(chamber: &Chamber) -> GasState {
     GasState { p, t }
 }
 
+/// Most substeps a chamber takes within one coupling step.
+pub const MAX_SUBSTEPS: usize = 16;
+
+/// Substeps of a chamber whose own Courant step is `own_dt` within a coupling step `dt`.
+fn substeps(dt: f64, own_dt: f64) -> usize {
+    ((dt / own_dt) * (1.0 - 1e-12))
+        .ceil()
+        .clamp(1.0, MAX_SUBSTEPS as f64) as usize
+}
+
 impl FieldChambers for AxisymChambers {
+    /// The coupling step: the Courant step of the chamber with more cells, so the big
+    /// chamber takes one substep and the small one subcycles (at most
+    /// [`MAX_SUBSTEPS`]), within both chambers' coupling limits.
     fn max_dt(&self) -> f64 {
-        self.drive
-            .max_dt(self.cfl)
-            .min(self.cushion.max_dt(self.cfl))
+        let (drive, cushion) = (self.drive.cfl_dt(self.cfl), self.cushion.cfl_dt(self.cfl));
+        let lead = if self.drive.cells() >= self.cushion.cells() {
+            drive
+        } else {
+            cushion
+        };
+        lead.min(MAX_SUBSTEPS as f64 * drive.min(cushion))
+            .min(self.drive.coupling_dt())
+            .min(self.cushion.coupling_dt())
     }
 
     fn view(&self) -> ChambersView {
@@ -188,16 +207,20 @@ impl FieldChambers for AxisymChambers {
         piston: &PistonMotion,
         deliveries: &PortDeliveries,
     ) -> Result<u64, SolverError> {
-        let updates = self.cells() as u64;
-        self.drive.transport(t, dt, piston.x1, piston.v0)?;
-        self.cushion.transport(t, dt, piston.x1, piston.v0)?;
-        self.drive
-            .add_delivery(&self.supply, &deliveries.supply, dt);
-        self.drive.add_delivery(&self.rv1, &deliveries.rv1, dt);
-        self.cushion.add_delivery(&self.rv2, &deliveries.rv2, dt);
-        self.drive.finish(t + dt, piston.v1)?;
-        self.cushion.finish(t + dt, piston.v1)?;
-        Ok(updates)
+        let drive_steps = substeps(dt, self.drive.cfl_dt(self.cfl));
+        let cushion_steps = substeps(dt, self.cushion.cfl_dt(self.cfl));
+        let drive_ports = [
+            (&self.supply, &deliveries.supply),
+            (&self.rv1, &deliveries.rv1),
+        ];
+        let updates = self
+            .drive
+            .advance(t, dt, piston, &drive_ports, drive_steps)?;
+        let cushion_ports = [(&self.rv2, &deliveries.rv2)];
+        Ok(updates
+            + self
+                .cushion
+                .advance(t, dt, piston, &cushion_ports, cushion_steps)?)
     }
 
     fn frame(&self, t: f64, piston_position: f64) -> FieldFrame {

@@ -1,18 +1,19 @@
-//! Second order: MUSCL–Hancock. Limited slopes of the primitive variables in z and r,
-//! a half-step predictor from the quasi-linear axisymmetric Euler equations (with the
-//! `u_r/r` divergence term and the grid speed in the axial advection), and the
-//! extrapolated face states the Riemann solver then sees.
+//! Second order: MUSCL–Hancock along one sweep direction. The scheme is dimensionally
+//! split (see `grid.rs`), so each sweep reconstructs limited slopes of the primitive
+//! variables in its own direction, predicts the cell over half a step from the
+//! one-dimensional quasi-linear equations (the axial sweep with the grid speed in the
+//! advection, the radial sweep with the `u_r/r` divergence of the axisymmetric
+//! equations), and extrapolates the two face states the Riemann solver then sees.
 
 use super::euler::{IdealGas, Primitive};
 
-/// Face-state slots of a cell: the two axial faces and the two radial faces.
-pub const Z_LO: usize = 0;
-pub const Z_HI: usize = 1;
-pub const R_LO: usize = 2;
-pub const R_HI: usize = 3;
+/// Face-state slot of the low face of a cell in the sweep direction.
+pub const LO: usize = 0;
+/// Face-state slot of the high face.
+pub const HI: usize = 1;
 
-/// The states a cell presents at its four faces.
-pub type FaceStates = [Primitive; 4];
+/// The states a cell presents at its two faces in the sweep direction.
+pub type FaceStates = [Primitive; 2];
 
 /// The monotonised-central limiter of one difference pair (in cell units).
 #[inline(always)]
@@ -37,66 +38,78 @@ fn limited_slope(back: &Primitive, c: &Primitive, fwd: &Primitive) -> Primitive 
     }
 }
 
-/// Geometry a cell needs for its predictor.
-#[derive(Debug, Clone, Copy)]
-pub struct CellGeometry {
-    /// Axial length (m).
-    pub dz: f64,
-    /// Radial width (m).
-    pub dr: f64,
-    /// Centroid radius (m).
-    pub r_c: f64,
-    /// Axial grid speed at the centre (m/s).
-    pub grid_speed: f64,
+/// The slope of a cell from its neighbours along the sweep; zero at a chamber boundary
+/// (first order next to the walls).
+#[inline(always)]
+fn slope(back: Option<&Primitive>, c: &Primitive, fwd: Option<&Primitive>) -> Primitive {
+    match (back, fwd) {
+        (Some(b), Some(f)) => limited_slope(b, c, f),
+        _ => Primitive::default(),
+    }
 }
 
-/// Reconstruct and predict one cell over `half_dt` (s). Slopes at a chamber boundary
-/// are zero (first order next to the walls). Returns the face states and the
-/// half-step centre pressure (the geometric source uses it), or `None` if an
-/// extrapolated state is not physical (the caller then falls back to first order).
-#[inline]
-pub fn predict_cell(
-    gas: &IdealGas,
-    centre: &Primitive,
-    z_neighbours: (Option<&Primitive>, Option<&Primitive>),
-    r_neighbours: (Option<&Primitive>, Option<&Primitive>),
-    geom: &CellGeometry,
-    half_dt: f64,
-) -> Option<(FaceStates, f64)> {
-    let zero = Primitive::default();
-    let sz = match z_neighbours {
-        (Some(b), Some(f)) => limited_slope(b, centre, f),
-        _ => zero,
-    };
-    let sr = match r_neighbours {
-        (Some(b), Some(f)) => limited_slope(b, centre, f),
-        _ => zero,
-    };
-    let w = centre;
-    let (kz, kr) = (half_dt / geom.dz, half_dt / geom.dr);
-    let div = kz * sz.u_z + kr * sr.u_r + half_dt * w.u_r / geom.r_c.max(f64::MIN_POSITIVE);
-    let uz_rel = w.u_z - geom.grid_speed;
-    let inv_rho = 1.0 / w.rho;
-    let pred = Primitive {
-        rho: w.rho - (uz_rel * kz * sz.rho + w.u_r * kr * sr.rho) - w.rho * div,
-        u_z: w.u_z - (uz_rel * kz * sz.u_z + w.u_r * kr * sr.u_z) - kz * sz.p * inv_rho,
-        u_r: w.u_r - (uz_rel * kz * sz.u_r + w.u_r * kr * sr.u_r) - kr * sr.p * inv_rho,
-        p: w.p - (uz_rel * kz * sz.p + w.u_r * kr * sr.p) - gas.gamma * w.p * div,
-    };
-    let shifted = |s: &Primitive, sign: f64| Primitive {
+/// The two face states of a predicted centre with slope `s`, or `None` if one is not
+/// physical (the caller then falls back to first order in that cell).
+#[inline(always)]
+fn faces(pred: &Primitive, s: &Primitive) -> Option<FaceStates> {
+    let shifted = |sign: f64| Primitive {
         rho: pred.rho + sign * 0.5 * s.rho,
         u_z: pred.u_z + sign * 0.5 * s.u_z,
         u_r: pred.u_r + sign * 0.5 * s.u_r,
         p: pred.p + sign * 0.5 * s.p,
     };
-    let faces = [
-        shifted(&sz, -1.0),
-        shifted(&sz, 1.0),
-        shifted(&sr, -1.0),
-        shifted(&sr, 1.0),
-    ];
-    let physical = faces.iter().all(|f| f.rho > 0.0 && f.p > 0.0) && pred.p > 0.0;
-    physical.then_some((faces, pred.p))
+    let out = [shifted(-1.0), shifted(1.0)];
+    let physical = out.iter().all(|f| f.rho > 0.0 && f.p > 0.0) && pred.p > 0.0;
+    physical.then_some(out)
+}
+
+/// Axial sweep: reconstruct and predict one cell over `half_dt` (s) with `k` =
+/// `half_dt / dz` (–) and the axial grid speed at its centre (m/s). Returns the face
+/// states, or `None` if an extrapolated state is not physical.
+#[inline]
+pub fn predict_axial(
+    gas: &IdealGas,
+    back: Option<&Primitive>,
+    w: &Primitive,
+    fwd: Option<&Primitive>,
+    k: f64,
+    grid_speed: f64,
+) -> Option<FaceStates> {
+    let s = slope(back, w, fwd);
+    let rel = w.u_z - grid_speed;
+    let div = k * s.u_z;
+    let pred = Primitive {
+        rho: w.rho - rel * k * s.rho - w.rho * div,
+        u_z: w.u_z - rel * k * s.u_z - k * s.p / w.rho,
+        u_r: w.u_r - rel * k * s.u_r,
+        p: w.p - rel * k * s.p - gas.gamma * w.p * div,
+    };
+    faces(&pred, &s)
+}
+
+/// Radial sweep: reconstruct and predict one cell over `half_dt` (s) with `k` =
+/// `half_dt / dr` (–) and its centroid radius `r_c` (m). Returns the face states and
+/// the half-step centre pressure (the geometric source uses it), or `None` if an
+/// extrapolated state is not physical.
+#[inline]
+pub fn predict_radial(
+    gas: &IdealGas,
+    back: Option<&Primitive>,
+    w: &Primitive,
+    fwd: Option<&Primitive>,
+    k: f64,
+    half_dt: f64,
+    r_c: f64,
+) -> Option<(FaceStates, f64)> {
+    let s = slope(back, w, fwd);
+    let div = k * s.u_r + half_dt * w.u_r / r_c.max(f64::MIN_POSITIVE);
+    let pred = Primitive {
+        rho: w.rho - w.u_r * k * s.rho - w.rho * div,
+        u_z: w.u_z - w.u_r * k * s.u_z,
+        u_r: w.u_r - w.u_r * k * s.u_r - k * s.p / w.rho,
+        p: w.p - w.u_r * k * s.p - gas.gamma * w.p * div,
+    };
+    faces(&pred, &s).map(|f| (f, pred.p))
 }
 
 #[cfg(test)]
@@ -109,5 +122,25 @@ mod tests {
         assert_eq!(limited(1.0, 1.0), 1.0);
         assert_eq!(limited(0.1, 10.0), 0.2);
         assert_eq!(limited(-3.0, -1.0), -2.0);
+    }
+
+    /// A uniform state predicts itself on both faces (and in the radial sweep, its own
+    /// pressure when at rest).
+    #[test]
+    fn uniform_state_predicts_itself() {
+        let gas = IdealGas {
+            gamma: 1.4,
+            gas_constant: 287.05,
+        };
+        let w = Primitive {
+            rho: 1.2,
+            u_z: 3.0,
+            u_r: 0.0,
+            p: 1e5,
+        };
+        let f = predict_axial(&gas, Some(&w), &w, Some(&w), 0.3, 1.0).unwrap();
+        assert_eq!(f, [w, w]);
+        let (f, p) = predict_radial(&gas, Some(&w), &w, Some(&w), 0.3, 1e-5, 0.05).unwrap();
+        assert_eq!((f, p), ([w, w], w.p));
     }
 }

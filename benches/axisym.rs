@@ -3,7 +3,8 @@
 //! cylinder with the rod inside), first and second order, one core; then the wall time
 //! of the reference case at `fidelity = "axisymmetric"` through `solver::run`.
 //!
-//! `cargo bench --bench axisym` (add `-- --quick` to skip the reference case).
+//! `cargo bench --bench axisym` (add `-- --quick` to skip the reference case, `-- --order 1`
+//! for one order only).
 
 use catapult::case::{Case, Fidelity};
 use catapult::solver::axisym::euler::{IdealGas, Primitive};
@@ -84,9 +85,19 @@ fn cell_rate(order: u8, steps: usize) -> (f64, Option<f64>) {
 }
 
 fn main() {
-    let quick = std::env::args().any(|a| a == "--quick");
+    let args: Vec<String> = std::env::args().collect();
+    let quick = args.iter().any(|a| a == "--quick");
+    // `--order N` measures one order only.
+    let orders: Vec<u8> = match args.iter().position(|a| a == "--order") {
+        Some(i) => args
+            .get(i + 1)
+            .and_then(|o| o.parse().ok())
+            .into_iter()
+            .collect(),
+        None => vec![1, 2],
+    };
     println!("paper grid: 20 × 155 cells of 10 mm, one core");
-    for order in [1u8, 2] {
+    for &order in &orders {
         let _ = cell_rate(order, 50); // warm-up
         let (wall, cpu) = cell_rate(order, 2000);
         let cpu = cpu.map_or("n/a".to_string(), |c| format!("{c:.2}"));
@@ -95,7 +106,7 @@ fn main() {
     if quick {
         return;
     }
-    for order in [1u8, 2] {
+    for &order in &orders {
         let mut case = Case::reference();
         case.solver.fidelity = Fidelity::Axisymmetric;
         case.solver.order = order;

@@ -5,6 +5,8 @@
 //! Conserved per unit volume: `[ρ, ρu_z, ρu_r, E]` (kg/m³, kg/(m²·s), kg/(m²·s), J/m³).
 //! Primitive: `[ρ, u_z, u_r, p]` (kg/m³, m/s, m/s, Pa).
 
+use wide::{f64x4, CmpGe, CmpGt, CmpLe, CmpLt};
+
 /// Conserved state of a cell per unit volume: `[ρ, ρu_z, ρu_r, E]`.
 pub type Conserved = [f64; 4];
 
@@ -86,6 +88,33 @@ impl IdealGas {
         let p = (self.gamma - 1.0) * (u[3] - 0.5 * rho * (u_z * u_z + u_r * u_r));
         if rho > 0.0 && p > 0.0 && rho.is_finite() && p.is_finite() {
             Ok(Primitive { rho, u_z, u_r, p })
+        } else {
+            Err(NonPhysicalCell { rho, p })
+        }
+    }
+
+    /// Primitive and Riemann side from conserved (one reciprocal of ρ for both), or an
+    /// error as [`IdealGas::try_to_primitive`].
+    #[inline(always)]
+    pub fn try_to_side(&self, u: &Conserved) -> Result<(Primitive, RiemannSide), NonPhysicalCell> {
+        let rho = u[0];
+        let inv_rho = 1.0 / rho;
+        let (u_z, u_r) = (u[AXIAL] * inv_rho, u[RADIAL] * inv_rho);
+        let p = (self.gamma - 1.0) * (u[3] - 0.5 * rho * (u_z * u_z + u_r * u_r));
+        if rho > 0.0 && p > 0.0 && rho.is_finite() && p.is_finite() {
+            let e = u[3];
+            let side = RiemannSide {
+                rho,
+                u_z,
+                u_r,
+                p,
+                e,
+                a: (self.gamma * p * inv_rho).sqrt(),
+                sqrt_rho: rho.sqrt(),
+                h: (e + p) * inv_rho,
+                e_per_mass: e * inv_rho,
+            };
+            Ok((Primitive { rho, u_z, u_r, p }, side))
         } else {
             Err(NonPhysicalCell { rho, p })
         }
@@ -212,10 +241,22 @@ impl IdealGas {
             physical_minus_w(left.rho, unl, utl, left.p, el, w)
         } else if w >= s_r {
             physical_minus_w(right.rho, unr, utr, right.p, er, w)
-        } else if w <= s_star {
-            star_flux(left, unl, utl, dl, s_l, s_star, w)
         } else {
-            star_flux(right, unr, utr, dr, s_r, s_star, w)
+            let side = |k: &RiemannSide, un: f64, ut: f64, d: f64, s_k: f64| StarSide {
+                rho: k.rho,
+                un,
+                ut,
+                p: k.p,
+                e: k.e,
+                e_per_mass: k.e_per_mass,
+                d,
+                s_k,
+            };
+            if w <= s_star {
+                star_flux(&side(left, unl, utl, dl, s_l), s_star, w)
+            } else {
+                star_flux(&side(right, unr, utr, dr, s_r), s_star, w)
+            }
         };
         let mut flux = [local[0], 0.0, 0.0, local[3]];
         flux[normal] = local[1];
@@ -225,11 +266,250 @@ impl IdealGas {
 
     /// Largest signal rate of a cell for the dimensionally split scheme (each sweep is
     /// one-dimensional): `max((|u_z − w| + a)/Δz, (|u_r| + a)/Δr)` (1/s), with `w` the
-    /// grid speed.
-    #[inline]
-    pub fn signal_rate(&self, w: &Primitive, grid_speed: f64, dz: f64, dr: f64) -> f64 {
-        let a = self.sound_speed(w);
-        (((w.u_z - grid_speed).abs() + a) / dz).max((w.u_r.abs() + a) / dr)
+    /// grid speed, from the sound speed `a` and the inverse cell sizes.
+    #[inline(always)]
+    pub fn signal_rate(w: &Primitive, a: f64, grid_speed: f64, inv_dz: f64, inv_dr: f64) -> f64 {
+        (((w.u_z - grid_speed).abs() + a) * inv_dz).max((w.u_r.abs() + a) * inv_dr)
+    }
+}
+
+/// Faces solved together by [`IdealGas::hllc_flux_x4`].
+pub const LANES: usize = 4;
+
+/// The HLLC inputs of one side of four faces, one face per lane, in the faces'
+/// frame (normal and tangential velocity).
+struct SideX4 {
+    rho: f64x4,
+    un: f64x4,
+    ut: f64x4,
+    p: f64x4,
+    e: f64x4,
+    a: f64x4,
+    sqrt_rho: f64x4,
+    h: f64x4,
+    e_per_mass: f64x4,
+}
+
+impl IdealGas {
+    /// Four precomputed sides in lanes.
+    #[inline(always)]
+    fn gather_x4(sides: &[RiemannSide; LANES], normal: usize) -> SideX4 {
+        let lane = |f: fn(&RiemannSide) -> f64| {
+            f64x4::new([f(&sides[0]), f(&sides[1]), f(&sides[2]), f(&sides[3])])
+        };
+        let (u_z, u_r) = (lane(|s| s.u_z), lane(|s| s.u_r));
+        let (un, ut) = if normal == AXIAL {
+            (u_z, u_r)
+        } else {
+            (u_r, u_z)
+        };
+        SideX4 {
+            rho: lane(|s| s.rho),
+            un,
+            ut,
+            p: lane(|s| s.p),
+            e: lane(|s| s.e),
+            a: lane(|s| s.a),
+            sqrt_rho: lane(|s| s.sqrt_rho),
+            h: lane(|s| s.h),
+            e_per_mass: lane(|s| s.e_per_mass),
+        }
+    }
+
+    /// [`IdealGas::try_to_side`] of four cells at once, or `None` if any of them is not
+    /// physical (the caller then finds which, one by one).
+    #[inline(always)]
+    pub fn try_to_sides_x4(
+        &self,
+        cells: &[Conserved],
+    ) -> Option<([Primitive; LANES], [RiemannSide; LANES])> {
+        let lane = |c: usize| f64x4::new([cells[0][c], cells[1][c], cells[2][c], cells[3][c]]);
+        let (rho, m_z, m_r, e) = (lane(0), lane(1), lane(2), lane(3));
+        let inv_rho = f64x4::ONE / rho;
+        let (u_z, u_r) = (m_z * inv_rho, m_r * inv_rho);
+        let p = f64x4::splat(self.gamma - 1.0)
+            * (e - f64x4::splat(0.5) * rho * (u_z * u_z + u_r * u_r));
+        // Positive and finite: p > 0 fails for NaN; p·ρ < ∞ fails for infinities.
+        let ok = rho.cmp_gt(f64x4::ZERO)
+            & p.cmp_gt(f64x4::ZERO)
+            & (rho + p).cmp_lt(f64x4::splat(f64::INFINITY));
+        if ok.move_mask() != 0b1111 {
+            return None;
+        }
+        let a = (f64x4::splat(self.gamma) * p * inv_rho).sqrt().to_array();
+        let sqrt_rho = rho.sqrt().to_array();
+        let h = ((e + p) * inv_rho).to_array();
+        let epm = (e * inv_rho).to_array();
+        let (rho, u_z, u_r, p, e) = (
+            rho.to_array(),
+            u_z.to_array(),
+            u_r.to_array(),
+            p.to_array(),
+            e.to_array(),
+        );
+        let prim = std::array::from_fn(|i| Primitive {
+            rho: rho[i],
+            u_z: u_z[i],
+            u_r: u_r[i],
+            p: p[i],
+        });
+        let sides = std::array::from_fn(|i| RiemannSide {
+            rho: rho[i],
+            u_z: u_z[i],
+            u_r: u_r[i],
+            p: p[i],
+            e: e[i],
+            a: a[i],
+            sqrt_rho: sqrt_rho[i],
+            h: h[i],
+            e_per_mass: epm[i],
+        });
+        Some((prim, sides))
+    }
+
+    /// Four primitive states as sides in lanes.
+    #[inline(always)]
+    fn side_x4(&self, states: &[Primitive; LANES], normal: usize) -> SideX4 {
+        let lane = |f: fn(&Primitive) -> f64| {
+            f64x4::new([f(&states[0]), f(&states[1]), f(&states[2]), f(&states[3])])
+        };
+        let rho = lane(|w| w.rho);
+        let (u_z, u_r) = (lane(|w| w.u_z), lane(|w| w.u_r));
+        let p = lane(|w| w.p);
+        let (un, ut) = if normal == AXIAL {
+            (u_z, u_r)
+        } else {
+            (u_r, u_z)
+        };
+        let inv_rho = f64x4::ONE / rho;
+        let e = p * f64x4::splat(1.0 / (self.gamma - 1.0))
+            + f64x4::splat(0.5) * rho * (u_z * u_z + u_r * u_r);
+        SideX4 {
+            rho,
+            un,
+            ut,
+            p,
+            e,
+            a: (f64x4::splat(self.gamma) * p * inv_rho).sqrt(),
+            sqrt_rho: rho.sqrt(),
+            h: (e + p) * inv_rho,
+            e_per_mass: e * inv_rho,
+        }
+    }
+
+    /// [`IdealGas::hllc_flux`] of four faces at once, one per SIMD lane (`left[i]`,
+    /// `right[i]`, grid speed `w[i]`), without branches: every lane computes the star
+    /// flux and the two supersonic fluxes and keeps the one its wave speeds select.
+    /// Solving four independent faces together hides the latency of the divisions
+    /// and square roots that a single face's flux waits on.
+    #[inline(always)]
+    pub fn hllc_flux_x4(
+        &self,
+        left: &[Primitive; LANES],
+        right: &[Primitive; LANES],
+        normal: usize,
+        w: [f64; LANES],
+    ) -> [Conserved; LANES] {
+        let l = self.side_x4(left, normal);
+        let r = self.side_x4(right, normal);
+        self.hllc_x4(&l, &r, normal, w)
+    }
+
+    /// [`IdealGas::hllc_flux_x4`] from precomputed sides (a first-order cell's side
+    /// serves all its faces).
+    #[inline(always)]
+    pub fn hllc_flux_x4_sides(
+        &self,
+        left: &[RiemannSide; LANES],
+        right: &[RiemannSide; LANES],
+        normal: usize,
+        w: [f64; LANES],
+    ) -> [Conserved; LANES] {
+        let l = Self::gather_x4(left, normal);
+        let r = Self::gather_x4(right, normal);
+        self.hllc_x4(&l, &r, normal, w)
+    }
+
+    #[inline(always)]
+    fn hllc_x4(
+        &self,
+        l: &SideX4,
+        r: &SideX4,
+        normal: usize,
+        w: [f64; LANES],
+    ) -> [Conserved; LANES] {
+        let w = f64x4::new(w);
+        let half = f64x4::splat(0.5);
+        let inv = f64x4::ONE / (l.sqrt_rho + r.sqrt_rho);
+        let u_roe = (l.sqrt_rho * l.un + r.sqrt_rho * r.un) * inv;
+        let h_roe = (l.sqrt_rho * l.h + r.sqrt_rho * r.h) * inv;
+        let ut_roe = (l.sqrt_rho * l.ut + r.sqrt_rho * r.ut) * inv;
+        let v2_roe = u_roe * u_roe + ut_roe * ut_roe;
+        let a_roe = (f64x4::splat(self.gamma - 1.0) * (h_roe - half * v2_roe))
+            .fast_max(f64x4::ZERO)
+            .sqrt();
+        let s_l = (l.un - l.a).fast_min(u_roe - a_roe);
+        let s_r = (r.un + r.a).fast_max(u_roe + a_roe);
+        let dl = l.rho * (s_l - l.un);
+        let dr = r.rho * (s_r - r.un);
+        let s_star = (r.p - l.p + l.un * dl - r.un * dr) / (dl - dr);
+
+        // The star flux on the face's side of the contact.
+        let left_star = w.cmp_le(s_star);
+        let pick = |a: f64x4, b: f64x4| left_star.blend(a, b);
+        let (rho, un, ut, p, e) = (
+            pick(l.rho, r.rho),
+            pick(l.un, r.un),
+            pick(l.ut, r.ut),
+            pick(l.p, r.p),
+            pick(l.e, r.e),
+        );
+        let (epm, d, s_k) = (
+            pick(l.e_per_mass, r.e_per_mass),
+            pick(dl, dr),
+            pick(s_l, s_r),
+        );
+        let inv_k = f64x4::ONE / (s_k - s_star);
+        let factor = d * inv_k;
+        let star = [
+            factor,
+            factor * s_star,
+            factor * ut,
+            factor * epm + (s_star - un) * (s_star * d + p) * inv_k,
+        ];
+        let u = [rho, rho * un, rho * ut, e];
+        let f = [rho * un, rho * un * un + p, rho * un * ut, (e + p) * un];
+        let physical = |k: &SideX4| {
+            let rel = k.un - w;
+            [
+                k.rho * rel,
+                k.rho * k.un * rel + k.p,
+                k.rho * k.ut * rel,
+                k.e * rel + k.p * k.un,
+            ]
+        };
+        let (fl, fr) = (physical(l), physical(r));
+        let (all_left, all_right) = (w.cmp_le(s_l), w.cmp_ge(s_r));
+        let mut local = [f64x4::ZERO; 4];
+        for i in 0..4 {
+            let star_flux = f[i] + s_k * (star[i] - u[i]) - w * star[i];
+            local[i] = all_left.blend(fl[i], all_right.blend(fr[i], star_flux));
+        }
+        let tangent = AXIAL + RADIAL - normal;
+        let (mass, nor, tan, energy) = (
+            local[0].to_array(),
+            local[1].to_array(),
+            local[2].to_array(),
+            local[3].to_array(),
+        );
+        let mut out = [[0.0; 4]; LANES];
+        for (i, flux) in out.iter_mut().enumerate() {
+            flux[0] = mass[i];
+            flux[normal] = nor[i];
+            flux[tangent] = tan[i];
+            flux[3] = energy[i];
+        }
+        out
     }
 }
 
@@ -245,31 +525,37 @@ fn physical_minus_w(rho: f64, un: f64, ut: f64, p: f64, e: f64, w: f64) -> [f64;
     ]
 }
 
-/// `F_K + S_K (U*_K − U_K) − w U*_K` for the star region on side K, with
-/// `d = ρ_K (S_K − u_K)`.
-#[inline(always)]
-fn star_flux(
-    side: &RiemannSide,
+/// The side K of the contact whose star state a face sees, in the face's frame:
+/// `d = ρ_K (S_K − u_K)`, `s_k` = S_K.
+struct StarSide {
+    rho: f64,
     un: f64,
     ut: f64,
+    p: f64,
+    e: f64,
+    e_per_mass: f64,
     d: f64,
     s_k: f64,
-    s_star: f64,
-    w: f64,
-) -> [f64; 4] {
-    let (rho, p, e) = (side.rho, side.p, side.e);
-    let f = physical_minus_w(rho, un, ut, p, e, 0.0);
-    let factor = d / (s_k - s_star);
+}
+
+/// `F_K + S_K (U*_K − U_K) − w U*_K` for the star region on side K (Toro (10.38)–(10.39),
+/// with `ρ*_K = d/(S_K − S*)` and `E*_K = ρ*_K E_K/ρ_K + (S* − u_K)(S* d + p_K)/(S_K − S*)`,
+/// one division).
+#[inline(always)]
+fn star_flux(k: &StarSide, s_star: f64, w: f64) -> [f64; 4] {
+    let f = physical_minus_w(k.rho, k.un, k.ut, k.p, k.e, 0.0);
+    let inv = 1.0 / (k.s_k - s_star);
+    let factor = k.d * inv;
     let star = [
         factor,
         factor * s_star,
-        factor * ut,
-        factor * (side.e_per_mass + (s_star - un) * (s_star + p / d)),
+        factor * k.ut,
+        factor * k.e_per_mass + (s_star - k.un) * (s_star * k.d + k.p) * inv,
     ];
-    let u = [rho, rho * un, rho * ut, e];
+    let u = [k.rho, k.rho * k.un, k.rho * k.ut, k.e];
     let mut out = [0.0; 4];
     for i in 0..4 {
-        out[i] = f[i] + s_k * (star[i] - u[i]) - w * star[i];
+        out[i] = f[i] + k.s_k * (star[i] - u[i]) - w * star[i];
     }
     out
 }
@@ -322,6 +608,60 @@ mod tests {
                 want[3] += w.p * un;
                 for i in 0..4 {
                     assert!((f[i] - want[i]).abs() < 1e-9 * (1.0 + want[i].abs()));
+                }
+            }
+        }
+    }
+
+    /// The four-lane flux equals the scalar flux face by face, in every wave
+    /// configuration (subsonic either side of the contact, supersonic either way, a
+    /// moving face).
+    #[test]
+    fn hllc_x4_matches_the_scalar_flux() {
+        let state = |rho: f64, u_z: f64, u_r: f64, p: f64| Primitive { rho, u_z, u_r, p };
+        let pairs = [
+            (state(1.0, 0.0, 0.0, 1e5), state(0.125, 0.0, 0.0, 1e4), 0.0),
+            (
+                state(1.2, 30.0, -5.0, 1e5),
+                state(1.1, 20.0, 4.0, 1.2e5),
+                -10.0,
+            ),
+            (
+                state(1.2, 800.0, 3.0, 1e5),
+                state(1.0, 700.0, 1.0, 1e5),
+                0.0,
+            ),
+            (
+                state(1.2, -800.0, 3.0, 1e5),
+                state(1.0, -700.0, 1.0, 1e5),
+                0.0,
+            ),
+            (state(2.0, 1.0, 0.5, 3e5), state(2.0, -1.0, 0.5, 3e5), 150.0),
+            (
+                state(0.9, -2.0, 0.0, 0.9e5),
+                state(1.3, 3.0, 0.1, 1.3e5),
+                2.5,
+            ),
+            (state(1.0, 0.0, 0.0, 1e5), state(1.0, 0.0, 0.0, 1e5), -400.0),
+            (state(5.0, 10.0, 1.0, 9e5), state(0.5, -10.0, 2.0, 5e4), 1.0),
+        ];
+        for normal in [AXIAL, RADIAL] {
+            for chunk in pairs.chunks(LANES) {
+                let left = [chunk[0].0, chunk[1].0, chunk[2].0, chunk[3].0];
+                let right = [chunk[0].1, chunk[1].1, chunk[2].1, chunk[3].1];
+                let w = [chunk[0].2, chunk[1].2, chunk[2].2, chunk[3].2];
+                let lanes = AIR.hllc_flux_x4(&left, &right, normal, w);
+                for i in 0..LANES {
+                    let scalar = AIR.hllc_flux(&left[i], &right[i], normal, w[i]);
+                    for c in 0..4 {
+                        let tol = 1e-12 * (1.0 + scalar[c].abs());
+                        assert!(
+                            (lanes[i][c] - scalar[c]).abs() < tol,
+                            "normal {normal} face {i} component {c}: {} vs {}",
+                            lanes[i][c],
+                            scalar[c]
+                        );
+                    }
                 }
             }
         }

@@ -11,7 +11,9 @@
 //! the step is bounded by the larger of the two directions' Courant rates instead of
 //! their sum (Toro, *Riemann Solvers and Numerical Methods for Fluid Dynamics*, §16.2).
 
-use super::euler::{Conserved, IdealGas, NonPhysicalCell, Primitive, RiemannSide, AXIAL, RADIAL};
+use super::euler::{
+    Conserved, IdealGas, NonPhysicalCell, Primitive, RiemannSide, AXIAL, LANES, RADIAL,
+};
 use super::muscl::{predict_axial, predict_radial, FaceStates, HI, LO};
 use super::ports::PortFootprint;
 use crate::solver::chambers::{ChamberTotals, Delivery, PistonMotion};
@@ -71,6 +73,8 @@ pub struct Chamber {
     ring_centroid: Vec<f64>,
     /// 2/(r₊² − r₋²) of each ring (1/m²): the radial sweep's face-area-over-volume.
     radial_metric: Vec<f64>,
+    /// 1/(r₊ − r₋) of each ring (1/m).
+    inv_dr: Vec<f64>,
     nr: usize,
     nz: usize,
     cover_z: f64,
@@ -130,6 +134,9 @@ impl Chamber {
         let radial_metric = (0..nr)
             .map(|j| 2.0 / (r_faces[j + 1].powi(2) - r_faces[j].powi(2)))
             .collect();
+        let inv_dr = (0..nr)
+            .map(|j| 1.0 / (r_faces[j + 1] - r_faces[j]))
+            .collect();
         let mut chamber = Chamber {
             name: geometry.name,
             gas,
@@ -139,6 +146,7 @@ impl Chamber {
             ring_area,
             ring_centroid,
             radial_metric,
+            inv_dr,
             nr,
             nz: 0,
             cover_z: geometry.cover_z,
@@ -525,16 +533,6 @@ impl Chamber {
         }
     }
 
-    /// The Riemann-problem side cell `idx` presents at its face `slot` of the sweep.
-    #[inline(always)]
-    fn face_side(&self, idx: usize, slot: usize) -> RiemannSide {
-        if self.scheme.order >= 2 {
-            self.gas.riemann_side(&self.faces[idx][slot])
-        } else {
-            self.sides[idx]
-        }
-    }
-
     #[inline(always)]
     fn face_state(&self, idx: usize, slot: usize) -> &Primitive {
         if self.scheme.order >= 2 {
@@ -584,12 +582,24 @@ impl Chamber {
         }
         let w = self.grid_speed(k as f64 / nz as f64, piston_velocity);
         let (lo_row, hi_row) = ((k - 1) * nr, k * nr);
-        for (ir, f) in out.iter_mut().enumerate() {
-            *f = self.gas.hllc_flux_sides(
-                &self.face_side(lo_row + ir, HI),
-                &self.face_side(hi_row + ir, LO),
+        if self.scheme.order >= 2 {
+            batch_fluxes(
+                &self.gas,
                 AXIAL,
                 w,
+                |ir| self.faces[lo_row + ir][HI],
+                |ir| self.faces[hi_row + ir][LO],
+                out,
+            );
+        } else {
+            let sides = &self.sides;
+            batch_side_fluxes(
+                &self.gas,
+                AXIAL,
+                w,
+                &sides[lo_row..hi_row],
+                &sides[hi_row..hi_row + nr],
+                out,
             );
         }
     }
@@ -645,12 +655,24 @@ impl Chamber {
             } else {
                 [0.0; 4]
             };
-            for (j, f) in flux.iter_mut().enumerate().take(nr).skip(1) {
-                *f = self.gas.hllc_flux_sides(
-                    &self.face_side(row + j - 1, HI),
-                    &self.face_side(row + j, LO),
+            if order2 {
+                batch_fluxes(
+                    &self.gas,
                     RADIAL,
                     0.0,
+                    |j| self.faces[row + j][HI],
+                    |j| self.faces[row + j + 1][LO],
+                    &mut flux[1..nr],
+                );
+            } else {
+                let sides = &self.sides[row..row + nr];
+                batch_side_fluxes(
+                    &self.gas,
+                    RADIAL,
+                    0.0,
+                    &sides[..nr - 1],
+                    &sides[1..],
+                    &mut flux[1..nr],
                 );
             }
             let w = self.face_state(row + nr - 1, HI);
@@ -709,30 +731,56 @@ impl Chamber {
         }
     }
 
-    /// Recompute primitives (and the first-order Riemann sides); when `FULL`, also the
+    /// Recompute primitives; when `FULL`, also the
     /// CFL rate and the peak pressure. Fails on the first non-physical cell, naming it.
     fn refresh<const FULL: bool>(&mut self, t: f64) -> Result<(), SolverError> {
         let (nr, nz) = (self.nr, self.nz);
-        let dz = self.dz();
+        let inv_dz = 1.0 / self.dz();
         let mut max_rate: f64 = 0.0;
         let mut peak: f64 = 0.0;
         let order1 = self.scheme.order < 2;
         for iz in 0..nz {
             let grid_speed = self.grid_speed((iz as f64 + 0.5) / nz as f64, self.piston_speed);
-            for ir in 0..nr {
-                let idx = iz * nr + ir;
-                let w = match self.gas.try_to_primitive(&self.cons[idx]) {
-                    Ok(w) => w,
+            let row = iz * nr;
+            let mut ir = 0;
+            // Four cells at a time while they are physical, then one by one (which
+            // names a failing cell).
+            while ir + LANES <= nr {
+                let idx = row + ir;
+                let Some((prim, sides)) = self.gas.try_to_sides_x4(&self.cons[idx..idx + LANES])
+                else {
+                    break;
+                };
+                for lane in 0..LANES {
+                    let (w, side) = (&prim[lane], &sides[lane]);
+                    if FULL {
+                        let inv_dr = self.inv_dr[ir + lane];
+                        let rate = IdealGas::signal_rate(w, side.a, grid_speed, inv_dz, inv_dr);
+                        max_rate = max_rate.max(rate);
+                        peak = peak.max(w.p);
+                    }
+                }
+                self.prim[idx..idx + LANES].copy_from_slice(&prim);
+                if order1 {
+                    self.sides[idx..idx + LANES].copy_from_slice(&sides);
+                }
+                ir += LANES;
+            }
+            for ir in ir..nr {
+                let idx = row + ir;
+                let (w, side) = match self.gas.try_to_side(&self.cons[idx]) {
+                    Ok(found) => found,
                     Err(e) => return Err(self.non_physical(t, iz, ir, &e)),
                 };
                 if FULL {
-                    let dr = self.r_faces[ir + 1] - self.r_faces[ir];
-                    max_rate = max_rate.max(self.gas.signal_rate(&w, grid_speed, dz, dr));
+                    let rate =
+                        IdealGas::signal_rate(&w, side.a, grid_speed, inv_dz, self.inv_dr[ir]);
+                    max_rate = max_rate.max(rate);
                     peak = peak.max(w.p);
                 }
                 self.prim[idx] = w;
                 if order1 {
-                    self.sides[idx] = self.gas.riemann_side(&w);
+                    self.sides[idx] = side;
                 }
             }
         }
@@ -832,5 +880,59 @@ impl Chamber {
             field.u_z.push(w.u_z);
         }
         field
+    }
+}
+
+/// The fluxes of `out.len()` faces, [`LANES`] at a time: face `i` between the states
+/// `left(i)` and `right(i)`, all at grid speed `w`. A last partial batch repeats its
+/// last face in the spare lanes.
+#[inline(always)]
+fn batch_fluxes(
+    gas: &IdealGas,
+    normal: usize,
+    w: f64,
+    left: impl Fn(usize) -> Primitive,
+    right: impl Fn(usize) -> Primitive,
+    out: &mut [Conserved],
+) {
+    let count = out.len();
+    for (batch, chunk) in out.chunks_mut(LANES).enumerate() {
+        let first = batch * LANES;
+        let face = |lane: usize| (first + lane).min(count - 1);
+        let lefts = [left(face(0)), left(face(1)), left(face(2)), left(face(3))];
+        let rights = [
+            right(face(0)),
+            right(face(1)),
+            right(face(2)),
+            right(face(3)),
+        ];
+        let fluxes = gas.hllc_flux_x4(&lefts, &rights, normal, [w; LANES]);
+        chunk.copy_from_slice(&fluxes[..chunk.len()]);
+    }
+}
+
+/// [`batch_fluxes`] from precomputed sides: face `i` between `left[i]` and `right[i]`.
+#[inline(always)]
+fn batch_side_fluxes(
+    gas: &IdealGas,
+    normal: usize,
+    w: f64,
+    left: &[RiemannSide],
+    right: &[RiemannSide],
+    out: &mut [Conserved],
+) {
+    let count = out.len();
+    for (batch, chunk) in out.chunks_mut(LANES).enumerate() {
+        let first = batch * LANES;
+        let face = |lane: usize| (first + lane).min(count - 1);
+        let lefts = [left[face(0)], left[face(1)], left[face(2)], left[face(3)]];
+        let rights = [
+            right[face(0)],
+            right[face(1)],
+            right[face(2)],
+            right[face(3)],
+        ];
+        let fluxes = gas.hllc_flux_x4_sides(&lefts, &rights, normal, [w; LANES]);
+        chunk.copy_from_slice(&fluxes[..chunk.len()]);
     }
 }

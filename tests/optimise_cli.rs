@@ -74,3 +74,63 @@ fn max_evaluations_on_the_command_line_is_checked_too() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("samples"));
 }
+
+/// The demonstration through the real binary: `catapult optimise` on an example
+/// study prints the best design's full case (`best.case`); `catapult run` on that case
+/// alone says it is feasible.
+fn the_best_case_of_an_example_study_is_feasible_when_run(method: &str) {
+    let study = format!(
+        "{}/examples/study-{method}.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let out = catapult().args(["optimise", &study]).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let result: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert!(result["evaluations"].as_array().unwrap().len() <= 300);
+    let best = &result["best"];
+    assert!(
+        best.is_object(),
+        "{method}: no best design: {}",
+        result["message"]
+    );
+    let case = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(case.path(), serde_json::to_vec(&best["case"]).unwrap()).unwrap();
+
+    let out = catapult()
+        .args(["run", case.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert_eq!(run["feasible"], true, "{}", run["constraints"]);
+    let impact = run["metrics"]["impact_speed"].as_f64().unwrap();
+    let bounce = run["metrics"]["bounce_back"].as_f64().unwrap();
+    assert!(impact <= 1.1, "impact {impact}");
+    assert!(bounce <= 0.005, "bounce back {bounce}");
+    assert_eq!(run["case_hash"], best["evaluation"]["case_hash"]);
+    assert_eq!(run["metrics"], best["evaluation"]["metrics"]);
+    eprintln!(
+        "{method}: {} (evaluation {}) → catapult run: feasible, exit {}, impact {impact}, bounce {bounce}",
+        best["evaluation"]["variables"],
+        best["evaluation"]["index"],
+        run["metrics"]["uav_exit_speed"]
+    );
+}
+
+#[test]
+fn the_gradient_example_ends_with_a_design_that_runs_feasible() {
+    the_best_case_of_an_example_study_is_feasible_when_run("gradient");
+}
+
+#[test]
+fn the_nelder_mead_example_ends_with_a_design_that_runs_feasible() {
+    the_best_case_of_an_example_study_is_feasible_when_run("nelder-mead");
+}

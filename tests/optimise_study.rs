@@ -70,7 +70,7 @@ fn bad_studies_get_one_error_per_field_with_its_path() {
     assert_eq!(field_errors(v), vec!["variables[0].upper"]);
 }
 
-/// The best (or closest) design re-run through `solver::run` gives the same metrics, and
+/// The best design re-run through `solver::run` gives the same metrics, and
 /// its case is the study's case with the design's variables.
 fn check_reproducible(study: &Study, evaluation: &Evaluation, case: &Case) {
     for (v, &x) in study.variables.iter().zip(&evaluation.variables) {
@@ -81,15 +81,15 @@ fn check_reproducible(study: &Study, evaluation: &Evaluation, case: &Case) {
     assert_eq!(rerun.result.case_hash, evaluation.case_hash);
 }
 
-/// The example studies (case-format.md's three variables and bounds, maximise UAV exit
-/// speed, impact ≤ 1.1 m/s, bounce-back ≤ 5 mm) from the paper's 0.72 m braking length.
+/// The example studies (case-format.md's three variables, maximise UAV exit speed,
+/// impact ≤ 1.1 m/s, bounce-back ≤ 5 mm) from the paper's 0.72 m braking length.
 /// Start: impact 7.30 m/s, bounce-back 0.155 m, normalised violation 35.6.
 ///
-/// In the lumped model as it stands the box holds no feasible design (dense sweeps find a
-/// least violation of ≈ 0.35, see the report), so what is checked is: at most 300
-/// evaluations, the violation cut by more than 50× from the start, the verdict consistent
-/// (a best design is feasible; otherwise the closest is the least-violating evaluation),
-/// and the reported design reproducible with `solver::run`.
+/// The braking-length lower bound is 0.05 m, not case-format.md's 0.3 m: with RV2
+/// re-opening at the first stop the 0.3 m box holds no feasible design (see
+/// `the_original_box_has_no_feasible_design_and_the_widened_one_has`). Both methods must
+/// end with a feasible best design within 300 evaluations, the same metrics and case hash
+/// when the best case is re-run through `solver::run`, and feasible there too.
 fn reference_study(method: &str) -> (Study, catapult::optimise::StudyResult) {
     let study = example(method);
     let result = run_study(&study, &evaluator(), &StudyHooks::default()).expect("study runs");
@@ -97,42 +97,88 @@ fn reference_study(method: &str) -> (Study, catapult::optimise::StudyResult) {
     let start = &result.evaluations[0];
     assert_eq!(start.variables, vec![0.72, 0.03, 0.06]);
     assert!(!start.feasible);
-    match (&result.best, &result.closest) {
-        (Some(best), None) => {
-            assert!(best.evaluation.feasible);
-            check_reproducible(&study, &best.evaluation, &best.case);
-            let rerun = solver::run(&best.case, &Default::default()).unwrap();
-            assert!(rerun.result.feasible, "{:?}", rerun.result.constraints);
-        }
-        (None, Some(closest)) => {
-            let least = result
-                .evaluations
-                .iter()
-                .map(|e| e.violation)
-                .fold(f64::INFINITY, f64::min);
-            assert_eq!(closest.violation, least);
-            assert!(
-                closest.violation < start.violation / 50.0,
-                "closest {} vs start {}",
-                closest.violation,
-                start.violation
-            );
-            let case = study.design_case(&closest.variables).unwrap();
-            check_reproducible(&study, closest, &case);
-        }
-        other => panic!("inconsistent verdict {other:?}"),
-    }
+    let best = result.best.as_ref().unwrap_or_else(|| {
+        panic!(
+            "{method}: no feasible design in {} evaluations, closest {:?}",
+            result.evaluations.len(),
+            result.closest
+        )
+    });
+    assert!(result.closest.is_none(), "a best design and a closest one");
+    assert!(best.evaluation.feasible);
+    check_reproducible(&study, &best.evaluation, &best.case);
+    let rerun = solver::run(&best.case, &Default::default()).unwrap();
+    assert!(rerun.result.feasible, "{:?}", rerun.result.constraints);
+    let m = &rerun.result.metrics;
+    assert!(m.impact_speed <= 1.1 && m.bounce_back <= 0.005, "{m:?}");
+    eprintln!(
+        "{method}: best design {:?} (evaluation {} of {}): exit {:.3} m/s, impact {:.4} m/s, \
+         bounce back {:.2} mm, peak cushion pressure {:.2} bar",
+        best.evaluation.variables,
+        best.evaluation.index,
+        result.evaluations.len(),
+        m.uav_exit_speed.unwrap_or(f64::NAN),
+        m.impact_speed,
+        m.bounce_back * 1e3,
+        m.peak_cushion_pressure / 1e5,
+    );
     (study, result)
 }
 
 #[test]
 fn nelder_mead_on_the_reference_case() {
-    reference_study("nelder-mead");
+    let (study, _) = reference_study("nelder-mead");
+    assert_eq!(study.nelder_mead.initial_step, 0.25);
 }
 
 #[test]
 fn gradient_on_the_reference_case() {
     reference_study("gradient");
+}
+
+/// Why the example studies' braking-length bound is 0.05 m and not case-format.md's 0.3 m.
+/// Measured: a 20 000-sample Latin hypercube (seed 7) over the 0.3–4 m box finds no
+/// feasible design (least normalised violation 0.65, at braking 0.314 m, impact 1.82 m/s):
+/// with RV2 re-opening at the first stop and 15 ms valve delays, the trapped cushion is a
+/// gas spring that throws the piston back before RV2 opens. The feasible designs lie in a
+/// thin sheet (RV2 ≈ 34 mm) at braking lengths 0.05–0.25 m. Here the same 1500-sample
+/// hypercube (seed 3) over both boxes: none in the original one, at least one in the
+/// widened one (two, measured: [0.168, 0.0351, 0.0340] and [0.0586, 0.0333, 0.0346]; the
+/// second has the same valve diameters as the original box's closest sample, at braking
+/// 0.308 m, violation 0.55).
+#[test]
+fn the_original_box_has_no_feasible_design_and_the_widened_one_has() {
+    let sweep = |lower: f64| {
+        let mut study = small_sweep(1500);
+        study.seed = 3;
+        study.variables[0].lower = lower;
+        run_study(&study, &evaluator(), &StudyHooks::default()).unwrap()
+    };
+    let original = sweep(0.3);
+    assert_eq!(original.evaluations.len(), 1500);
+    assert!(
+        original.best.is_none(),
+        "a feasible design in the 0.3 m box: {:?}",
+        original.best.map(|b| b.evaluation)
+    );
+    assert!(original.evaluations.iter().all(|e| !e.feasible));
+    let closest = original.closest.expect("the closest design");
+    eprintln!(
+        "0.3 m box: no feasible design, closest {:?} violation {:.3}",
+        closest.variables, closest.violation
+    );
+
+    let widened = sweep(0.05);
+    let feasible: Vec<&Evaluation> = widened.evaluations.iter().filter(|e| e.feasible).collect();
+    assert!(!feasible.is_empty(), "closest {:?}", widened.closest);
+    for e in &feasible {
+        eprintln!(
+            "0.05 m box: feasible {:?} exit {:?}",
+            e.variables, e.objective
+        );
+        assert!(e.variables[0] < 0.3, "{:?}", e.variables);
+    }
+    assert!(widened.best.is_some());
 }
 
 /// Counts the cases it solves, fails those with a large RV1 diameter.

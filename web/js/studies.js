@@ -6,14 +6,15 @@ import { badge, fmt, h, progressBar, replace, setProgress, unitOfMetric, when } 
 
 const FINISHED = ['succeeded', 'failed', 'cancelled'];
 
-/** The study of case-format.md over a given case. */
+/** The study of case-format.md over a given case, with the braking-length bound widened to
+ *  0.05 m as in examples/study-*.json: the 0.3 m box holds no feasible design (README). */
 export function defaultStudy(example) {
   const limits = example.limits || {};
   return {
     name: 'reference-damper',
     case: example,
     variables: [
-      { path: 'control.braking_length', lower: 0.3, upper: 4.0 },
+      { path: 'control.braking_length', lower: 0.05, upper: 4.0 },
       { path: 'valves.rv1.diameter', lower: 0.01, upper: 0.08 },
       { path: 'valves.rv2.diameter', lower: 0.02, upper: 0.10 },
     ],

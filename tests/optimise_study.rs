@@ -87,7 +87,7 @@ fn check_reproducible(study: &Study, evaluation: &Evaluation, case: &Case) {
 ///
 /// The braking-length lower bound is 0.05 m, not case-format.md's 0.3 m: with RV2
 /// re-opening at the first stop the 0.3 m box holds no feasible design (see
-/// `the_original_box_has_no_feasible_design_and_the_widened_one_has`). Both methods must
+/// `the_original_box_has_no_feasible_design`). Both methods must
 /// end with a feasible best design within 300 evaluations, the same metrics and case hash
 /// when the best case is re-run through `solver::run`, and feasible there too.
 fn reference_study(method: &str) -> (Study, catapult::optimise::StudyResult) {
@@ -141,20 +141,15 @@ fn gradient_on_the_reference_case() {
 /// feasible design (least normalised violation 0.65, at braking 0.314 m, impact 1.82 m/s):
 /// with RV2 re-opening at the first stop and 15 ms valve delays, the trapped cushion is a
 /// gas spring that throws the piston back before RV2 opens. The feasible designs lie in a
-/// thin sheet (RV2 ≈ 34 mm) at braking lengths 0.05–0.25 m. Here the same 1500-sample
-/// hypercube (seed 3) over both boxes: none in the original one, at least one in the
-/// widened one (two, measured: [0.168, 0.0351, 0.0340] and [0.0586, 0.0333, 0.0346]; the
-/// second has the same valve diameters as the original box's closest sample, at braking
-/// 0.308 m, violation 0.55).
+/// thin sheet (RV2 ≈ 34 mm) at braking lengths 0.05–0.25 m, where both methods find one
+/// (`nelder_mead_on_the_reference_case`, `gradient_on_the_reference_case`). Here: a
+/// 1500-sample hypercube over the original box finds none.
 #[test]
-fn the_original_box_has_no_feasible_design_and_the_widened_one_has() {
-    let sweep = |lower: f64| {
-        let mut study = small_sweep(1500);
-        study.seed = 3;
-        study.variables[0].lower = lower;
-        run_study(&study, &evaluator(), &StudyHooks::default()).unwrap()
-    };
-    let original = sweep(0.3);
+fn the_original_box_has_no_feasible_design() {
+    let mut study = small_sweep(1500);
+    study.seed = 3;
+    study.variables[0].lower = 0.3;
+    let original = run_study(&study, &evaluator(), &StudyHooks::default()).unwrap();
     assert_eq!(original.evaluations.len(), 1500);
     assert!(
         original.best.is_none(),
@@ -167,18 +162,7 @@ fn the_original_box_has_no_feasible_design_and_the_widened_one_has() {
         "0.3 m box: no feasible design, closest {:?} violation {:.3}",
         closest.variables, closest.violation
     );
-
-    let widened = sweep(0.05);
-    let feasible: Vec<&Evaluation> = widened.evaluations.iter().filter(|e| e.feasible).collect();
-    assert!(!feasible.is_empty(), "closest {:?}", widened.closest);
-    for e in &feasible {
-        eprintln!(
-            "0.05 m box: feasible {:?} exit {:?}",
-            e.variables, e.objective
-        );
-        assert!(e.variables[0] < 0.3, "{:?}", e.variables);
-    }
-    assert!(widened.best.is_some());
+    assert!(closest.variables[0] >= 0.3);
 }
 
 /// Counts the cases it solves, fails those with a large RV1 diameter.

@@ -623,7 +623,7 @@ components:
           properties:
             fidelity: { $ref: "#/components/schemas/Fidelity" }
             t_end: { type: number, exclusiveMinimum: 0, default: 0.8, description: "s; at most the service's max_t_end." }
-            cells_radial: { type: integer, minimum: 1, default: 20 }
+            cells_radial: { type: integer, minimum: 1, default: 20, description: "Radial cells across the bore radius; the chamber with the rod keeps the cells outside it (same radial cell size in both chambers)." }
             cell_size: { type: number, exclusiveMinimum: 0, default: 0.01, description: m }
             cfl: { type: number, exclusiveMinimum: 0, maximum: 1, default: 0.8 }
             order: { type: integer, enum: [1, 2], default: 2 }

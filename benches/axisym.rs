@@ -122,7 +122,7 @@ fn main() {
         let s = &out.result.stats;
         let m = &out.result.metrics;
         println!(
-            "reference case (axisymmetric, order {order}): wall {:.2} s (CPU {cpu:.2} s), {} steps, {:.3e} cell updates, {:.2} M cell updates/s; exit speed {:.3} m/s, peak cushion {:.3} bar",
+            "reference case (axisymmetric, order {order}, one core): wall {:.2} s (CPU {cpu:.2} s), {} steps, {:.3e} cell updates, {:.2} M cell updates/s; exit speed {:.3} m/s, peak cushion {:.3} bar",
             s.wall_time_s,
             s.steps,
             s.cell_updates as f64,

@@ -341,7 +341,9 @@ pub struct SolverSettings {
     pub fidelity: Fidelity,
     /// End of the simulation (s).
     pub t_end: f64,
-    /// Radial cells of the axisymmetric grid (–).
+    /// Radial cells of the axisymmetric grid across the bore radius (–). The chamber
+    /// with the rod keeps the cells outside the rod (the paper's one grid with the rod
+    /// a wall in it), so both chambers have the same radial cell size.
     pub cells_radial: usize,
     /// Target axial cell size of the axisymmetric grid (m).
     pub cell_size: f64,

@@ -71,6 +71,12 @@ impl AxisymChambers {
             DriveSide::Cap => (0.0, rod_radius),
         };
         let area = |inner: f64| std::f64::consts::PI * (bore_radius.powi(2) - inner.powi(2));
+        // `cells_radial` spans the bore radius, as in the paper's single grid with the rod
+        // a wall inside it: the rod's chamber keeps the cells outside the rod, so both
+        // chambers have the same radial cell size.
+        let radial_cells = |inner: f64| {
+            ((s.cells_radial as f64 * (bore_radius - inner) / bore_radius).round() as usize).max(1)
+        };
         let env = &case.environment;
         let init = &case.initial;
         let state = |p: Option<f64>, t: Option<f64>| {
@@ -86,7 +92,7 @@ impl AxisymChambers {
             name: "drive",
             inner_radius: drive_inner,
             outer_radius: bore_radius,
-            cells_radial: s.cells_radial,
+            cells_radial: radial_cells(drive_inner),
             cover_z: -cyl.dead_volume_drive / area(drive_inner),
             piston_end: PistonEnd::High,
         };
@@ -94,7 +100,7 @@ impl AxisymChambers {
             name: "cushion",
             inner_radius: cushion_inner,
             outer_radius: bore_radius,
-            cells_radial: s.cells_radial,
+            cells_radial: radial_cells(cushion_inner),
             cover_z: cyl.stroke + cyl.dead_volume_cushion / area(cushion_inner),
             piston_end: PistonEnd::Low,
         };

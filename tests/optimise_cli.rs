@@ -6,6 +6,17 @@ fn catapult() -> Command {
     Command::new(env!("CARGO_BIN_EXE_catapult"))
 }
 
+/// Run the binary with `args`: it must succeed and print JSON on stdout.
+fn json_of(args: &[&str]) -> serde_json::Value {
+    let out = catapult().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
 fn example_with(edit: impl FnOnce(&mut serde_json::Value)) -> tempfile::NamedTempFile {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-sweep.json");
     let mut study: serde_json::Value =
@@ -83,13 +94,7 @@ fn the_best_case_of_an_example_study_is_feasible_when_run(method: &str) {
         "{}/examples/study-{method}.json",
         env!("CARGO_MANIFEST_DIR")
     );
-    let out = catapult().args(["optimise", &study]).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let result: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    let result = json_of(&["optimise", &study]);
     assert!(result["evaluations"].as_array().unwrap().len() <= 300);
     let best = &result["best"];
     assert!(
@@ -100,16 +105,7 @@ fn the_best_case_of_an_example_study_is_feasible_when_run(method: &str) {
     let case = tempfile::NamedTempFile::new().unwrap();
     std::fs::write(case.path(), serde_json::to_vec(&best["case"]).unwrap()).unwrap();
 
-    let out = catapult()
-        .args(["run", case.path().to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let run: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    let run = json_of(&["run", case.path().to_str().unwrap()]);
     assert_eq!(run["feasible"], true, "{}", run["constraints"]);
     let impact = run["metrics"]["impact_speed"].as_f64().unwrap();
     let bounce = run["metrics"]["bounce_back"].as_f64().unwrap();

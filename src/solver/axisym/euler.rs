@@ -160,7 +160,14 @@ impl IdealGas {
             if base <= 0.0 {
                 0.0
             } else {
-                w.p * base.powf(2.0 * g / (g - 1.0))
+                // 2γ/(γ − 1) is a whole number for air (7): powi is several times faster.
+                let exponent = 2.0 * g / (g - 1.0);
+                let whole = exponent.round();
+                if (exponent - whole).abs() < 1e-9 && whole.abs() < 64.0 {
+                    w.p * base.powi(whole as i32)
+                } else {
+                    w.p * base.powf(exponent)
+                }
             }
         }
     }

@@ -370,15 +370,17 @@ impl Chamber {
 
     /// Volume-mean pressure (Pa) and mass-mean temperature (K).
     pub fn mean_state(&self) -> (f64, f64) {
-        let (mut pv, mut v, mut mt, mut m) = (0.0, 0.0, 0.0, 0.0);
-        for (i, w) in self.prim.iter().enumerate() {
-            let vol = self.ring_area[i % self.nr];
-            pv += w.p * vol;
-            v += vol;
-            mt += w.rho * vol * self.gas.temperature(w);
-            m += w.rho * vol;
+        // Every row has the same cell length, so ring areas weigh the cells; and the
+        // mass-weighted temperature is Σ ρV·p/(ρR) / Σ ρV = Σ pV / (R Σ ρV).
+        let (mut pa, mut ra) = (0.0, 0.0);
+        for row in self.prim.chunks_exact(self.nr) {
+            for (w, &area) in row.iter().zip(&self.ring_area) {
+                pa += w.p * area;
+                ra += w.rho * area;
+            }
         }
-        (pv / v, mt / m)
+        let area = self.nz as f64 * self.ring_area.iter().sum::<f64>();
+        (pa / area, pa / (self.gas.gas_constant * ra))
     }
 
     /// Add `delta` (conserved × volume: kg, kg·m/s, kg·m/s, J) over `dt` (s) to cell
@@ -760,9 +762,14 @@ impl Chamber {
                         peak = peak.max(w.p);
                     }
                 }
-                self.prim[idx..idx + LANES].copy_from_slice(&prim);
+                // Element by element: a slice copy of this size is a memmove call.
+                for (dst, src) in self.prim[idx..idx + LANES].iter_mut().zip(&prim) {
+                    *dst = *src;
+                }
                 if order1 {
-                    self.sides[idx..idx + LANES].copy_from_slice(&sides);
+                    for (dst, src) in self.sides[idx..idx + LANES].iter_mut().zip(&sides) {
+                        *dst = *src;
+                    }
                 }
                 ir += LANES;
             }
@@ -907,7 +914,9 @@ fn batch_fluxes(
             right(face(3)),
         ];
         let fluxes = gas.hllc_flux_x4(&lefts, &rights, normal, [w; LANES]);
-        chunk.copy_from_slice(&fluxes[..chunk.len()]);
+        for (dst, src) in chunk.iter_mut().zip(&fluxes) {
+            *dst = *src;
+        }
     }
 }
 
@@ -933,6 +942,8 @@ fn batch_side_fluxes(
             right[face(3)],
         ];
         let fluxes = gas.hllc_flux_x4_sides(&lefts, &rights, normal, [w; LANES]);
-        chunk.copy_from_slice(&fluxes[..chunk.len()]);
+        for (dst, src) in chunk.iter_mut().zip(&fluxes) {
+            *dst = *src;
+        }
     }
 }

@@ -157,13 +157,20 @@ paths:
       tags: [cases]
       operationId: getCaseFrames
       summary: Field frames of a succeeded axisymmetric case
-      parameters: [{ $ref: "#/components/parameters/Id" }]
+      parameters:
+        - { $ref: "#/components/parameters/Id" }
+        - name: every
+          in: query
+          required: false
+          description: "Keep every N-th frame and the last one (default 1: all)."
+          schema: { type: integer, minimum: 1, default: 1 }
       responses:
         "200":
           description: The frames.
           content:
             application/json:
               schema: { $ref: "#/components/schemas/FieldFrames" }
+        "400": { $ref: "#/components/responses/BadRequest" }
         "404": { $ref: "#/components/responses/NotFound" }
   /api/v1/studies:
     post:

@@ -260,3 +260,50 @@ async fn bearer_token_guards_every_post_and_reads_stay_open() {
     assert_eq!(code, 200);
     server.stop().await;
 }
+
+/// An axisymmetric case's frames over loopback: all of them, every N-th and the last
+/// with `?every=N`, and a clear 400 for a bad stride.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn frames_are_served_whole_or_thinned() {
+    let server = start(|_| {}).await;
+    let mut case = reference();
+    case["solver"] = serde_json::json!({
+        "fidelity": "axisymmetric", "t_end": 0.01, "cells_radial": 4, "cell_size": 0.05,
+        "frames": 11
+    });
+    let id = server.submit(&case).await;
+    let done = server.wait_finished(&id, RUN).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let (code, all) = server.get_json(&format!("/api/v1/cases/{id}/frames")).await;
+    assert_eq!(code, 200);
+    let times = |doc: &Value| -> Vec<f64> {
+        doc["frames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["t"].as_f64().unwrap())
+            .collect()
+    };
+    let every = times(&all);
+    assert!(every.len() >= 11, "{} frames", every.len());
+    let (code, thinned) = server
+        .get_json(&format!("/api/v1/cases/{id}/frames?every=3"))
+        .await;
+    assert_eq!(code, 200);
+    let mut want: Vec<f64> = every.iter().copied().step_by(3).collect();
+    if (every.len() - 1) % 3 != 0 {
+        want.push(*every.last().unwrap());
+    }
+    assert_eq!(times(&thinned), want);
+    // The rest of the document is unchanged.
+    assert_eq!(thinned["bore_radius"], all["bore_radius"]);
+    assert_eq!(thinned["frames"][1], all["frames"][3]);
+    for bad in ["every=0", "every=x", "stride=2"] {
+        let (code, body) = server
+            .get_json(&format!("/api/v1/cases/{id}/frames?{bad}"))
+            .await;
+        assert_eq!(code, 400, "{bad}: {body}");
+        assert!(body["detail"].as_str().is_some(), "{bad}: {body}");
+    }
+    server.stop().await;
+}

@@ -2,7 +2,7 @@
 
 use super::{accepted, json_body, query, stored_json, time, ApiError, AppState, ListQuery};
 use crate::case::{Case, CaseError};
-use crate::solver::Series;
+use crate::solver::{FieldFrames, Series};
 use crate::store::{CancelOutcome, CaseRow, JobKind, JobStatus, NewCase, ResultPart};
 use axum::body::Bytes;
 use axum::extract::rejection::{BytesRejection, QueryRejection};
@@ -195,11 +195,25 @@ pub(super) async fn series(
     Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], text).into_response())
 }
 
-/// `GET /api/v1/cases/{id}/frames`: field frames of an axisymmetric run.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct FramesQuery {
+    every: Option<usize>,
+}
+
+/// `GET /api/v1/cases/{id}/frames`: field frames of an axisymmetric run; `?every=N`
+/// keeps every N-th frame and the last (a browser need not load all of them).
 pub(super) async fn frames(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    q: Result<Query<FramesQuery>, QueryRejection>,
 ) -> Result<Response, ApiError> {
+    let every = query(q)?.every.unwrap_or(1);
+    if every == 0 {
+        return Err(ApiError::BadRequest(
+            "every must be at least 1, got 0".into(),
+        ));
+    }
     let json = part(&state, &id, ResultPart::Frames)
         .await?
         .ok_or_else(|| {
@@ -207,5 +221,26 @@ pub(super) async fn frames(
                 "case {id} has no field frames (only axisymmetric runs keep them)"
             ))
         })?;
+    let json = if every == 1 {
+        json
+    } else {
+        tokio::task::spawn_blocking(move || thin_frames(&json, every))
+            .await
+            .map_err(|e| ApiError::Internal(e.to_string()))?
+            .map_err(|e| ApiError::Internal(format!("stored frames unreadable: {e}")))?
+    };
     Ok(([(header::CONTENT_TYPE, "application/json")], json).into_response())
+}
+
+/// Every `every`-th frame of a stored frames document, and the last one.
+fn thin_frames(json: &str, every: usize) -> Result<String, serde_json::Error> {
+    let mut doc: FieldFrames = serde_json::from_str(json)?;
+    let last = doc.frames.len().saturating_sub(1);
+    doc.frames = std::mem::take(&mut doc.frames)
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| i % every == 0 || *i == last)
+        .map(|(_, frame)| frame)
+        .collect();
+    serde_json::to_string(&doc)
 }

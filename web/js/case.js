@@ -81,13 +81,22 @@ function renderHead(head, item, reload) {
     h('div', { class: 'muted small' }, `id ${item.id} · hash ${String(item.case_hash || '').slice(0, 12)} · created ${when(item.created_at)} · finished ${when(item.finished_at)}`));
 }
 
+/** Most field frames the page loads: every frame of the paper's grid is ~0.3 MB of JSON. */
+const MAX_FRAMES = 40;
+
+/** The frame stride that keeps an axisymmetric run's page under MAX_FRAMES frames. */
+function frameStride(item) {
+  const requested = Number(item.case?.solver?.frames ?? 200);
+  return Math.max(1, Math.ceil(requested / MAX_FRAMES));
+}
+
 async function renderResult(body, item, ctx) {
   replace(body, h('p', { class: 'muted' }, 'Loading the series…'));
   const result = item.result;
   const fidelity = item.fidelity || result?.fidelity;
   const [seriesRes, framesRes] = await Promise.all([
     api(`/api/v1/cases/${encodeURIComponent(item.id)}/series`),
-    fidelity === 'axisymmetric' ? api(`/api/v1/cases/${encodeURIComponent(item.id)}/frames`) : null,
+    fidelity === 'axisymmetric' ? api(`/api/v1/cases/${encodeURIComponent(item.id)}/frames?every=${frameStride(item)}`) : null,
   ]);
   if (!seriesRes.ok) {
     replace(body, h('p', { class: 'error' }, `Series: ${problemText(seriesRes)}`));

@@ -4,7 +4,8 @@
 //! of the reference case at `fidelity = "axisymmetric"` through `solver::run`.
 //!
 //! `cargo bench --bench axisym` (add `-- --quick` to skip the reference case, `-- --order 1`
-//! for one order only).
+//! for one order only, `-- --serial` or `-- --parallel` for the reference case on one core
+//! or split across two threads only).
 
 use catapult::case::{Case, Fidelity};
 use catapult::solver::axisym::euler::{IdealGas, Primitive};
@@ -106,29 +107,44 @@ fn main() {
     if quick {
         return;
     }
+    // `--serial` or `--parallel` measures the reference case one way only.
+    let modes: Vec<bool> = if args.iter().any(|a| a == "--serial") {
+        vec![false]
+    } else if args.iter().any(|a| a == "--parallel") {
+        vec![true]
+    } else {
+        vec![false, true]
+    };
     for &order in &orders {
-        let mut case = Case::reference();
-        case.solver.fidelity = Fidelity::Axisymmetric;
-        case.solver.order = order;
-        let cpu0 = cpu_seconds();
-        let out = match run(&case, &RunHooks::default()) {
-            Ok(out) => out,
-            Err(e) => {
-                println!("reference case, order {order}: failed: {e}");
-                continue;
-            }
-        };
-        let cpu = cpu_seconds().zip(cpu0).map_or(f64::NAN, |(c1, c0)| c1 - c0);
-        let s = &out.result.stats;
-        let m = &out.result.metrics;
-        println!(
-            "reference case (axisymmetric, order {order}, one core): wall {:.2} s (CPU {cpu:.2} s), {} steps, {:.3e} cell updates, {:.2} M cell updates/s; exit speed {:.3} m/s, peak cushion {:.3} bar",
-            s.wall_time_s,
-            s.steps,
-            s.cell_updates as f64,
-            s.cell_updates as f64 / s.wall_time_s / 1e6,
-            m.uav_exit_speed.unwrap_or(f64::NAN),
-            m.peak_cushion_pressure / 1e5
-        );
+        for &parallel in &modes {
+            let mut case = Case::reference();
+            case.solver.fidelity = Fidelity::Axisymmetric;
+            case.solver.order = order;
+            let hooks = RunHooks {
+                parallel,
+                ..Default::default()
+            };
+            let cpu0 = cpu_seconds();
+            let out = match run(&case, &hooks) {
+                Ok(out) => out,
+                Err(e) => {
+                    println!("reference case, order {order}: failed: {e}");
+                    continue;
+                }
+            };
+            let cpu = cpu_seconds().zip(cpu0).map_or(f64::NAN, |(c1, c0)| c1 - c0);
+            let s = &out.result.stats;
+            let m = &out.result.metrics;
+            let threads = if parallel { "2 threads" } else { "one core" };
+            println!(
+                "reference case (axisymmetric, order {order}, {threads}): wall {:.2} s (CPU {cpu:.2} s), {} steps, {:.3e} cell updates, {:.2} M cell updates/s; exit speed {:.3} m/s, peak cushion {:.3} bar",
+                s.wall_time_s,
+                s.steps,
+                s.cell_updates as f64,
+                s.cell_updates as f64 / s.wall_time_s / 1e6,
+                m.uav_exit_speed.unwrap_or(f64::NAN),
+                m.peak_cushion_pressure / 1e5
+            );
+        }
     }
 }

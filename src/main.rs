@@ -97,7 +97,12 @@ fn run_case(
             return Ok(ExitCode::from(2));
         }
     };
-    let output = match catapult::solver::run(&case, &Default::default()) {
+    // A single run: the field model may split its sweeps across two threads.
+    let hooks = catapult::solver::RunHooks {
+        parallel: true,
+        ..Default::default()
+    };
+    let output = match catapult::solver::run(&case, &hooks) {
         Ok(o) => o,
         Err(e) => {
             eprintln!("run failed: {e}");

@@ -197,3 +197,32 @@ fn unsupported_inputs_name_the_field() {
         "{err}"
     );
 }
+
+/// Splitting the sweeps' rows across two threads (`RunHooks::parallel`) changes nothing:
+/// every metric, the step and cell-update counts and every frame are identical to the
+/// one-thread run, at both orders, on a grid big enough to split (10 × 140 cells in the
+/// cushion). Source: the split does the same arithmetic per row; tolerance exact.
+#[test]
+fn a_run_split_across_two_threads_is_identical() {
+    for order in [1u8, 2] {
+        let mut case = reference(order);
+        case.solver.fidelity = catapult::case::Fidelity::Axisymmetric;
+        case.solver.cells_radial = 10;
+        case.solver.t_end = 0.03;
+        case.solver.frames = 5;
+        let serial = catapult::solver::run(&case, &Default::default()).unwrap();
+        let hooks = catapult::solver::RunHooks {
+            parallel: true,
+            ..Default::default()
+        };
+        let split = catapult::solver::run(&case, &hooks).unwrap();
+        assert_eq!(split.result.metrics, serial.result.metrics, "order {order}");
+        assert_eq!(split.result.stats.steps, serial.result.stats.steps);
+        assert_eq!(
+            split.result.stats.cell_updates,
+            serial.result.stats.cell_updates
+        );
+        assert_eq!(split.frames, serial.frames, "order {order}");
+        assert_eq!(split.series, serial.series, "order {order}");
+    }
+}

@@ -455,6 +455,7 @@ fn cancel_flag_stops_the_run() {
     let hooks = solver::RunHooks {
         progress: None,
         cancel: Some(&flag),
+        parallel: false,
     };
     assert!(matches!(
         solver::run(&Case::reference(), &hooks),

@@ -99,6 +99,7 @@ pub fn solve(case: &Case, cancel: &AtomicBool, progress: &Progress) -> Solved {
     let hooks = RunHooks {
         progress: Some(&report),
         cancel: Some(cancel),
+        parallel: false,
     };
     let output = match catch_unwind(AssertUnwindSafe(|| solver::run(case, &hooks))) {
         Ok(Ok(output)) => output,

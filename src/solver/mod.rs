@@ -53,6 +53,10 @@ pub struct RunHooks<'a> {
     pub progress: Option<&'a (dyn Fn(f64) + Sync)>,
     /// Raised by the caller to stop the run; the run returns [`SolverError::Cancelled`].
     pub cancel: Option<&'a AtomicBool>,
+    /// Let a field model split its sweeps across two threads (one of them spinning).
+    /// For a single run on an otherwise idle machine (the CLI); the service and studies
+    /// run cases side by side instead and leave it off. The results do not depend on it.
+    pub parallel: bool,
 }
 
 impl RunHooks<'_> {
@@ -72,7 +76,8 @@ pub fn run(case: &Case, hooks: &RunHooks) -> Result<RunOutput, SolverError> {
     match case.solver.fidelity {
         Fidelity::Lumped => driver::simulate(case, driver::Chambers::Lumped, hooks),
         Fidelity::Axisymmetric => {
-            let field = axisym::AxisymChambers::new(case)?;
+            let mut field = axisym::AxisymChambers::new(case)?;
+            field.set_parallel(hooks.parallel);
             driver::simulate(case, driver::Chambers::Field(Box::new(field)), hooks)
         }
     }

@@ -16,9 +16,12 @@ use super::euler::{
 };
 use super::muscl::{predict_axial, predict_radial, FaceStates, HI, LO};
 use super::ports::PortFootprint;
+use super::team::Team;
 use crate::solver::chambers::{ChamberTotals, Delivery, PistonMotion};
 use crate::solver::{ChamberField, SolverError};
 use std::f64::consts::PI;
+use std::ops::Range;
+use std::sync::Arc;
 
 /// Which axial end of a chamber is the piston.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,6 +31,9 @@ pub enum PistonEnd {
     /// The piston is the low-z end (the cushion chamber: piston … cover).
     Low,
 }
+
+/// Fewest cells for which a chamber with a team splits its rows across two threads.
+pub const PARALLEL_MIN_CELLS: usize = 1024;
 
 /// Fewest axial cells a chamber keeps, however short it gets.
 pub const MIN_AXIAL_CELLS: usize = 4;
@@ -91,9 +97,8 @@ pub struct Chamber {
     /// half-step pressure in the radial sweep.
     faces: Vec<FaceStates>,
     half_pressure: Vec<f64>,
-    /// Scratch rows of face fluxes.
-    flux_a: Vec<Conserved>,
-    flux_b: Vec<Conserved>,
+    /// The two threads that split each sweep's rows (see [`Chamber::set_team`]).
+    team: Option<Arc<Team>>,
     /// The piston-face wall pressure per ring at the start of the current coupling
     /// step (Pa): the piston's energy flux (see [`Chamber::advance`]).
     frozen_piston: Vec<f64>,
@@ -157,8 +162,7 @@ impl Chamber {
             sides: Vec::new(),
             faces: Vec::new(),
             half_pressure: Vec::new(),
-            flux_a: Vec::new(),
-            flux_b: Vec::new(),
+            team: None,
             frozen_piston: Vec::new(),
             axial_first: true,
             max_rate: 0.0,
@@ -209,6 +213,13 @@ impl Chamber {
         } else {
             self.sides.resize(n, RiemannSide::default());
         }
+    }
+
+    /// Split each sweep's rows between the two threads of `team` when the chamber has
+    /// at least [`PARALLEL_MIN_CELLS`] cells (`None`: one thread). The results do not
+    /// depend on it.
+    pub fn set_team(&mut self, team: Option<Arc<Team>>) {
+        self.team = team;
     }
 
     /// Chamber name (`drive` or `cushion`).
@@ -606,34 +617,72 @@ impl Chamber {
         }
     }
 
+    /// Where to split the rows between the two threads of the chamber's team: a
+    /// chamber with a team and at least [`PARALLEL_MIN_CELLS`] cells.
+    fn halves(&self) -> Option<(&Team, usize)> {
+        let team = self.team.as_deref()?;
+        (self.nz >= 2 && self.cells() >= PARALLEL_MIN_CELLS).then_some((team, self.nz / 2))
+    }
+
+    /// Run `work(rows, a_rows, b_rows)` over all rows: on two halves at once when
+    /// [`Chamber::halves`] says so, else in one go. `a` and `b` hold `a_row` and
+    /// `b_row` items per row (0 for an unused slice). Returns the larger of the halves'
+    /// pairs, or the first half's error before the second's. The halves do the same
+    /// arithmetic as one pass, so the results do not depend on the split.
+    fn over_rows<A: Send, B: Send>(
+        &self,
+        a: &mut [A],
+        a_row: usize,
+        b: &mut [B],
+        b_row: usize,
+        work: impl Fn(Range<usize>, &mut [A], &mut [B]) -> Result<(f64, f64), SolverError> + Sync,
+    ) -> Result<(f64, f64), SolverError> {
+        let nz = self.nz;
+        match self.halves() {
+            Some((team, m)) => {
+                let (a0, a1) = a.split_at_mut(m * a_row);
+                let (b0, b1) = b.split_at_mut(m * b_row);
+                let work = &work;
+                let (r0, r1) = team.join(|| work(0..m, a0, b0), || work(m..nz, a1, b1));
+                let ((x0, y0), (x1, y1)) = (r0?, r1?);
+                Ok((x0.max(x1), y0.max(y1)))
+            }
+            None => work(0..nz, a, b),
+        }
+    }
+
     /// The axial sweep: the piston moves to `piston_z1` over `dt`, every cell stretches
     /// with the grid, `U₁Δz₁ = U₀Δz₀ − Δt (F₊ − F₋)` (the ring area cancels).
     fn axial_sweep(&mut self, dt: f64, piston_z1: f64, frozen: bool) {
-        let (nr, nz) = (self.nr, self.nz);
-        let dz0 = self.length() / nz as f64;
-        let dz1 = self.length_at(piston_z1) / nz as f64;
+        let nr = self.nr;
+        let dz0 = self.length() / self.nz as f64;
+        let dz1 = self.length_at(piston_z1) / self.nz as f64;
         let piston_velocity = (piston_z1 - self.piston_z) / dt;
         if self.scheme.order >= 2 {
             self.reconstruct_axial(dt, dz0, piston_velocity);
         }
         let (ratio, k_dt) = (dz0 / dz1, dt / dz1);
-        let mut lower = std::mem::take(&mut self.flux_a);
-        let mut upper = std::mem::take(&mut self.flux_b);
-        lower.resize(nr, [0.0; 4]);
-        upper.resize(nr, [0.0; 4]);
-        self.axial_face_fluxes(0, piston_velocity, frozen, &mut lower);
-        for iz in 0..nz {
-            self.axial_face_fluxes(iz + 1, piston_velocity, frozen, &mut upper);
-            let row = &mut self.cons[iz * nr..(iz + 1) * nr];
-            for ((u, lo), hi) in row.iter_mut().zip(&lower).zip(&upper) {
-                for c in 0..4 {
-                    u[c] = u[c] * ratio - k_dt * (hi[c] - lo[c]);
+        let mut cons = std::mem::take(&mut self.cons);
+        let this = &*self;
+        let sweep = |rows: Range<usize>, out: &mut [Conserved], _: &mut [()]| {
+            let mut lower = vec![[0.0; 4]; nr];
+            let mut upper = vec![[0.0; 4]; nr];
+            this.axial_face_fluxes(rows.start, piston_velocity, frozen, &mut lower);
+            for (i, iz) in rows.enumerate() {
+                this.axial_face_fluxes(iz + 1, piston_velocity, frozen, &mut upper);
+                let row = &mut out[i * nr..(i + 1) * nr];
+                for ((u, lo), hi) in row.iter_mut().zip(&lower).zip(&upper) {
+                    for c in 0..4 {
+                        u[c] = u[c] * ratio - k_dt * (hi[c] - lo[c]);
+                    }
                 }
+                std::mem::swap(&mut lower, &mut upper);
             }
-            std::mem::swap(&mut lower, &mut upper);
-        }
-        self.flux_a = lower;
-        self.flux_b = upper;
+            Ok((0.0, 0.0))
+        };
+        // A sweep cannot fail: the refresh after it checks the states.
+        let _ = this.over_rows(&mut cons, nr, &mut [], 0, sweep);
+        self.cons = cons;
         self.piston_z = piston_z1;
     }
 
@@ -641,141 +690,182 @@ impl Chamber {
     /// `U₁ = U₀ − Δt·2/(r₊² − r₋²)·(r₊F₊ − r₋F₋ − p (r₊ − r₋) ê_r)` (the axial cell
     /// length cancels).
     fn radial_sweep(&mut self, dt: f64) {
-        let (nr, nz) = (self.nr, self.nz);
+        let nr = self.nr;
         let order2 = self.scheme.order >= 2;
         if order2 {
             self.reconstruct_radial(dt);
         }
-        let mut flux = std::mem::take(&mut self.flux_a);
-        flux.resize(nr + 1, [0.0; 4]);
         let r_in = self.r_faces[0];
-        for iz in 0..nz {
-            let row = iz * nr;
-            flux[0] = if r_in > 0.0 {
-                let w = self.face_state(row, LO);
-                [0.0, 0.0, self.gas.wall_pressure(w, -w.u_r), 0.0]
-            } else {
-                [0.0; 4]
-            };
-            if order2 {
-                batch_fluxes(
-                    &self.gas,
-                    RADIAL,
-                    0.0,
-                    |j| self.faces[row + j][HI],
-                    |j| self.faces[row + j + 1][LO],
-                    &mut flux[1..nr],
-                );
-            } else {
-                let sides = &self.sides[row..row + nr];
-                batch_side_fluxes(
-                    &self.gas,
-                    RADIAL,
-                    0.0,
-                    &sides[..nr - 1],
-                    &sides[1..],
-                    &mut flux[1..nr],
-                );
-            }
-            let w = self.face_state(row + nr - 1, HI);
-            flux[nr] = [0.0, 0.0, self.gas.wall_pressure(w, w.u_r), 0.0];
-            for j in 0..nr {
-                let (r_lo, r_hi) = (self.r_faces[j], self.r_faces[j + 1]);
-                let g = dt * self.radial_metric[j];
-                let p = if order2 {
-                    self.half_pressure[row + j]
+        let mut cons = std::mem::take(&mut self.cons);
+        let this = &*self;
+        let sweep = |rows: Range<usize>, out: &mut [Conserved], _: &mut [()]| {
+            let mut flux = vec![[0.0; 4]; nr + 1];
+            for (i, iz) in rows.enumerate() {
+                let row = iz * nr;
+                flux[0] = if r_in > 0.0 {
+                    let w = this.face_state(row, LO);
+                    [0.0, 0.0, this.gas.wall_pressure(w, -w.u_r), 0.0]
                 } else {
-                    self.prim[row + j].p
+                    [0.0; 4]
                 };
-                let (lo, hi) = (&flux[j], &flux[j + 1]);
-                let u = &mut self.cons[row + j];
-                for c in 0..4 {
-                    u[c] -= g * (hi[c] * r_hi - lo[c] * r_lo);
+                if order2 {
+                    batch_fluxes(
+                        &this.gas,
+                        RADIAL,
+                        0.0,
+                        |j| this.faces[row + j][HI],
+                        |j| this.faces[row + j + 1][LO],
+                        &mut flux[1..nr],
+                    );
+                } else {
+                    let sides = &this.sides[row..row + nr];
+                    batch_side_fluxes(
+                        &this.gas,
+                        RADIAL,
+                        0.0,
+                        &sides[..nr - 1],
+                        &sides[1..],
+                        &mut flux[1..nr],
+                    );
                 }
-                u[RADIAL] += g * p * (r_hi - r_lo);
+                let w = this.face_state(row + nr - 1, HI);
+                flux[nr] = [0.0, 0.0, this.gas.wall_pressure(w, w.u_r), 0.0];
+                for (j, u) in out[i * nr..(i + 1) * nr].iter_mut().enumerate() {
+                    let (r_lo, r_hi) = (this.r_faces[j], this.r_faces[j + 1]);
+                    let g = dt * this.radial_metric[j];
+                    let p = if order2 {
+                        this.half_pressure[row + j]
+                    } else {
+                        this.prim[row + j].p
+                    };
+                    let (lo, hi) = (&flux[j], &flux[j + 1]);
+                    for c in 0..4 {
+                        u[c] -= g * (hi[c] * r_hi - lo[c] * r_lo);
+                    }
+                    u[RADIAL] += g * p * (r_hi - r_lo);
+                }
             }
-        }
-        self.flux_a = flux;
+            Ok((0.0, 0.0))
+        };
+        let _ = this.over_rows(&mut cons, nr, &mut [], 0, sweep);
+        self.cons = cons;
     }
 
     fn reconstruct_axial(&mut self, dt: f64, dz: f64, piston_velocity: f64) {
         let (nr, nz) = (self.nr, self.nz);
         let k = 0.5 * dt / dz;
-        for iz in 0..nz {
-            let grid_speed = self.grid_speed((iz as f64 + 0.5) / nz as f64, piston_velocity);
-            for ir in 0..nr {
-                let idx = iz * nr + ir;
-                let centre = &self.prim[idx];
-                let back = (iz > 0).then(|| &self.prim[idx - nr]);
-                let fwd = (iz + 1 < nz).then(|| &self.prim[idx + nr]);
-                self.faces[idx] = predict_axial(&self.gas, back, centre, fwd, k, grid_speed)
-                    .unwrap_or([*centre; 2]);
+        let mut faces = std::mem::take(&mut self.faces);
+        let this = &*self;
+        let work = |rows: Range<usize>, out: &mut [FaceStates], _: &mut [()]| {
+            for (i, iz) in rows.enumerate() {
+                let grid_speed = this.grid_speed((iz as f64 + 0.5) / nz as f64, piston_velocity);
+                for ir in 0..nr {
+                    let idx = iz * nr + ir;
+                    let centre = &this.prim[idx];
+                    let back = (iz > 0).then(|| &this.prim[idx - nr]);
+                    let fwd = (iz + 1 < nz).then(|| &this.prim[idx + nr]);
+                    out[i * nr + ir] = predict_axial(&this.gas, back, centre, fwd, k, grid_speed)
+                        .unwrap_or([*centre; 2]);
+                }
             }
-        }
+            Ok((0.0, 0.0))
+        };
+        let _ = this.over_rows(&mut faces, nr, &mut [], 0, work);
+        self.faces = faces;
     }
 
     fn reconstruct_radial(&mut self, dt: f64) {
-        let (nr, nz) = (self.nr, self.nz);
+        let nr = self.nr;
         let half_dt = 0.5 * dt;
-        for iz in 0..nz {
-            for ir in 0..nr {
-                let idx = iz * nr + ir;
-                let centre = &self.prim[idx];
-                let back = (ir > 0).then(|| &self.prim[idx - 1]);
-                let fwd = (ir + 1 < nr).then(|| &self.prim[idx + 1]);
-                let k = half_dt / (self.r_faces[ir + 1] - self.r_faces[ir]);
-                let r_c = self.ring_centroid[ir];
-                let (faces, p) = predict_radial(&self.gas, back, centre, fwd, k, half_dt, r_c)
-                    .unwrap_or(([*centre; 2], centre.p));
-                self.faces[idx] = faces;
-                self.half_pressure[idx] = p;
+        let mut faces = std::mem::take(&mut self.faces);
+        let mut half_pressure = std::mem::take(&mut self.half_pressure);
+        let this = &*self;
+        let work = |rows: Range<usize>, out: &mut [FaceStates], pressures: &mut [f64]| {
+            for (i, iz) in rows.enumerate() {
+                for ir in 0..nr {
+                    let idx = iz * nr + ir;
+                    let centre = &this.prim[idx];
+                    let back = (ir > 0).then(|| &this.prim[idx - 1]);
+                    let fwd = (ir + 1 < nr).then(|| &this.prim[idx + 1]);
+                    let k = half_dt / (this.r_faces[ir + 1] - this.r_faces[ir]);
+                    let r_c = this.ring_centroid[ir];
+                    let (f, p) = predict_radial(&this.gas, back, centre, fwd, k, half_dt, r_c)
+                        .unwrap_or(([*centre; 2], centre.p));
+                    out[i * nr + ir] = f;
+                    pressures[i * nr + ir] = p;
+                }
             }
-        }
+            Ok((0.0, 0.0))
+        };
+        let _ = this.over_rows(&mut faces, nr, &mut half_pressure, nr, work);
+        self.faces = faces;
+        self.half_pressure = half_pressure;
     }
 
-    /// Recompute primitives; when `FULL`, also the
-    /// CFL rate and the peak pressure. Fails on the first non-physical cell, naming it.
+    /// Recompute primitives (and the first-order sides); when `FULL`, also the CFL rate
+    /// and the peak pressure. Fails on the first non-physical cell, naming it.
     fn refresh<const FULL: bool>(&mut self, t: f64) -> Result<(), SolverError> {
+        let nr = self.nr;
+        let sides_row = if self.scheme.order < 2 { nr } else { 0 };
+        let mut prim = std::mem::take(&mut self.prim);
+        let mut sides = std::mem::take(&mut self.sides);
+        let this = &*self;
+        let found = this.over_rows(&mut prim, nr, &mut sides, sides_row, |rows, p, s| {
+            this.refresh_rows::<FULL>(t, rows, p, s)
+        });
+        self.prim = prim;
+        self.sides = sides;
+        let (max_rate, peak) = found?;
+        if FULL {
+            self.max_rate = max_rate;
+            self.peak_pressure = peak;
+        }
+        Ok(())
+    }
+
+    /// [`Chamber::refresh`] of `rows` into their primitives and (first order) sides
+    /// (`sides` empty at order 2). Returns the largest signal rate and pressure.
+    fn refresh_rows<const FULL: bool>(
+        &self,
+        t: f64,
+        rows: Range<usize>,
+        prim: &mut [Primitive],
+        sides: &mut [RiemannSide],
+    ) -> Result<(f64, f64), SolverError> {
         let (nr, nz) = (self.nr, self.nz);
         let inv_dz = 1.0 / self.dz();
         let mut max_rate: f64 = 0.0;
         let mut peak: f64 = 0.0;
-        let order1 = self.scheme.order < 2;
-        for iz in 0..nz {
+        let order1 = !sides.is_empty();
+        for (i, iz) in rows.enumerate() {
             let grid_speed = self.grid_speed((iz as f64 + 0.5) / nz as f64, self.piston_speed);
-            let row = iz * nr;
+            let (row, local) = (iz * nr, i * nr);
             let mut ir = 0;
             // Four cells at a time while they are physical, then one by one (which
             // names a failing cell).
             while ir + LANES <= nr {
-                let idx = row + ir;
-                let Some((prim, sides)) = self.gas.try_to_sides_x4(&self.cons[idx..idx + LANES])
-                else {
+                let (idx, at) = (row + ir, local + ir);
+                let Some((w4, s4)) = self.gas.try_to_sides_x4(&self.cons[idx..idx + LANES]) else {
                     break;
                 };
                 for lane in 0..LANES {
-                    let (w, side) = (&prim[lane], &sides[lane]);
                     if FULL {
+                        let (w, a) = (&w4[lane], s4[lane].a);
                         let inv_dr = self.inv_dr[ir + lane];
-                        let rate = IdealGas::signal_rate(w, side.a, grid_speed, inv_dz, inv_dr);
+                        let rate = IdealGas::signal_rate(w, a, grid_speed, inv_dz, inv_dr);
                         max_rate = max_rate.max(rate);
                         peak = peak.max(w.p);
                     }
-                }
-                // Element by element: a slice copy of this size is a memmove call.
-                for (dst, src) in self.prim[idx..idx + LANES].iter_mut().zip(&prim) {
-                    *dst = *src;
-                }
-                if order1 {
-                    for (dst, src) in self.sides[idx..idx + LANES].iter_mut().zip(&sides) {
-                        *dst = *src;
+                    // Element by element: a slice copy of this size is a memmove call.
+                    prim[at + lane] = w4[lane];
+                    if order1 {
+                        sides[at + lane] = s4[lane];
                     }
                 }
                 ir += LANES;
             }
             for ir in ir..nr {
-                let idx = row + ir;
-                let (w, side) = match self.gas.try_to_side(&self.cons[idx]) {
+                let (w, side) = match self.gas.try_to_side(&self.cons[row + ir]) {
                     Ok(found) => found,
                     Err(e) => return Err(self.non_physical(t, iz, ir, &e)),
                 };
@@ -785,17 +875,13 @@ impl Chamber {
                     max_rate = max_rate.max(rate);
                     peak = peak.max(w.p);
                 }
-                self.prim[idx] = w;
+                prim[local + ir] = w;
                 if order1 {
-                    self.sides[idx] = side;
+                    sides[local + ir] = side;
                 }
             }
         }
-        if FULL {
-            self.max_rate = max_rate;
-            self.peak_pressure = peak;
-        }
-        Ok(())
+        Ok((max_rate, peak))
     }
 
     #[cold]

@@ -12,6 +12,7 @@ pub mod euler;
 pub mod grid;
 pub mod muscl;
 pub mod ports;
+pub mod team;
 
 use crate::case::{Case, DriveSide};
 use crate::solver::chambers::{
@@ -128,6 +129,19 @@ impl AxisymChambers {
             cushion,
             cfl: s.cfl,
         })
+    }
+
+    /// Split each big chamber's sweeps across this thread and a spinning helper
+    /// ([`team::Team`]); the results do not depend on it. For a single run on an idle
+    /// machine: the helper keeps its core busy while the run lasts.
+    pub fn set_parallel(&mut self, parallel: bool) {
+        let team = if parallel {
+            team::Team::new().map(std::sync::Arc::new)
+        } else {
+            None
+        };
+        self.drive.set_team(team.clone());
+        self.cushion.set_team(team);
     }
 
     /// The drive chamber.

@@ -102,15 +102,7 @@ impl Team {
         unsafe { *shared.job.get() = Some(erased) };
         let ticket = shared.posted.fetch_add(1, Ordering::Release) + 1;
         let ra = catch_unwind(AssertUnwindSafe(a));
-        let mut spins = 0u32;
-        while shared.finished.load(Ordering::Acquire) < ticket {
-            spins = spins.wrapping_add(1);
-            if spins % SPINS_BEFORE_YIELD == 0 {
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
-        }
+        spin_until(|| shared.finished.load(Ordering::Acquire) >= ticket);
         let ra = ra.unwrap_or_else(|panic| resume_unwind(panic));
         if shared.panicked.swap(false, Ordering::AcqRel) {
             panic!("a sweep panicked on the helper thread");
@@ -123,20 +115,28 @@ impl Team {
     }
 }
 
+/// Spin until `ready()`, yielding the time slice now and then (the other thread may
+/// share this core).
+fn spin_until(ready: impl Fn() -> bool) {
+    let mut spins = 0u32;
+    while !ready() {
+        spins = spins.wrapping_add(1);
+        if spins % SPINS_BEFORE_YIELD == 0 {
+            std::thread::yield_now();
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
 fn helper_loop(shared: &Shared) {
     let mut done = 0u64;
     loop {
-        let mut spins = 0u32;
-        while shared.posted.load(Ordering::Acquire) == done {
-            if shared.stop.load(Ordering::Acquire) {
-                return;
-            }
-            spins = spins.wrapping_add(1);
-            if spins % SPINS_BEFORE_YIELD == 0 {
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
+        spin_until(|| {
+            shared.posted.load(Ordering::Acquire) != done || shared.stop.load(Ordering::Acquire)
+        });
+        if shared.posted.load(Ordering::Acquire) == done {
+            return; // stopped with no job outstanding
         }
         // SAFETY: a job is outstanding (posted > done), so the caller wrote the cell
         // before its Release store of `posted`, and keeps the job alive until we

@@ -24,7 +24,9 @@ export function defaultStudy(example) {
       { metric: 'bounce_back', max: limits.bounce_back ?? 0.005 },
     ],
     method: 'nelder-mead',
-    max_evaluations: 60,
+    // As examples/study-nelder-mead.json: the wider simplex reaches the feasible sheet.
+    nelder_mead: { initial_step: 0.25 },
+    max_evaluations: 300,
   };
 }
 

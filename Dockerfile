@@ -3,9 +3,13 @@
 # with the SQLite database on a volume.
 
 FROM rust:1-bookworm AS builder
+# x86-64-v3 (AVX2, FMA) as in .cargo/config.toml; for an older x86-64 CPU:
+#   docker build --build-arg TARGET_CPU=x86-64 .
+ARG TARGET_CPU=x86-64-v3
 WORKDIR /src
 COPY . .
-RUN cargo build --release --locked --bin catapult \
+RUN if [ "$(uname -m)" = x86_64 ]; then export RUSTFLAGS="-C target-cpu=${TARGET_CPU}"; fi \
+    && cargo build --release --locked --bin catapult \
     && strip target/release/catapult
 
 FROM debian:bookworm-slim AS runtime

@@ -43,6 +43,9 @@ unsafe impl Send for Shared {}
 pub struct Team {
     shared: Arc<Shared>,
     helper: Option<JoinHandle<()>>,
+    /// Held for the whole of a `join`: two threads sharing the team (clones of a
+    /// chamber) take turns instead of racing on the job slot.
+    exclusive: Mutex<()>,
 }
 
 impl std::fmt::Debug for Team {
@@ -73,6 +76,7 @@ impl Team {
         Some(Team {
             shared,
             helper: Some(helper),
+            exclusive: Mutex::new(()),
         })
     }
 
@@ -82,6 +86,10 @@ impl Team {
     where
         RB: Send,
     {
+        let _turn = self
+            .exclusive
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
         let task = Mutex::new(Some(b));
         let result: Mutex<Option<RB>> = Mutex::new(None);
         let job = || {
@@ -97,8 +105,8 @@ impl Team {
         let erased: *const Job<'static> =
             unsafe { std::mem::transmute::<&Job<'_>, &'static Job<'static>>(job) };
         let shared = &*self.shared;
-        // SAFETY: no job is outstanding (every `join` waits for its own), so the
-        // helper is not reading the cell.
+        // SAFETY: no job is outstanding (every `join` holds `exclusive` and waits for
+        // its own job), so the helper is not reading the cell.
         unsafe { *shared.job.get() = Some(erased) };
         let ticket = shared.posted.fetch_add(1, Ordering::Release) + 1;
         let ra = catch_unwind(AssertUnwindSafe(a));

@@ -82,15 +82,7 @@ impl IdealGas {
     /// and finite.
     #[inline]
     pub fn try_to_primitive(&self, u: &Conserved) -> Result<Primitive, NonPhysicalCell> {
-        let rho = u[0];
-        let inv_rho = 1.0 / rho;
-        let (u_z, u_r) = (u[AXIAL] * inv_rho, u[RADIAL] * inv_rho);
-        let p = (self.gamma - 1.0) * (u[3] - 0.5 * rho * (u_z * u_z + u_r * u_r));
-        if rho > 0.0 && p > 0.0 && rho.is_finite() && p.is_finite() {
-            Ok(Primitive { rho, u_z, u_r, p })
-        } else {
-            Err(NonPhysicalCell { rho, p })
-        }
+        self.try_to_side(u).map(|(w, _)| w)
     }
 
     /// Primitive and Riemann side from conserved (one reciprocal of ρ for both), or an
@@ -192,7 +184,9 @@ impl IdealGas {
         }
     }
 
-    /// The ALE Godunov flux `F(U) − w U` through a face of normal `normal` ([`AXIAL`]
+    /// The scalar reference of [`IdealGas::hllc_flux_x4`], which the sweeps use (the
+    /// tests hold the two equal). The ALE Godunov flux `F(U) − w U` through a face of
+    /// normal `normal` ([`AXIAL`]
     /// or [`RADIAL`]) moving at `w` (m/s) along that normal, from the HLLC solution of
     /// the Riemann problem between `left` (the lower side) and `right`, with Einfeldt
     /// wave-speed bounds.

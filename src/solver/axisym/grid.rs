@@ -38,13 +38,27 @@ pub const PARALLEL_MIN_CELLS: usize = 1024;
 /// Fewest axial cells a chamber keeps, however short it gets.
 pub const MIN_AXIAL_CELLS: usize = 4;
 
+/// The band of axial cell lengths, in units of `cell_size`, outside which a chamber is
+/// remapped onto `length / cell_size` cells. A shrinking chamber is remapped at 0.75
+/// rather than physics.md's "about 0.5": its squeezed cells set the axial Courant step
+/// of the whole coupled run while the cushion is long (on the reference case, cells of
+/// 5–7.5 mm set it for a tenth of a second before the switch), and at 0.75 its cells
+/// stay as long as the radial ones. A stretching chamber goes to 2 (long cells cost
+/// nothing in the step).
+pub const REMAP_BAND: (f64, f64) = (0.75, 2.0);
+
+/// Largest fraction of a cell's mass a port may take or add in one coupling step.
+/// Outflow takes enthalpy with the mass, so a cell at rest keeps `1 − γf` of its
+/// internal energy: positive for f < 1/γ (0.71 for air, 0.5 even at γ = 2).
+pub const PORT_MASS_FRACTION: f64 = 0.4;
+
 /// Settings of the scheme.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scheme {
     /// Spatial order, 1 or 2.
     pub order: u8,
     /// Target axial cell length (m); the grid is remapped when cells leave
-    /// [0.5, 2] × this.
+    /// [`REMAP_BAND`] × this.
     pub cell_size: f64,
 }
 
@@ -354,11 +368,11 @@ impl Chamber {
     }
 
     /// The longest coupling step (s) (substeps do not relax it): the piston may close
-    /// at most a quarter of the chamber's length, and a port may take or add at most a
-    /// fifth of a cell's mass.
+    /// at most a quarter of the chamber's length, and a port may take or add at most
+    /// [`PORT_MASS_FRACTION`] of a cell's mass.
     pub fn coupling_dt(&self) -> f64 {
         let collapse = 0.25 * self.length() / self.piston_speed.abs().max(1e-300);
-        let source = 0.2 / self.source_rate.max(1e-300);
+        let source = PORT_MASS_FRACTION / self.source_rate.max(1e-300);
         collapse.min(source)
     }
 
@@ -903,7 +917,7 @@ impl Chamber {
     fn remap_if_needed(&mut self) {
         let length = self.length();
         let ratio = length / self.nz as f64 / self.scheme.cell_size;
-        if (0.5..=2.0).contains(&ratio) {
+        if (REMAP_BAND.0..=REMAP_BAND.1).contains(&ratio) {
             return;
         }
         let target = self.target_cells(length);

@@ -277,37 +277,32 @@ impl IdealGas {
 /// Faces solved together by [`IdealGas::hllc_flux_x4`].
 pub const LANES: usize = 4;
 
-/// The HLLC inputs of one side of four faces, one face per lane, in the faces'
-/// frame (normal and tangential velocity).
-struct SideX4 {
-    rho: f64x4,
-    un: f64x4,
-    ut: f64x4,
-    p: f64x4,
-    e: f64x4,
-    a: f64x4,
-    sqrt_rho: f64x4,
-    h: f64x4,
-    e_per_mass: f64x4,
+/// One side of the Riemann problems of four faces, one face per lane: the fields of
+/// [`RiemannSide`] in SIMD lanes (loaded straight from [`super::sides::SideArrays`]).
+#[derive(Debug, Clone, Copy)]
+pub struct SideLanes {
+    pub rho: f64x4,
+    pub u_z: f64x4,
+    pub u_r: f64x4,
+    pub p: f64x4,
+    pub e: f64x4,
+    pub a: f64x4,
+    pub sqrt_rho: f64x4,
+    pub h: f64x4,
+    pub e_per_mass: f64x4,
 }
 
-impl IdealGas {
-    /// Four precomputed sides in lanes.
+impl SideLanes {
+    /// Four scalar sides in lanes.
     #[inline(always)]
-    fn gather_x4(sides: &[RiemannSide; LANES], normal: usize) -> SideX4 {
+    pub fn gather(sides: &[RiemannSide; LANES]) -> SideLanes {
         let lane = |f: fn(&RiemannSide) -> f64| {
             f64x4::new([f(&sides[0]), f(&sides[1]), f(&sides[2]), f(&sides[3])])
         };
-        let (u_z, u_r) = (lane(|s| s.u_z), lane(|s| s.u_r));
-        let (un, ut) = if normal == AXIAL {
-            (u_z, u_r)
-        } else {
-            (u_r, u_z)
-        };
-        SideX4 {
+        SideLanes {
             rho: lane(|s| s.rho),
-            un,
-            ut,
+            u_z: lane(|s| s.u_z),
+            u_r: lane(|s| s.u_r),
             p: lane(|s| s.p),
             e: lane(|s| s.e),
             a: lane(|s| s.a),
@@ -317,13 +312,22 @@ impl IdealGas {
         }
     }
 
+    /// (normal, tangential) velocity for faces of normal `normal`.
+    #[inline(always)]
+    fn oriented(&self, normal: usize) -> (f64x4, f64x4) {
+        if normal == AXIAL {
+            (self.u_z, self.u_r)
+        } else {
+            (self.u_r, self.u_z)
+        }
+    }
+}
+
+impl IdealGas {
     /// [`IdealGas::try_to_side`] of four cells at once, or `None` if any of them is not
     /// physical (the caller then finds which, one by one).
     #[inline(always)]
-    pub fn try_to_sides_x4(
-        &self,
-        cells: &[Conserved],
-    ) -> Option<([Primitive; LANES], [RiemannSide; LANES])> {
+    pub fn try_to_sides_x4(&self, cells: &[Conserved]) -> Option<([Primitive; LANES], SideLanes)> {
         let lane = |c: usize| f64x4::new([cells[0][c], cells[1][c], cells[2][c], cells[3][c]]);
         let (rho, m_z, m_r, e) = (lane(0), lane(1), lane(2), lane(3));
         let inv_rho = f64x4::ONE / rho;
@@ -337,58 +341,43 @@ impl IdealGas {
         if ok.move_mask() != 0b1111 {
             return None;
         }
-        let a = (f64x4::splat(self.gamma) * p * inv_rho).sqrt().to_array();
-        let sqrt_rho = rho.sqrt().to_array();
-        let h = ((e + p) * inv_rho).to_array();
-        let epm = (e * inv_rho).to_array();
-        let (rho, u_z, u_r, p, e) = (
-            rho.to_array(),
-            u_z.to_array(),
-            u_r.to_array(),
-            p.to_array(),
-            e.to_array(),
-        );
+        let lanes = SideLanes {
+            rho,
+            u_z,
+            u_r,
+            p,
+            e,
+            a: (f64x4::splat(self.gamma) * p * inv_rho).sqrt(),
+            sqrt_rho: rho.sqrt(),
+            h: (e + p) * inv_rho,
+            e_per_mass: e * inv_rho,
+        };
+        let (rho, u_z, u_r, p) = (rho.to_array(), u_z.to_array(), u_r.to_array(), p.to_array());
         let prim = std::array::from_fn(|i| Primitive {
             rho: rho[i],
             u_z: u_z[i],
             u_r: u_r[i],
             p: p[i],
         });
-        let sides = std::array::from_fn(|i| RiemannSide {
-            rho: rho[i],
-            u_z: u_z[i],
-            u_r: u_r[i],
-            p: p[i],
-            e: e[i],
-            a: a[i],
-            sqrt_rho: sqrt_rho[i],
-            h: h[i],
-            e_per_mass: epm[i],
-        });
-        Some((prim, sides))
+        Some((prim, lanes))
     }
 
     /// Four primitive states as sides in lanes.
     #[inline(always)]
-    fn side_x4(&self, states: &[Primitive; LANES], normal: usize) -> SideX4 {
+    fn side_x4(&self, states: &[Primitive; LANES]) -> SideLanes {
         let lane = |f: fn(&Primitive) -> f64| {
             f64x4::new([f(&states[0]), f(&states[1]), f(&states[2]), f(&states[3])])
         };
         let rho = lane(|w| w.rho);
         let (u_z, u_r) = (lane(|w| w.u_z), lane(|w| w.u_r));
         let p = lane(|w| w.p);
-        let (un, ut) = if normal == AXIAL {
-            (u_z, u_r)
-        } else {
-            (u_r, u_z)
-        };
         let inv_rho = f64x4::ONE / rho;
         let e = p * f64x4::splat(1.0 / (self.gamma - 1.0))
             + f64x4::splat(0.5) * rho * (u_z * u_z + u_r * u_r);
-        SideX4 {
+        SideLanes {
             rho,
-            un,
-            ut,
+            u_z,
+            u_r,
             p,
             e,
             a: (f64x4::splat(self.gamma) * p * inv_rho).sqrt(),
@@ -411,9 +400,9 @@ impl IdealGas {
         normal: usize,
         w: [f64; LANES],
     ) -> [Conserved; LANES] {
-        let l = self.side_x4(left, normal);
-        let r = self.side_x4(right, normal);
-        self.hllc_x4(&l, &r, normal, w)
+        let l = self.side_x4(left);
+        let r = self.side_x4(right);
+        self.hllc_flux_x4_lanes(&l, &r, normal, w)
     }
 
     /// [`IdealGas::hllc_flux_x4`] from precomputed sides (a first-order cell's side
@@ -426,42 +415,48 @@ impl IdealGas {
         normal: usize,
         w: [f64; LANES],
     ) -> [Conserved; LANES] {
-        let l = Self::gather_x4(left, normal);
-        let r = Self::gather_x4(right, normal);
-        self.hllc_x4(&l, &r, normal, w)
+        self.hllc_flux_x4_lanes(
+            &SideLanes::gather(left),
+            &SideLanes::gather(right),
+            normal,
+            w,
+        )
     }
 
+    /// [`IdealGas::hllc_flux_x4`] from sides already in lanes.
     #[inline(always)]
-    fn hllc_x4(
+    pub fn hllc_flux_x4_lanes(
         &self,
-        l: &SideX4,
-        r: &SideX4,
+        l: &SideLanes,
+        r: &SideLanes,
         normal: usize,
         w: [f64; LANES],
     ) -> [Conserved; LANES] {
         let w = f64x4::new(w);
+        let (l_un, l_ut) = l.oriented(normal);
+        let (r_un, r_ut) = r.oriented(normal);
         let half = f64x4::splat(0.5);
         let inv = f64x4::ONE / (l.sqrt_rho + r.sqrt_rho);
-        let u_roe = (l.sqrt_rho * l.un + r.sqrt_rho * r.un) * inv;
+        let u_roe = (l.sqrt_rho * l_un + r.sqrt_rho * r_un) * inv;
         let h_roe = (l.sqrt_rho * l.h + r.sqrt_rho * r.h) * inv;
-        let ut_roe = (l.sqrt_rho * l.ut + r.sqrt_rho * r.ut) * inv;
+        let ut_roe = (l.sqrt_rho * l_ut + r.sqrt_rho * r_ut) * inv;
         let v2_roe = u_roe * u_roe + ut_roe * ut_roe;
         let a_roe = (f64x4::splat(self.gamma - 1.0) * (h_roe - half * v2_roe))
             .fast_max(f64x4::ZERO)
             .sqrt();
-        let s_l = (l.un - l.a).fast_min(u_roe - a_roe);
-        let s_r = (r.un + r.a).fast_max(u_roe + a_roe);
-        let dl = l.rho * (s_l - l.un);
-        let dr = r.rho * (s_r - r.un);
-        let s_star = (r.p - l.p + l.un * dl - r.un * dr) / (dl - dr);
+        let s_l = (l_un - l.a).fast_min(u_roe - a_roe);
+        let s_r = (r_un + r.a).fast_max(u_roe + a_roe);
+        let dl = l.rho * (s_l - l_un);
+        let dr = r.rho * (s_r - r_un);
+        let s_star = (r.p - l.p + l_un * dl - r_un * dr) / (dl - dr);
 
         // The star flux on the face's side of the contact.
         let left_star = w.cmp_le(s_star);
         let pick = |a: f64x4, b: f64x4| left_star.blend(a, b);
         let (rho, un, ut, p, e) = (
             pick(l.rho, r.rho),
-            pick(l.un, r.un),
-            pick(l.ut, r.ut),
+            pick(l_un, r_un),
+            pick(l_ut, r_ut),
             pick(l.p, r.p),
             pick(l.e, r.e),
         );
@@ -480,16 +475,16 @@ impl IdealGas {
         ];
         let u = [rho, rho * un, rho * ut, e];
         let f = [rho * un, rho * un * un + p, rho * un * ut, (e + p) * un];
-        let physical = |k: &SideX4| {
-            let rel = k.un - w;
+        let physical = |k: &SideLanes, un: f64x4, ut: f64x4| {
+            let rel = un - w;
             [
                 k.rho * rel,
-                k.rho * k.un * rel + k.p,
-                k.rho * k.ut * rel,
-                k.e * rel + k.p * k.un,
+                k.rho * un * rel + k.p,
+                k.rho * ut * rel,
+                k.e * rel + k.p * un,
             ]
         };
-        let (fl, fr) = (physical(l), physical(r));
+        let (fl, fr) = (physical(l, l_un, l_ut), physical(r, r_un, r_ut));
         let (all_left, all_right) = (w.cmp_le(s_l), w.cmp_ge(s_r));
         let mut local = [f64x4::ZERO; 4];
         for i in 0..4 {

@@ -11,17 +11,17 @@
 //! the step is bounded by the larger of the two directions' Courant rates instead of
 //! their sum (Toro, *Riemann Solvers and Numerical Methods for Fluid Dynamics*, §16.2).
 
-use super::euler::{
-    Conserved, IdealGas, NonPhysicalCell, Primitive, RiemannSide, AXIAL, LANES, RADIAL,
-};
+use super::euler::{Conserved, IdealGas, NonPhysicalCell, Primitive, AXIAL, LANES, RADIAL};
 use super::muscl::{predict_axial, predict_radial, FaceStates, HI, LO};
 use super::ports::PortFootprint;
+use super::sides::{SideArrays, SidesMut, SidesRef};
 use super::team::Team;
 use crate::solver::chambers::{ChamberTotals, Delivery, PistonMotion};
 use crate::solver::{ChamberField, SolverError};
 use std::f64::consts::PI;
 use std::ops::Range;
 use std::sync::Arc;
+use wide::f64x4;
 
 /// Which axial end of a chamber is the piston.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -48,9 +48,11 @@ pub const MIN_AXIAL_CELLS: usize = 4;
 pub const REMAP_BAND: (f64, f64) = (0.75, 2.0);
 
 /// Largest fraction of a cell's mass a port may take or add in one coupling step.
-/// Outflow takes enthalpy with the mass, so a cell at rest keeps `1 − γf` of its
-/// internal energy: positive for f < 1/γ (0.71 for air, 0.5 even at γ = 2).
-pub const PORT_MASS_FRACTION: f64 = 0.4;
+/// Outflow takes enthalpy with the mass, so on its own it leaves a cell `1 − γf` of its
+/// internal energy; but the same step's face fluxes drain the cell too, and 0.4 drove
+/// the reference case's 4 mm cushion non-physical at order 1, so the bound stays at a
+/// fifth.
+pub const PORT_MASS_FRACTION: f64 = 0.2;
 
 /// Settings of the scheme.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,8 +93,10 @@ pub struct Chamber {
     ring_area: Vec<f64>,
     /// Centroid radius of each ring (m).
     ring_centroid: Vec<f64>,
-    /// 2/(r₊² − r₋²) of each ring (1/m²): the radial sweep's face-area-over-volume.
-    radial_metric: Vec<f64>,
+    /// The radial sweep's face-area-over-volume weights of each ring, with
+    /// `m = 2/(r₊² − r₋²)`: `[m r₋, m r₊, m (r₊ − r₋)]` (1/m) for the inner face, the
+    /// outer face and the geometric source.
+    radial_weights: Vec<[f64; 3]>,
     /// 1/(r₊ − r₋) of each ring (1/m).
     inv_dr: Vec<f64>,
     nr: usize,
@@ -106,7 +110,7 @@ pub struct Chamber {
     /// Primitive state per cell, consistent with `cons` between steps.
     prim: Vec<Primitive>,
     /// First order: each cell's Riemann-problem side, consistent with `prim`.
-    sides: Vec<RiemannSide>,
+    sides: SideArrays,
     /// Second order: each cell's face states in the current sweep direction, and its
     /// half-step pressure in the radial sweep.
     faces: Vec<FaceStates>,
@@ -150,8 +154,12 @@ impl Chamber {
                 2.0 / 3.0 * (b.powi(3) - a.powi(3)) / (b * b - a * a)
             })
             .collect();
-        let radial_metric = (0..nr)
-            .map(|j| 2.0 / (r_faces[j + 1].powi(2) - r_faces[j].powi(2)))
+        let radial_weights = (0..nr)
+            .map(|j| {
+                let (lo, hi) = (r_faces[j], r_faces[j + 1]);
+                let m = 2.0 / (hi * hi - lo * lo);
+                [m * lo, m * hi, m * (hi - lo)]
+            })
             .collect();
         let inv_dr = (0..nr)
             .map(|j| 1.0 / (r_faces[j + 1] - r_faces[j]))
@@ -164,7 +172,7 @@ impl Chamber {
             r_faces,
             ring_area,
             ring_centroid,
-            radial_metric,
+            radial_weights,
             inv_dr,
             nr,
             nz: 0,
@@ -173,7 +181,7 @@ impl Chamber {
             piston_speed: 0.0,
             cons: Vec::new(),
             prim: Vec::new(),
-            sides: Vec::new(),
+            sides: SideArrays::default(),
             faces: Vec::new(),
             half_pressure: Vec::new(),
             team: None,
@@ -225,7 +233,7 @@ impl Chamber {
             self.faces.resize(n, [Primitive::default(); 2]);
             self.half_pressure.resize(n, 0.0);
         } else {
-            self.sides.resize(n, RiemannSide::default());
+            self.sides.resize(n);
         }
     }
 
@@ -619,15 +627,7 @@ impl Chamber {
                 out,
             );
         } else {
-            let sides = &self.sides;
-            batch_side_fluxes(
-                &self.gas,
-                AXIAL,
-                w,
-                &sides[lo_row..hi_row],
-                &sides[hi_row..hi_row + nr],
-                out,
-            );
+            batch_side_fluxes(&self.gas, AXIAL, w, self.sides.view(), lo_row, hi_row, out);
         }
     }
 
@@ -638,24 +638,22 @@ impl Chamber {
         (self.nz >= 2 && self.cells() >= PARALLEL_MIN_CELLS).then_some((team, self.nz / 2))
     }
 
-    /// Run `work(rows, a_rows, b_rows)` over all rows: on two halves at once when
-    /// [`Chamber::halves`] says so, else in one go. `a` and `b` hold `a_row` and
-    /// `b_row` items per row (0 for an unused slice). Returns the larger of the halves'
+    /// Run `work(rows, a, b)` over all rows: on two halves at once when
+    /// [`Chamber::halves`] says so, else in one go. `a` and `b` are per-cell storage
+    /// (`()` for none) split between the halves. Returns the larger of the halves'
     /// pairs, or the first half's error before the second's. The halves do the same
     /// arithmetic as one pass, so the results do not depend on the split.
-    fn over_rows<A: Send, B: Send>(
+    fn over_rows<A: RowSplit, B: RowSplit>(
         &self,
-        a: &mut [A],
-        a_row: usize,
-        b: &mut [B],
-        b_row: usize,
-        work: impl Fn(Range<usize>, &mut [A], &mut [B]) -> Result<(f64, f64), SolverError> + Sync,
+        a: A,
+        b: B,
+        work: impl Fn(Range<usize>, A, B) -> Result<(f64, f64), SolverError> + Sync,
     ) -> Result<(f64, f64), SolverError> {
         let nz = self.nz;
         match self.halves() {
             Some((team, m)) => {
-                let (a0, a1) = a.split_at_mut(m * a_row);
-                let (b0, b1) = b.split_at_mut(m * b_row);
+                let (a0, a1) = a.split_at_row(m);
+                let (b0, b1) = b.split_at_row(m);
                 let work = &work;
                 let (r0, r1) = team.join(|| work(0..m, a0, b0), || work(m..nz, a1, b1));
                 let ((x0, y0), (x1, y1)) = (r0?, r1?);
@@ -678,24 +676,24 @@ impl Chamber {
         let (ratio, k_dt) = (dz0 / dz1, dt / dz1);
         let mut cons = std::mem::take(&mut self.cons);
         let this = &*self;
-        let sweep = |rows: Range<usize>, out: &mut [Conserved], _: &mut [()]| {
+        let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, ()| {
             let mut lower = vec![[0.0; 4]; nr];
             let mut upper = vec![[0.0; 4]; nr];
             this.axial_face_fluxes(rows.start, piston_velocity, frozen, &mut lower);
             for (i, iz) in rows.enumerate() {
                 this.axial_face_fluxes(iz + 1, piston_velocity, frozen, &mut upper);
                 let row = &mut out[i * nr..(i + 1) * nr];
+                let (ratio, k_dt) = (f64x4::splat(ratio), f64x4::splat(k_dt));
                 for ((u, lo), hi) in row.iter_mut().zip(&lower).zip(&upper) {
-                    for c in 0..4 {
-                        u[c] = u[c] * ratio - k_dt * (hi[c] - lo[c]);
-                    }
+                    let (lo, hi) = (f64x4::new(*lo), f64x4::new(*hi));
+                    *u = (f64x4::new(*u) * ratio - k_dt * (hi - lo)).to_array();
                 }
                 std::mem::swap(&mut lower, &mut upper);
             }
             Ok((0.0, 0.0))
         };
         // A sweep cannot fail: the refresh after it checks the states.
-        let _ = this.over_rows(&mut cons, nr, &mut [], 0, sweep);
+        let _ = this.over_rows(Rows(&mut cons, nr), (), sweep);
         self.cons = cons;
         self.piston_z = piston_z1;
     }
@@ -709,60 +707,79 @@ impl Chamber {
         if order2 {
             self.reconstruct_radial(dt);
         }
-        let r_in = self.r_faces[0];
         let mut cons = std::mem::take(&mut self.cons);
         let this = &*self;
-        let sweep = |rows: Range<usize>, out: &mut [Conserved], _: &mut [()]| {
+        let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, ()| {
             let mut flux = vec![[0.0; 4]; nr + 1];
             for (i, iz) in rows.enumerate() {
                 let row = iz * nr;
-                flux[0] = if r_in > 0.0 {
-                    let w = this.face_state(row, LO);
-                    [0.0, 0.0, this.gas.wall_pressure(w, -w.u_r), 0.0]
-                } else {
-                    [0.0; 4]
-                };
+                let cells = &mut out[i * nr..(i + 1) * nr];
                 if order2 {
+                    let faces = &this.faces[row..row + nr];
+                    this.radial_wall_fluxes(&faces[0][LO], &faces[nr - 1][HI], &mut flux);
                     batch_fluxes(
                         &this.gas,
                         RADIAL,
                         0.0,
-                        |j| this.faces[row + j][HI],
-                        |j| this.faces[row + j + 1][LO],
+                        |j| faces[j][HI],
+                        |j| faces[j + 1][LO],
                         &mut flux[1..nr],
                     );
+                    this.radial_update(cells, &flux, dt, &this.half_pressure[row..row + nr]);
                 } else {
-                    let sides = &this.sides[row..row + nr];
+                    let states = &this.prim[row..row + nr];
+                    this.radial_wall_fluxes(&states[0], &states[nr - 1], &mut flux);
                     batch_side_fluxes(
                         &this.gas,
                         RADIAL,
                         0.0,
-                        &sides[..nr - 1],
-                        &sides[1..],
+                        this.sides.view(),
+                        row,
+                        row + 1,
                         &mut flux[1..nr],
                     );
-                }
-                let w = this.face_state(row + nr - 1, HI);
-                flux[nr] = [0.0, 0.0, this.gas.wall_pressure(w, w.u_r), 0.0];
-                for (j, u) in out[i * nr..(i + 1) * nr].iter_mut().enumerate() {
-                    let (r_lo, r_hi) = (this.r_faces[j], this.r_faces[j + 1]);
-                    let g = dt * this.radial_metric[j];
-                    let p = if order2 {
-                        this.half_pressure[row + j]
-                    } else {
-                        this.prim[row + j].p
-                    };
-                    let (lo, hi) = (&flux[j], &flux[j + 1]);
-                    for c in 0..4 {
-                        u[c] -= g * (hi[c] * r_hi - lo[c] * r_lo);
-                    }
-                    u[RADIAL] += g * p * (r_hi - r_lo);
+                    this.radial_update(cells, &flux, dt, states.iter().map(|w| w.p));
                 }
             }
             Ok((0.0, 0.0))
         };
-        let _ = this.over_rows(&mut cons, nr, &mut [], 0, sweep);
+        // A sweep cannot fail: the refresh after it checks the states.
+        let _ = this.over_rows(Rows(&mut cons, nr), (), sweep);
         self.cons = cons;
+    }
+
+    /// The wall fluxes of a row into `flux[0]` (the rod, or nothing on the axis) and
+    /// `flux[nr]` (the bore), from the states next to them.
+    #[inline]
+    fn radial_wall_fluxes(&self, inner: &Primitive, outer: &Primitive, flux: &mut [Conserved]) {
+        let nr = self.nr;
+        flux[0] = if self.r_faces[0] > 0.0 {
+            [0.0, 0.0, self.gas.wall_pressure(inner, -inner.u_r), 0.0]
+        } else {
+            [0.0; 4]
+        };
+        flux[nr] = [0.0, 0.0, self.gas.wall_pressure(outer, outer.u_r), 0.0];
+    }
+
+    /// One row's radial update over `dt` from its face fluxes (`nr + 1`) and its cells'
+    /// pressures (the geometric source).
+    #[inline]
+    fn radial_update(
+        &self,
+        cells: &mut [Conserved],
+        flux: &[Conserved],
+        dt: f64,
+        pressures: impl IntoIterator<Item = impl std::borrow::Borrow<f64>>,
+    ) {
+        let dt4 = f64x4::splat(dt);
+        for (j, (u, p)) in cells.iter_mut().zip(pressures).enumerate() {
+            let [w_lo, w_hi, w_source] = self.radial_weights[j];
+            let mut source = [0.0; 4];
+            source[RADIAL] = w_source * *p.borrow();
+            let (lo, hi) = (f64x4::new(flux[j]), f64x4::new(flux[j + 1]));
+            let net = hi * f64x4::splat(w_hi) - lo * f64x4::splat(w_lo);
+            *u = (f64x4::new(*u) - dt4 * (net - f64x4::new(source))).to_array();
+        }
     }
 
     fn reconstruct_axial(&mut self, dt: f64, dz: f64, piston_velocity: f64) {
@@ -770,7 +787,7 @@ impl Chamber {
         let k = 0.5 * dt / dz;
         let mut faces = std::mem::take(&mut self.faces);
         let this = &*self;
-        let work = |rows: Range<usize>, out: &mut [FaceStates], _: &mut [()]| {
+        let work = |rows: Range<usize>, Rows(out, _): Rows<FaceStates>, ()| {
             for (i, iz) in rows.enumerate() {
                 let grid_speed = this.grid_speed((iz as f64 + 0.5) / nz as f64, piston_velocity);
                 for ir in 0..nr {
@@ -784,7 +801,7 @@ impl Chamber {
             }
             Ok((0.0, 0.0))
         };
-        let _ = this.over_rows(&mut faces, nr, &mut [], 0, work);
+        let _ = this.over_rows(Rows(&mut faces, nr), (), work);
         self.faces = faces;
     }
 
@@ -794,24 +811,25 @@ impl Chamber {
         let mut faces = std::mem::take(&mut self.faces);
         let mut half_pressure = std::mem::take(&mut self.half_pressure);
         let this = &*self;
-        let work = |rows: Range<usize>, out: &mut [FaceStates], pressures: &mut [f64]| {
-            for (i, iz) in rows.enumerate() {
-                for ir in 0..nr {
-                    let idx = iz * nr + ir;
-                    let centre = &this.prim[idx];
-                    let back = (ir > 0).then(|| &this.prim[idx - 1]);
-                    let fwd = (ir + 1 < nr).then(|| &this.prim[idx + 1]);
-                    let k = half_dt / (this.r_faces[ir + 1] - this.r_faces[ir]);
-                    let r_c = this.ring_centroid[ir];
-                    let (f, p) = predict_radial(&this.gas, back, centre, fwd, k, half_dt, r_c)
-                        .unwrap_or(([*centre; 2], centre.p));
-                    out[i * nr + ir] = f;
-                    pressures[i * nr + ir] = p;
+        let work =
+            |rows: Range<usize>, Rows(out, _): Rows<FaceStates>, Rows(pressures, _): Rows<f64>| {
+                for (i, iz) in rows.enumerate() {
+                    for ir in 0..nr {
+                        let idx = iz * nr + ir;
+                        let centre = &this.prim[idx];
+                        let back = (ir > 0).then(|| &this.prim[idx - 1]);
+                        let fwd = (ir + 1 < nr).then(|| &this.prim[idx + 1]);
+                        let k = half_dt / (this.r_faces[ir + 1] - this.r_faces[ir]);
+                        let r_c = this.ring_centroid[ir];
+                        let (f, p) = predict_radial(&this.gas, back, centre, fwd, k, half_dt, r_c)
+                            .unwrap_or(([*centre; 2], centre.p));
+                        out[i * nr + ir] = f;
+                        pressures[i * nr + ir] = p;
+                    }
                 }
-            }
-            Ok((0.0, 0.0))
-        };
-        let _ = this.over_rows(&mut faces, nr, &mut half_pressure, nr, work);
+                Ok((0.0, 0.0))
+            };
+        let _ = this.over_rows(Rows(&mut faces, nr), Rows(&mut half_pressure, nr), work);
         self.faces = faces;
         self.half_pressure = half_pressure;
     }
@@ -820,82 +838,104 @@ impl Chamber {
     /// and the peak pressure. Fails on the first non-physical cell, naming it.
     fn refresh<const FULL: bool>(&mut self, t: f64) -> Result<(), SolverError> {
         let nr = self.nr;
-        let sides_row = if self.scheme.order < 2 { nr } else { 0 };
         let mut prim = std::mem::take(&mut self.prim);
         let mut sides = std::mem::take(&mut self.sides);
         let this = &*self;
-        let found = this.over_rows(&mut prim, nr, &mut sides, sides_row, |rows, p, s| {
-            this.refresh_rows::<FULL>(t, rows, p, s)
-        });
+        let found = this.over_rows(
+            Rows(&mut prim, nr),
+            sides.view_mut(nr),
+            |rows, Rows(prim, _), mut sides| {
+                let (mut rate, mut peak) = (0.0f64, 0.0f64);
+                for (i, iz) in rows.enumerate() {
+                    let (row, local) = (iz * nr, i * nr);
+                    let (r, p) = this.refresh_row::<FULL>(
+                        t,
+                        iz,
+                        &this.cons[row..row + nr],
+                        &mut prim[local..local + nr],
+                        &mut sides,
+                        local,
+                    )?;
+                    (rate, peak) = (rate.max(r), peak.max(p));
+                }
+                Ok((rate, peak))
+            },
+        );
         self.prim = prim;
         self.sides = sides;
-        let (max_rate, peak) = found?;
+        let (rate, peak) = found?;
         if FULL {
-            self.max_rate = max_rate;
+            self.max_rate = rate;
             self.peak_pressure = peak;
         }
         Ok(())
     }
 
-    /// [`Chamber::refresh`] of `rows` into their primitives and (first order) sides
-    /// (`sides` empty at order 2). Returns the largest signal rate and pressure.
-    fn refresh_rows<const FULL: bool>(
+    /// [`Chamber::refresh`] of row `iz` from its conserved states `cons` into its
+    /// primitives `prim` and (first order) its sides at `at` in `sides` (empty at
+    /// order 2). When `FULL`, returns the row's largest signal rate
+    /// ([`IdealGas::signal_rate`]) and its peak pressure (zeros otherwise).
+    fn refresh_row<const FULL: bool>(
         &self,
         t: f64,
-        rows: Range<usize>,
+        iz: usize,
+        cons: &[Conserved],
         prim: &mut [Primitive],
-        sides: &mut [RiemannSide],
+        sides: &mut SidesMut<'_>,
+        at: usize,
     ) -> Result<(f64, f64), SolverError> {
-        let (nr, nz) = (self.nr, self.nz);
+        let nr = self.nr;
         let inv_dz = 1.0 / self.dz();
-        let mut max_rate: f64 = 0.0;
-        let mut peak: f64 = 0.0;
+        let grid_speed = self.grid_speed((iz as f64 + 0.5) / self.nz as f64, self.piston_speed);
+        let (mut rate, mut peak) = (0.0f64, 0.0f64);
         let order1 = !sides.is_empty();
-        for (i, iz) in rows.enumerate() {
-            let grid_speed = self.grid_speed((iz as f64 + 0.5) / nz as f64, self.piston_speed);
-            let (row, local) = (iz * nr, i * nr);
-            let mut ir = 0;
-            // Four cells at a time while they are physical, then one by one (which
-            // names a failing cell).
-            while ir + LANES <= nr {
-                let (idx, at) = (row + ir, local + ir);
-                let Some((w4, s4)) = self.gas.try_to_sides_x4(&self.cons[idx..idx + LANES]) else {
-                    break;
-                };
-                for lane in 0..LANES {
-                    if FULL {
-                        let (w, a) = (&w4[lane], s4[lane].a);
-                        let inv_dr = self.inv_dr[ir + lane];
-                        let rate = IdealGas::signal_rate(w, a, grid_speed, inv_dz, inv_dr);
-                        max_rate = max_rate.max(rate);
-                        peak = peak.max(w.p);
-                    }
-                    // Element by element: a slice copy of this size is a memmove call.
-                    prim[at + lane] = w4[lane];
-                    if order1 {
-                        sides[at + lane] = s4[lane];
-                    }
-                }
-                ir += LANES;
+        let mut rates = |w: &Primitive, a: f64, ir: usize| {
+            rate = rate.max(IdealGas::signal_rate(
+                w,
+                a,
+                grid_speed,
+                inv_dz,
+                self.inv_dr[ir],
+            ));
+            peak = peak.max(w.p);
+        };
+        let mut ir = 0;
+        // Four cells at a time while they are physical, then one by one (which names a
+        // failing cell).
+        while ir + LANES <= nr {
+            let Some((w4, s4)) = self.gas.try_to_sides_x4(&cons[ir..ir + LANES]) else {
+                break;
+            };
+            if order1 {
+                sides.store_lanes(at + ir, &s4);
             }
-            for ir in ir..nr {
-                let (w, side) = match self.gas.try_to_side(&self.cons[row + ir]) {
-                    Ok(found) => found,
-                    Err(e) => return Err(self.non_physical(t, iz, ir, &e)),
-                };
-                if FULL {
-                    let rate =
-                        IdealGas::signal_rate(&w, side.a, grid_speed, inv_dz, self.inv_dr[ir]);
-                    max_rate = max_rate.max(rate);
-                    peak = peak.max(w.p);
+            if FULL {
+                let a4 = s4.a.to_array();
+                for lane in 0..LANES {
+                    rates(&w4[lane], a4[lane], ir + lane);
                 }
-                prim[local + ir] = w;
-                if order1 {
-                    sides[local + ir] = side;
-                }
+            }
+            // As a fixed-size array: a slice copy of this size is a memmove call.
+            let dst: &mut [Primitive; LANES] = (&mut prim[ir..ir + LANES])
+                .try_into()
+                .expect("a range of LANES cells");
+            *dst = w4;
+            ir += LANES;
+        }
+        for ir in ir..nr {
+            let (w, side) = match self.gas.try_to_side(&cons[ir]) {
+                Ok(found) => found,
+                Err(e) => return Err(self.non_physical(t, iz, ir, &e)),
+            };
+            if FULL {
+                rates(&w, side.a, ir);
+            }
+            prim[ir] = w;
+            if order1 {
+                sides.set(at + ir, &side);
             }
         }
-        Ok((max_rate, peak))
+        Ok((rate, peak))
     }
 
     #[cold]
@@ -1020,30 +1060,59 @@ fn batch_fluxes(
     }
 }
 
-/// [`batch_fluxes`] from precomputed sides: face `i` between `left[i]` and `right[i]`.
+/// [`batch_fluxes`] from the first-order sides: face `i` between the cells `left + i`
+/// and `right + i` of `sides`. Whole batches load their sides as vectors.
 #[inline(always)]
 fn batch_side_fluxes(
     gas: &IdealGas,
     normal: usize,
     w: f64,
-    left: &[RiemannSide],
-    right: &[RiemannSide],
+    sides: SidesRef<'_>,
+    left: usize,
+    right: usize,
     out: &mut [Conserved],
 ) {
     let count = out.len();
     for (batch, chunk) in out.chunks_mut(LANES).enumerate() {
         let first = batch * LANES;
-        let face = |lane: usize| (first + lane).min(count - 1);
-        let lefts = [left[face(0)], left[face(1)], left[face(2)], left[face(3)]];
-        let rights = [
-            right[face(0)],
-            right[face(1)],
-            right[face(2)],
-            right[face(3)],
-        ];
-        let fluxes = gas.hllc_flux_x4_sides(&lefts, &rights, normal, [w; LANES]);
+        let (l, r) = if first + LANES <= count {
+            (sides.lanes_at(left + first), sides.lanes_at(right + first))
+        } else {
+            let face = |lane: usize| (first + lane).min(count - 1);
+            let cells = |base: usize| std::array::from_fn(|lane| base + face(lane));
+            (sides.lanes(cells(left)), sides.lanes(cells(right)))
+        };
+        let fluxes = gas.hllc_flux_x4_lanes(&l, &r, normal, [w; LANES]);
         for (dst, src) in chunk.iter_mut().zip(&fluxes) {
             *dst = *src;
         }
+    }
+}
+
+/// Per-cell storage that [`Chamber::over_rows`] splits between two threads by rows.
+trait RowSplit: Send + Sized {
+    /// Split before row `row`.
+    fn split_at_row(self, row: usize) -> (Self, Self);
+}
+
+/// A slice of per-cell items, the second field per row.
+struct Rows<'a, T>(&'a mut [T], usize);
+
+impl<T: Send> RowSplit for Rows<'_, T> {
+    fn split_at_row(self, row: usize) -> (Self, Self) {
+        let (low, high) = self.0.split_at_mut(row * self.1);
+        (Rows(low, self.1), Rows(high, self.1))
+    }
+}
+
+impl RowSplit for () {
+    fn split_at_row(self, _: usize) -> (Self, Self) {
+        ((), ())
+    }
+}
+
+impl RowSplit for SidesMut<'_> {
+    fn split_at_row(self, row: usize) -> (Self, Self) {
+        SidesMut::split_at_row(self, row)
     }
 }

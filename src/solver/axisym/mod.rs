@@ -12,6 +12,7 @@ pub mod euler;
 pub mod grid;
 pub mod muscl;
 pub mod ports;
+pub mod sides;
 pub mod team;
 
 use crate::case::{Case, DriveSide};

@@ -99,11 +99,12 @@ fn stopping_damper_agrees_with_the_lumped_model() {
 }
 
 /// Why the reference case's peak cushion pressure is no slow-case comparison (issue 3
-/// asks for 10% there; measured 9.11 vs 2.46 bar): at the moment of the 2-D peak the
-/// piston, 8 mm into the end stop, has left a gas film under 2 mm thick at the cover,
-/// the film's gas reaches RV2 on the axis by a supersonic radial flow (Mach 1.55
-/// measured), and the pressure falls from 9.1 bar at the bore to under 1 bar at the
-/// port. The lumped chamber has one pressure and vents through the whole orifice at
+/// asks for 10% there; measured 9.3 vs 2.46 bar): at the moment of the 2-D peak the
+/// piston, 8 mm into the end stop, has left a gas film about 2 mm thick at the cover.
+/// The film's side area at the rim of RV2's opening (2π r h) is several times smaller
+/// than the valve's own flow area, so the film, not the valve, throttles the outflow:
+/// its gas reaches RV2 on the axis by a supersonic radial flow (Mach 1.5 measured),
+/// and the pressure falls from 9 bar at the bore to under 1 bar at the port. The lumped chamber has one pressure and vents through the whole orifice at
 /// once, so it cannot see this. Source: the run's own frames; tolerances are bounds on
 /// the measured values.
 #[test]
@@ -138,7 +139,13 @@ fn reference_cushion_peak_is_a_sonic_squeeze_film() {
         frame.piston_position > case.cylinder.stroke,
         "in the end stop"
     );
-    assert!(film < 2e-3, "film {film} m");
+    let rv2 = case.valves.rv2.diameter.expect("RV2 is an orifice");
+    let film_area = std::f64::consts::PI * rv2 * film; // 2π (d/2) h
+    let valve_area = std::f64::consts::PI * rv2 * rv2 / 4.0;
+    assert!(
+        film_area < valve_area / 3.0,
+        "film {film} m: side area {film_area} m² vs RV2's {valve_area} m²"
+    );
     assert!(mach > 1.0, "radial Mach {mach}");
     assert!(rim > 5.0 * axis, "bore {rim} Pa vs axis {axis} Pa");
     let lumped = {

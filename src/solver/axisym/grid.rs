@@ -14,7 +14,7 @@
 use super::euler::{Conserved, IdealGas, NonPhysicalCell, Primitive, AXIAL, LANES, RADIAL};
 use super::muscl::{predict_axial, predict_radial, FaceStates, HI, LO};
 use super::ports::PortFootprint;
-use super::sides::{SideArrays, SidesMut, SidesRef};
+use super::sides::{load, SideArrays, SidesMut, SidesRef};
 use super::team::Team;
 use crate::solver::chambers::{ChamberTotals, Delivery, PistonMotion};
 use crate::solver::{ChamberField, SolverError};
@@ -99,6 +99,14 @@ pub struct Chamber {
     radial_weights: Vec<[f64; 3]>,
     /// 1/(r₊ − r₋) of each ring (1/m).
     inv_dr: Vec<f64>,
+    /// Per cell (z-major, as the states): 1/(r₊ − r₋) of its ring (1/m), and its
+    /// centre's grid speed per unit piston speed (–), so flat SIMD loops over the
+    /// cells need no row and ring indices.
+    cell_inv_dr: Vec<f64>,
+    cell_speed: Vec<f64>,
+    /// Per axial face `k · nr + ir` (0 ..= nz rows): its grid speed per unit piston
+    /// speed (–).
+    face_speed: Vec<f64>,
     nr: usize,
     nz: usize,
     cover_z: f64,
@@ -174,6 +182,9 @@ impl Chamber {
             ring_centroid,
             radial_weights,
             inv_dr,
+            cell_inv_dr: Vec::new(),
+            cell_speed: Vec::new(),
+            face_speed: Vec::new(),
             nr,
             nz: 0,
             cover_z: geometry.cover_z,
@@ -229,6 +240,19 @@ impl Chamber {
         let n = nz * self.nr;
         self.cons.resize(n, [0.0; 4]);
         self.prim.resize(n, Primitive::default());
+        let nr = self.nr;
+        self.cell_inv_dr.clear();
+        self.cell_speed.clear();
+        for iz in 0..nz {
+            let speed = self.grid_speed((iz as f64 + 0.5) / nz as f64, 1.0);
+            self.cell_inv_dr.extend_from_slice(&self.inv_dr);
+            self.cell_speed.extend(std::iter::repeat_n(speed, nr));
+        }
+        self.face_speed.clear();
+        for k in 0..=nz {
+            let speed = self.grid_speed(k as f64 / nz as f64, 1.0);
+            self.face_speed.extend(std::iter::repeat_n(speed, nr));
+        }
         if self.scheme.order >= 2 {
             self.faces.resize(n, [Primitive::default(); 2]);
             self.half_pressure.resize(n, 0.0);
@@ -595,39 +619,59 @@ impl Chamber {
         [0.0, p, 0.0, p_work * piston_velocity]
     }
 
-    /// The flux through axial face `k` (0 ..= nz) of every ring into `out`, in +z.
-    fn axial_face_fluxes(
+    /// The flux through the boundary axial face `k` (0 or nz: the cover or the piston)
+    /// of every ring into `out`, in +z.
+    fn boundary_face_fluxes(
         &self,
         k: usize,
         piston_velocity: f64,
         frozen: bool,
         out: &mut [Conserved],
     ) {
-        let (nr, nz) = (self.nr, self.nz);
-        if k == 0 || k == nz {
-            let piston_face = (k == 0) == (self.piston_end == PistonEnd::Low);
-            for (ir, f) in out.iter_mut().enumerate() {
-                *f = if piston_face {
-                    self.piston_flux(ir, piston_velocity, frozen)
-                } else {
-                    self.cover_flux(ir)
-                };
-            }
-            return;
+        let piston_face = (k == 0) == (self.piston_end == PistonEnd::Low);
+        for (ir, f) in out.iter_mut().enumerate() {
+            *f = if piston_face {
+                self.piston_flux(ir, piston_velocity, frozen)
+            } else {
+                self.cover_flux(ir)
+            };
         }
-        let w = self.grid_speed(k as f64 / nz as f64, piston_velocity);
-        let (lo_row, hi_row) = ((k - 1) * nr, k * nr);
-        if self.scheme.order >= 2 {
-            batch_fluxes(
-                &self.gas,
-                AXIAL,
-                w,
-                |ir| self.faces[lo_row + ir][HI],
-                |ir| self.faces[hi_row + ir][LO],
-                out,
-            );
-        } else {
-            batch_side_fluxes(&self.gas, AXIAL, w, self.sides.view(), lo_row, hi_row, out);
+    }
+
+    /// The fluxes through the interior axial faces `faces` (flat indices `k · nr + ir`,
+    /// 0 < k < nz) into `out`, in +z, [`LANES`] faces at a time across ring and row
+    /// boundaries: face `f` lies between cells `f − nr` and `f`. A last partial batch
+    /// repeats its last face in the spare lanes.
+    fn interior_axial_fluxes(
+        &self,
+        faces: Range<usize>,
+        piston_velocity: f64,
+        out: &mut [Conserved],
+    ) {
+        let nr = self.nr;
+        let (first_face, count) = (faces.start, faces.len());
+        let order2 = self.scheme.order >= 2;
+        let sides = self.sides.view();
+        for (batch, chunk) in out.chunks_mut(LANES).enumerate() {
+            let first = first_face + batch * LANES;
+            let whole = (batch + 1) * LANES <= count;
+            let face: [usize; LANES] =
+                std::array::from_fn(|lane| (first + lane).min(first_face + count - 1));
+            let w = face.map(|f| self.face_speed[f] * piston_velocity);
+            let fluxes = if order2 {
+                let lefts = face.map(|f| self.faces[f - nr][HI]);
+                let rights = face.map(|f| self.faces[f][LO]);
+                self.gas.hllc_flux_x4(&lefts, &rights, AXIAL, w)
+            } else if whole {
+                let (l, r) = (sides.lanes_at(first - nr), sides.lanes_at(first));
+                self.gas.hllc_flux_x4_lanes(&l, &r, AXIAL, w)
+            } else {
+                let (l, r) = (sides.lanes(face.map(|f| f - nr)), sides.lanes(face));
+                self.gas.hllc_flux_x4_lanes(&l, &r, AXIAL, w)
+            };
+            for (dst, src) in chunk.iter_mut().zip(&fluxes) {
+                *dst = *src;
+            }
         }
     }
 
@@ -676,19 +720,27 @@ impl Chamber {
         let (ratio, k_dt) = (dz0 / dz1, dt / dz1);
         let mut cons = std::mem::take(&mut self.cons);
         let this = &*self;
+        let nz = self.nz;
         let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, ()| {
-            let mut lower = vec![[0.0; 4]; nr];
-            let mut upper = vec![[0.0; 4]; nr];
-            this.axial_face_fluxes(rows.start, piston_velocity, frozen, &mut lower);
-            for (i, iz) in rows.enumerate() {
-                this.axial_face_fluxes(iz + 1, piston_velocity, frozen, &mut upper);
-                let row = &mut out[i * nr..(i + 1) * nr];
-                let (ratio, k_dt) = (f64x4::splat(ratio), f64x4::splat(k_dt));
-                for ((u, lo), hi) in row.iter_mut().zip(&lower).zip(&upper) {
-                    let (lo, hi) = (f64x4::new(*lo), f64x4::new(*hi));
-                    *u = (f64x4::new(*u) * ratio - k_dt * (hi - lo)).to_array();
+            // The face rows k0 ..= k1 around these cell rows, flat from face k0 · nr.
+            let (k0, k1) = (rows.start, rows.end);
+            let mut flux = vec![[0.0; 4]; (k1 - k0 + 1) * nr];
+            for k in [k0, k1] {
+                if k == 0 || k == nz {
+                    let at = (k - k0) * nr;
+                    this.boundary_face_fluxes(k, piston_velocity, frozen, &mut flux[at..at + nr]);
                 }
-                std::mem::swap(&mut lower, &mut upper);
+            }
+            let interior = k0.max(1) * nr..k1.min(nz - 1) * nr + nr;
+            if !interior.is_empty() {
+                let at = interior.start - k0 * nr..interior.end - k0 * nr;
+                this.interior_axial_fluxes(interior, piston_velocity, &mut flux[at]);
+            }
+            // Cell i (from the first row's start) has face i below and i + nr above.
+            let (ratio, k_dt) = (f64x4::splat(ratio), f64x4::splat(k_dt));
+            for (u, (lo, hi)) in out.iter_mut().zip(flux.iter().zip(&flux[nr..])) {
+                let (lo, hi) = (f64x4::new(*lo), f64x4::new(*hi));
+                *u = (f64x4::new(*u) * ratio - k_dt * (hi - lo)).to_array();
             }
             Ok((0.0, 0.0))
         };
@@ -710,11 +762,11 @@ impl Chamber {
         let mut cons = std::mem::take(&mut self.cons);
         let this = &*self;
         let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, ()| {
-            let mut flux = vec![[0.0; 4]; nr + 1];
-            for (i, iz) in rows.enumerate() {
-                let row = iz * nr;
-                let cells = &mut out[i * nr..(i + 1) * nr];
-                if order2 {
+            if order2 {
+                let mut flux = vec![[0.0; 4]; nr + 1];
+                for (i, iz) in rows.enumerate() {
+                    let row = iz * nr;
+                    let cells = &mut out[i * nr..(i + 1) * nr];
                     let faces = &this.faces[row..row + nr];
                     this.radial_wall_fluxes(&faces[0][LO], &faces[nr - 1][HI], &mut flux);
                     batch_fluxes(
@@ -726,20 +778,32 @@ impl Chamber {
                         &mut flux[1..nr],
                     );
                     this.radial_update(cells, &flux, dt, &this.half_pressure[row..row + nr]);
-                } else {
-                    let states = &this.prim[row..row + nr];
-                    this.radial_wall_fluxes(&states[0], &states[nr - 1], &mut flux);
-                    batch_side_fluxes(
-                        &this.gas,
-                        RADIAL,
-                        0.0,
-                        this.sides.view(),
-                        row,
-                        row + 1,
-                        &mut flux[1..nr],
-                    );
-                    this.radial_update(cells, &flux, dt, states.iter().map(|w| w.p));
                 }
+                return Ok((0.0, 0.0));
+            }
+            // Order 1: the faces between consecutive cells, flat across the rows
+            // (`flux[c + 1]` between cells c and c + 1 from the first row's start), so
+            // the batches fill their lanes; the faces that cross from one row to the
+            // next are walls instead, set row by row in order: slot `i · nr` is row
+            // i's rod (or axis) face after it was row i − 1's bore.
+            let (first, n) = (rows.start * nr, out.len());
+            let mut flux = vec![[0.0; 4]; n + 1];
+            let sides = this.sides.view();
+            batch_side_fluxes(
+                &this.gas,
+                RADIAL,
+                0.0,
+                sides,
+                first,
+                first + 1,
+                &mut flux[1..n],
+            );
+            for (i, cells) in out.chunks_exact_mut(nr).enumerate() {
+                let row = first + i * nr;
+                let states = &this.prim[row..row + nr];
+                let faces = &mut flux[i * nr..=i * nr + nr];
+                this.radial_wall_fluxes(&states[0], &states[nr - 1], faces);
+                this.radial_update(cells, faces, dt, states.iter().map(|w| w.p));
             }
             Ok((0.0, 0.0))
         };
@@ -845,20 +909,8 @@ impl Chamber {
             Rows(&mut prim, nr),
             sides.view_mut(nr),
             |rows, Rows(prim, _), mut sides| {
-                let (mut rate, mut peak) = (0.0f64, 0.0f64);
-                for (i, iz) in rows.enumerate() {
-                    let (row, local) = (iz * nr, i * nr);
-                    let (r, p) = this.refresh_row::<FULL>(
-                        t,
-                        iz,
-                        &this.cons[row..row + nr],
-                        &mut prim[local..local + nr],
-                        &mut sides,
-                        local,
-                    )?;
-                    (rate, peak) = (rate.max(r), peak.max(p));
-                }
-                Ok((rate, peak))
+                let cells = rows.start * nr..rows.end * nr;
+                this.refresh_cells::<FULL>(t, cells, prim, &mut sides)
             },
         );
         self.prim = prim;
@@ -871,71 +923,72 @@ impl Chamber {
         Ok(())
     }
 
-    /// [`Chamber::refresh`] of row `iz` from its conserved states `cons` into its
-    /// primitives `prim` and (first order) its sides at `at` in `sides` (empty at
-    /// order 2). When `FULL`, returns the row's largest signal rate
-    /// ([`IdealGas::signal_rate`]) and its peak pressure (zeros otherwise).
-    fn refresh_row<const FULL: bool>(
+    /// [`Chamber::refresh`] of the cells `cells` (flat indices, whole rows) into
+    /// `prim` and (first order) `sides` (both from the first of them; `sides` empty at
+    /// order 2), [`LANES`] cells at a time across the rows. When `FULL`, returns their
+    /// largest signal rate ([`IdealGas::signal_rate`]) and pressure (zeros otherwise).
+    fn refresh_cells<const FULL: bool>(
         &self,
         t: f64,
-        iz: usize,
-        cons: &[Conserved],
+        cells: Range<usize>,
         prim: &mut [Primitive],
         sides: &mut SidesMut<'_>,
-        at: usize,
     ) -> Result<(f64, f64), SolverError> {
-        let nr = self.nr;
-        let inv_dz = 1.0 / self.dz();
-        let grid_speed = self.grid_speed((iz as f64 + 0.5) / self.nz as f64, self.piston_speed);
-        let (mut rate, mut peak) = (0.0f64, 0.0f64);
+        let first = cells.start;
+        let cons = &self.cons[cells];
+        let n = cons.len();
         let order1 = !sides.is_empty();
-        let mut rates = |w: &Primitive, a: f64, ir: usize| {
-            rate = rate.max(IdealGas::signal_rate(
-                w,
-                a,
-                grid_speed,
-                inv_dz,
-                self.inv_dr[ir],
-            ));
-            peak = peak.max(w.p);
-        };
-        let mut ir = 0;
-        // Four cells at a time while they are physical, then one by one (which names a
-        // failing cell).
-        while ir + LANES <= nr {
-            let Some((w4, s4)) = self.gas.try_to_sides_x4(&cons[ir..ir + LANES]) else {
-                break;
+        let inv_dz = 1.0 / self.dz();
+        let (mut rate4, mut peak4) = (f64x4::ZERO, f64x4::ZERO);
+        let (mut rate, mut peak) = (0.0f64, 0.0f64);
+        let mut c = 0;
+        while c < n {
+            let batch = (c + LANES <= n)
+                .then(|| self.gas.try_to_sides_x4(&cons[c..c + LANES]))
+                .flatten();
+            let Some((w4, s4)) = batch else {
+                // A partial batch, or one with a non-physical cell: one by one, which
+                // names the failing cell.
+                for k in c..(c + LANES).min(n) {
+                    let g = first + k;
+                    let (w, side) = match self.gas.try_to_side(&cons[k]) {
+                        Ok(found) => found,
+                        Err(e) => return Err(self.non_physical(t, g / self.nr, g % self.nr, &e)),
+                    };
+                    if FULL {
+                        let speed = self.cell_speed[g] * self.piston_speed;
+                        let inv_dr = self.cell_inv_dr[g];
+                        rate = rate.max(IdealGas::signal_rate(&w, side.a, speed, inv_dz, inv_dr));
+                        peak = peak.max(w.p);
+                    }
+                    prim[k] = w;
+                    if order1 {
+                        sides.set(k, &side);
+                    }
+                }
+                c += LANES;
+                continue;
             };
             if order1 {
-                sides.store_lanes(at + ir, &s4);
+                sides.store_lanes(c, &s4);
             }
             if FULL {
-                let a4 = s4.a.to_array();
-                for lane in 0..LANES {
-                    rates(&w4[lane], a4[lane], ir + lane);
-                }
+                let g = first + c;
+                let speed = load(&self.cell_speed, g) * f64x4::splat(self.piston_speed);
+                let axial = ((s4.u_z - speed).abs() + s4.a) * f64x4::splat(inv_dz);
+                let radial = (s4.u_r.abs() + s4.a) * load(&self.cell_inv_dr, g);
+                rate4 = rate4.fast_max(axial.fast_max(radial));
+                peak4 = peak4.fast_max(s4.p);
             }
             // As a fixed-size array: a slice copy of this size is a memmove call.
-            let dst: &mut [Primitive; LANES] = (&mut prim[ir..ir + LANES])
+            let dst: &mut [Primitive; LANES] = (&mut prim[c..c + LANES])
                 .try_into()
                 .expect("a range of LANES cells");
             *dst = w4;
-            ir += LANES;
+            c += LANES;
         }
-        for ir in ir..nr {
-            let (w, side) = match self.gas.try_to_side(&cons[ir]) {
-                Ok(found) => found,
-                Err(e) => return Err(self.non_physical(t, iz, ir, &e)),
-            };
-            if FULL {
-                rates(&w, side.a, ir);
-            }
-            prim[ir] = w;
-            if order1 {
-                sides.set(at + ir, &side);
-            }
-        }
-        Ok((rate, peak))
+        let fold = |m: f64, x: f64x4| x.to_array().iter().fold(m, |a, &b| a.max(b));
+        Ok((fold(rate, rate4), fold(peak, peak4)))
     }
 
     #[cold]

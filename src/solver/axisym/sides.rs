@@ -18,7 +18,7 @@ pub struct SideArrays {
 
 /// Four values from `at`.
 #[inline(always)]
-fn load(values: &[f64], at: usize) -> f64x4 {
+pub fn load(values: &[f64], at: usize) -> f64x4 {
     let four: [f64; LANES] = values[at..at + LANES]
         .try_into()
         .expect("a range of LANES values");

@@ -451,15 +451,23 @@ impl IdealGas {
         let s_star = (r.p - l.p + l_un * dl - r_un * dr) / (dl - dr);
 
         // The star flux on the face's side of the contact.
+        // Each side's conserved state and physical flux in the face frame, without the
+        // grid speed: `F − wU` is the supersonic flux on that side, and the star flux
+        // `F_K + S_K (U*_K − U_K) − w U*_K` is `(F_K − S_K U_K) + (S_K − w) U*_K`.
+        let state_and_flux = |k: &SideLanes, un: f64x4, ut: f64x4| {
+            let m = k.rho * un;
+            (
+                [k.rho, m, k.rho * ut, k.e],
+                [m, m * un + k.p, m * ut, (k.e + k.p) * un],
+            )
+        };
+        let (ul, fl) = state_and_flux(l, l_un, l_ut);
+        let (ur, fr) = state_and_flux(r, r_un, r_ut);
+
+        // The star state on the face's side of the contact.
         let left_star = w.cmp_le(s_star);
         let pick = |a: f64x4, b: f64x4| left_star.blend(a, b);
-        let (rho, un, ut, p, e) = (
-            pick(l.rho, r.rho),
-            pick(l_un, r_un),
-            pick(l_ut, r_ut),
-            pick(l.p, r.p),
-            pick(l.e, r.e),
-        );
+        let (un, ut, p) = (pick(l_un, r_un), pick(l_ut, r_ut), pick(l.p, r.p));
         let (epm, d, s_k) = (
             pick(l.e_per_mass, r.e_per_mass),
             pick(dl, dr),
@@ -473,23 +481,12 @@ impl IdealGas {
             factor * ut,
             factor * epm + (s_star - un) * (s_star * d + p) * inv_k,
         ];
-        let u = [rho, rho * un, rho * ut, e];
-        let f = [rho * un, rho * un * un + p, rho * un * ut, (e + p) * un];
-        let physical = |k: &SideLanes, un: f64x4, ut: f64x4| {
-            let rel = un - w;
-            [
-                k.rho * rel,
-                k.rho * un * rel + k.p,
-                k.rho * ut * rel,
-                k.e * rel + k.p * un,
-            ]
-        };
-        let (fl, fr) = (physical(l, l_un, l_ut), physical(r, r_un, r_ut));
         let (all_left, all_right) = (w.cmp_le(s_l), w.cmp_ge(s_r));
         let mut local = [f64x4::ZERO; 4];
         for i in 0..4 {
-            let star_flux = f[i] + s_k * (star[i] - u[i]) - w * star[i];
-            local[i] = all_left.blend(fl[i], all_right.blend(fr[i], star_flux));
+            let star_flux = (pick(fl[i], fr[i]) - s_k * pick(ul[i], ur[i])) + (s_k - w) * star[i];
+            let (left, right) = (fl[i] - w * ul[i], fr[i] - w * ur[i]);
+            local[i] = all_left.blend(left, all_right.blend(right, star_flux));
         }
         let tangent = AXIAL + RADIAL - normal;
         let (mass, nor, tan, energy) = (

@@ -724,24 +724,30 @@ impl Chamber {
         let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, ()| {
             // The face rows k0 ..= k1 around these cell rows, flat from face k0 · nr.
             let (k0, k1) = (rows.start, rows.end);
-            let mut flux = vec![[0.0; 4]; (k1 - k0 + 1) * nr];
-            for k in [k0, k1] {
-                if k == 0 || k == nz {
-                    let at = (k - k0) * nr;
-                    this.boundary_face_fluxes(k, piston_velocity, frozen, &mut flux[at..at + nr]);
+            with_scratch((k1 - k0 + 1) * nr, |flux| {
+                for k in [k0, k1] {
+                    if k == 0 || k == nz {
+                        let at = (k - k0) * nr;
+                        this.boundary_face_fluxes(
+                            k,
+                            piston_velocity,
+                            frozen,
+                            &mut flux[at..at + nr],
+                        );
+                    }
                 }
-            }
-            let interior = k0.max(1) * nr..k1.min(nz - 1) * nr + nr;
-            if !interior.is_empty() {
-                let at = interior.start - k0 * nr..interior.end - k0 * nr;
-                this.interior_axial_fluxes(interior, piston_velocity, &mut flux[at]);
-            }
-            // Cell i (from the first row's start) has face i below and i + nr above.
-            let (ratio, k_dt) = (f64x4::splat(ratio), f64x4::splat(k_dt));
-            for (u, (lo, hi)) in out.iter_mut().zip(flux.iter().zip(&flux[nr..])) {
-                let (lo, hi) = (f64x4::new(*lo), f64x4::new(*hi));
-                *u = (f64x4::new(*u) * ratio - k_dt * (hi - lo)).to_array();
-            }
+                let interior = k0.max(1) * nr..k1.min(nz - 1) * nr + nr;
+                if !interior.is_empty() {
+                    let at = interior.start - k0 * nr..interior.end - k0 * nr;
+                    this.interior_axial_fluxes(interior, piston_velocity, &mut flux[at]);
+                }
+                // Cell i (from the first row's start) has face i below and i + nr above.
+                let (ratio, k_dt) = (f64x4::splat(ratio), f64x4::splat(k_dt));
+                for (u, (lo, hi)) in out.iter_mut().zip(flux.iter().zip(&flux[nr..])) {
+                    let (lo, hi) = (f64x4::new(*lo), f64x4::new(*hi));
+                    *u = (f64x4::new(*u) * ratio - k_dt * (hi - lo)).to_array();
+                }
+            });
             Ok((0.0, 0.0))
         };
         // A sweep cannot fail: the refresh after it checks the states.
@@ -763,23 +769,24 @@ impl Chamber {
         let this = &*self;
         let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, ()| {
             if order2 {
-                let mut flux = vec![[0.0; 4]; nr + 1];
-                for (i, iz) in rows.enumerate() {
-                    let row = iz * nr;
-                    let cells = &mut out[i * nr..(i + 1) * nr];
-                    let faces = &this.faces[row..row + nr];
-                    this.radial_wall_fluxes(&faces[0][LO], &faces[nr - 1][HI], &mut flux);
-                    batch_fluxes(
-                        &this.gas,
-                        RADIAL,
-                        0.0,
-                        |j| faces[j][HI],
-                        |j| faces[j + 1][LO],
-                        &mut flux[1..nr],
-                    );
-                    this.radial_update(cells, &flux, dt, &this.half_pressure[row..row + nr]);
-                }
-                return Ok((0.0, 0.0));
+                return with_scratch(nr + 1, |flux| {
+                    for (i, iz) in rows.enumerate() {
+                        let row = iz * nr;
+                        let cells = &mut out[i * nr..(i + 1) * nr];
+                        let faces = &this.faces[row..row + nr];
+                        this.radial_wall_fluxes(&faces[0][LO], &faces[nr - 1][HI], flux);
+                        batch_fluxes(
+                            &this.gas,
+                            RADIAL,
+                            0.0,
+                            |j| faces[j][HI],
+                            |j| faces[j + 1][LO],
+                            &mut flux[1..nr],
+                        );
+                        this.radial_update(cells, flux, dt, &this.half_pressure[row..row + nr]);
+                    }
+                    Ok((0.0, 0.0))
+                });
             }
             // Order 1: the faces between consecutive cells, flat across the rows
             // (`flux[c + 1]` between cells c and c + 1 from the first row's start), so
@@ -787,24 +794,25 @@ impl Chamber {
             // next are walls instead, set row by row in order: slot `i · nr` is row
             // i's rod (or axis) face after it was row i − 1's bore.
             let (first, n) = (rows.start * nr, out.len());
-            let mut flux = vec![[0.0; 4]; n + 1];
-            let sides = this.sides.view();
-            batch_side_fluxes(
-                &this.gas,
-                RADIAL,
-                0.0,
-                sides,
-                first,
-                first + 1,
-                &mut flux[1..n],
-            );
-            for (i, cells) in out.chunks_exact_mut(nr).enumerate() {
-                let row = first + i * nr;
-                let states = &this.prim[row..row + nr];
-                let faces = &mut flux[i * nr..=i * nr + nr];
-                this.radial_wall_fluxes(&states[0], &states[nr - 1], faces);
-                this.radial_update(cells, faces, dt, states.iter().map(|w| w.p));
-            }
+            with_scratch(n + 1, |flux| {
+                let sides = this.sides.view();
+                batch_side_fluxes(
+                    &this.gas,
+                    RADIAL,
+                    0.0,
+                    sides,
+                    first,
+                    first + 1,
+                    &mut flux[1..n],
+                );
+                for (i, cells) in out.chunks_exact_mut(nr).enumerate() {
+                    let row = first + i * nr;
+                    let states = &this.prim[row..row + nr];
+                    let faces = &mut flux[i * nr..=i * nr + nr];
+                    this.radial_wall_fluxes(&states[0], &states[nr - 1], faces);
+                    this.radial_update(cells, faces, dt, states.iter().map(|w| w.p));
+                }
+            });
             Ok((0.0, 0.0))
         };
         // A sweep cannot fail: the refresh after it checks the states.
@@ -1140,6 +1148,24 @@ fn batch_side_fluxes(
             *dst = *src;
         }
     }
+}
+
+thread_local! {
+    /// Each thread's face fluxes for the sweeps, kept between sweeps so that none
+    /// allocates (or zeroes) a buffer.
+    static FLUX_SCRATCH: std::cell::RefCell<Vec<Conserved>> =
+        const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// `work` on this thread's scratch of `len` fluxes (stale values: `work` writes every
+/// flux it reads).
+fn with_scratch<R>(len: usize, work: impl FnOnce(&mut [Conserved]) -> R) -> R {
+    FLUX_SCRATCH.with_borrow_mut(|scratch| {
+        if scratch.len() < len {
+            scratch.resize(len, [0.0; 4]);
+        }
+        work(&mut scratch[..len])
+    })
 }
 
 /// Per-cell storage that [`Chamber::over_rows`] splits between two threads by rows.

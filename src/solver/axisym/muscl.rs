@@ -18,13 +18,16 @@ pub type FaceStates = [Primitive; 2];
 /// The monotonised-central limiter of one difference pair (in cell units).
 #[inline(always)]
 fn limited(back: f64, fwd: f64) -> f64 {
-    if back * fwd <= 0.0 {
-        0.0
+    // Without branches: the signs of neighbouring differences are data, and a
+    // mispredicted branch per variable per cell cost more than the arithmetic.
+    let magnitude = (0.5 * (back + fwd).abs())
+        .min(2.0 * back.abs())
+        .min(2.0 * fwd.abs());
+    let slope = magnitude.copysign(back);
+    if back * fwd > 0.0 {
+        slope
     } else {
-        let s = back.signum();
-        s * (0.5 * (back + fwd).abs())
-            .min(2.0 * back.abs())
-            .min(2.0 * fwd.abs())
+        0.0
     }
 }
 

@@ -1,6 +1,8 @@
 //! A two-thread fork-join for the sweeps of one run: the helper thread spins while it
 //! waits, so a split of ~50 µs of work costs a cache-line hand-over instead of a
-//! thread wake-up.
+//! thread wake-up. The helper and the caller race to claim the second half: a helper
+//! the VM has not scheduled leaves it to the caller, which then runs both halves in
+//! turn (as one thread would) instead of waiting for the helper to wake.
 //!
 //! Why not rayon: its idle workers go to sleep, and every `join` of a sweep then
 //! waits for a wake-up. Measured on the reference case: splitting each sweep's rows with
@@ -22,8 +24,11 @@ const SPINS_BEFORE_YIELD: u32 = 1 << 14;
 struct Shared {
     /// Jobs posted so far.
     posted: AtomicU64,
-    /// Jobs the helper has finished.
+    /// The last job the helper finished (a ticket).
     finished: AtomicU64,
+    /// The last job claimed, by the helper or by the caller (a ticket): the job with
+    /// ticket `t` is claimed by whoever moves this from `t − 1` to `t`.
+    claimed: AtomicU64,
     /// The job being posted, its lifetime erased. Written by the caller only while no
     /// job is outstanding (`finished == posted`), read by the helper only while one is.
     job: UnsafeCell<Option<*const Job<'static>>>,
@@ -64,6 +69,7 @@ impl Team {
         let shared = Arc::new(Shared {
             posted: AtomicU64::new(0),
             finished: AtomicU64::new(0),
+            claimed: AtomicU64::new(0),
             job: UnsafeCell::new(None),
             panicked: AtomicBool::new(false),
             stop: AtomicBool::new(false),
@@ -82,6 +88,8 @@ impl Team {
 
     /// Run `a` on this thread and `b` on the helper, and return both results once both
     /// are done (also when `a` panics: the panic is resumed after `b` has finished).
+    /// If the helper has not claimed `b` by the time `a` is done, this thread runs `b`
+    /// itself.
     pub fn join<RA, RB>(&self, a: impl FnOnce() -> RA, b: impl FnOnce() -> RB + Send) -> (RA, RB)
     where
         RB: Send,
@@ -101,24 +109,35 @@ impl Team {
         };
         let job: &Job<'_> = &job;
         // SAFETY: the pointer outlives its use: this function does not return (or
-        // unwind) before the helper has marked the job finished, below.
+        // unwind) before either the helper has marked the job finished, or this thread
+        // claimed it (the helper then never reads the pointer), below.
         let erased: *const Job<'static> =
             unsafe { std::mem::transmute::<&Job<'_>, &'static Job<'static>>(job) };
         let shared = &*self.shared;
-        // SAFETY: no job is outstanding (every `join` holds `exclusive` and waits for
-        // its own job), so the helper is not reading the cell.
+        // SAFETY: no job is outstanding (every `join` holds `exclusive` and waits for,
+        // or runs, its own job), so the helper is not reading the cell: it reads it only
+        // after claiming an outstanding job.
         unsafe { *shared.job.get() = Some(erased) };
         let ticket = shared.posted.fetch_add(1, Ordering::Release) + 1;
         let ra = catch_unwind(AssertUnwindSafe(a));
-        spin_until(|| shared.finished.load(Ordering::Acquire) >= ticket);
+        let mine = shared
+            .claimed
+            .compare_exchange(ticket - 1, ticket, Ordering::AcqRel, Ordering::Acquire)
+            .is_ok();
+        let b_panicked = if mine {
+            catch_unwind(AssertUnwindSafe(job)).is_err()
+        } else {
+            spin_until(|| shared.finished.load(Ordering::Acquire) >= ticket);
+            shared.panicked.swap(false, Ordering::AcqRel)
+        };
         let ra = ra.unwrap_or_else(|panic| resume_unwind(panic));
-        if shared.panicked.swap(false, Ordering::AcqRel) {
+        if b_panicked {
             panic!("a sweep panicked on the helper thread");
         }
         let rb = result
             .into_inner()
             .unwrap_or_else(PoisonError::into_inner)
-            .expect("the helper ran the job it marked finished");
+            .expect("the job ran to its end: it did not panic");
         (ra, rb)
     }
 }
@@ -138,17 +157,26 @@ fn spin_until(ready: impl Fn() -> bool) {
 }
 
 fn helper_loop(shared: &Shared) {
-    let mut done = 0u64;
+    let mut seen = 0u64;
     loop {
         spin_until(|| {
-            shared.posted.load(Ordering::Acquire) != done || shared.stop.load(Ordering::Acquire)
+            shared.posted.load(Ordering::Acquire) != seen || shared.stop.load(Ordering::Acquire)
         });
-        if shared.posted.load(Ordering::Acquire) == done {
+        let ticket = shared.posted.load(Ordering::Acquire);
+        if ticket == seen {
             return; // stopped with no job outstanding
         }
-        // SAFETY: a job is outstanding (posted > done), so the caller wrote the cell
-        // before its Release store of `posted`, and keeps the job alive until we
-        // store `finished` below.
+        seen = ticket;
+        let claimed = shared
+            .claimed
+            .compare_exchange(ticket - 1, ticket, Ordering::AcqRel, Ordering::Acquire)
+            .is_ok();
+        if !claimed {
+            continue; // the caller ran it
+        }
+        // SAFETY: we claimed the outstanding job `ticket`, so the caller wrote the cell
+        // before its Release store of `posted` (loaded above with Acquire), and keeps
+        // the job alive until we store `finished` below.
         let job = unsafe { *shared.job.get() };
         if let Some(job) = job {
             // SAFETY: see above: the referent lives until `finished` is stored.
@@ -157,8 +185,7 @@ fn helper_loop(shared: &Shared) {
                 shared.panicked.store(true, Ordering::Release);
             }
         }
-        done += 1;
-        shared.finished.store(done, Ordering::Release);
+        shared.finished.store(ticket, Ordering::Release);
     }
 }
 
@@ -186,22 +213,35 @@ mod tests {
             return;
         };
         let mut data = vec![0u64; 1000];
+        let mut on_helper = 0;
         for round in 1..=2000u64 {
             let (lo, hi) = data.split_at_mut(500);
             let caller = std::thread::current().id();
+            let b_started = AtomicBool::new(false);
             let (a, b) = team.join(
                 || {
                     lo.iter_mut().for_each(|x| *x += round);
+                    // Give the helper time to claim `b` (it may not be scheduled at
+                    // all: then this thread runs `b` after the wait).
+                    let deadline = std::time::Instant::now() + std::time::Duration::from_millis(20);
+                    while !b_started.load(Ordering::Acquire) && std::time::Instant::now() < deadline
+                    {
+                        std::hint::spin_loop();
+                    }
                     std::thread::current().id()
                 },
                 || {
+                    b_started.store(true, Ordering::Release);
                     hi.iter_mut().for_each(|x| *x += 2 * round);
                     std::thread::current().id()
                 },
             );
             assert_eq!(a, caller);
-            assert_ne!(b, caller);
+            on_helper += usize::from(b != caller);
         }
+        // The second half falls to the caller only when the helper was not scheduled
+        // within 20 ms; over 2000 joins it must mostly have run on the helper.
+        assert!(on_helper > 1000, "the helper ran {on_helper} of 2000 jobs");
         let total: u64 = (1..=2000u64).sum();
         assert!(data[..500].iter().all(|&x| x == total));
         assert!(data[500..].iter().all(|&x| x == 2 * total));

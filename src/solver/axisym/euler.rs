@@ -341,17 +341,7 @@ impl IdealGas {
         if ok.move_mask() != 0b1111 {
             return None;
         }
-        let lanes = SideLanes {
-            rho,
-            u_z,
-            u_r,
-            p,
-            e,
-            a: (f64x4::splat(self.gamma) * p * inv_rho).sqrt(),
-            sqrt_rho: rho.sqrt(),
-            h: (e + p) * inv_rho,
-            e_per_mass: e * inv_rho,
-        };
+        let lanes = self.derived_lanes(rho, u_z, u_r, p, e, inv_rho);
         let (rho, u_z, u_r, p) = (rho.to_array(), u_z.to_array(), u_r.to_array(), p.to_array());
         let prim = std::array::from_fn(|i| Primitive {
             rho: rho[i],
@@ -374,6 +364,20 @@ impl IdealGas {
         let inv_rho = f64x4::ONE / rho;
         let e = p * f64x4::splat(1.0 / (self.gamma - 1.0))
             + f64x4::splat(0.5) * rho * (u_z * u_z + u_r * u_r);
+        self.derived_lanes(rho, u_z, u_r, p, e, inv_rho)
+    }
+
+    /// Sides in lanes from the state and `1/ρ`: the sound speed, √ρ, H and E/ρ.
+    #[inline(always)]
+    fn derived_lanes(
+        &self,
+        rho: f64x4,
+        u_z: f64x4,
+        u_r: f64x4,
+        p: f64x4,
+        e: f64x4,
+        inv_rho: f64x4,
+    ) -> SideLanes {
         SideLanes {
             rho,
             u_z,

@@ -825,7 +825,10 @@ components:
       items: { type: [number, "null"] }
     ChamberField:
       type: object
-      description: One chamber on its (r, z) grid; cells z-major (index = iz·nr + ir).
+      description: >-
+        One chamber on its (r, z) grid; cells z-major (index = iz·nr + ir). The cell
+        values (p, rho, T, u_r, u_z) are given in single precision (7 significant
+        digits); the faces in double precision.
       required: [chamber, r_faces, z_faces, p, rho, T, u_r, u_z]
       properties:
         chamber: { type: string, enum: [drive, cushion] }

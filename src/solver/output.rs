@@ -336,16 +336,28 @@ pub struct ChamberField {
     /// chamber, z > stroke for the cushion).
     pub z_faces: Vec<f64>,
     /// Pressure (Pa).
+    #[serde(serialize_with = "single_precision")]
     pub p: Vec<f64>,
     /// Density (kg/m³).
+    #[serde(serialize_with = "single_precision")]
     pub rho: Vec<f64>,
     /// Temperature (K).
-    #[serde(rename = "T")]
+    #[serde(rename = "T", serialize_with = "single_precision")]
     pub temperature: Vec<f64>,
     /// Radial velocity (m/s).
+    #[serde(serialize_with = "single_precision")]
     pub u_r: Vec<f64>,
     /// Axial velocity (m/s), positive in the direction of piston travel.
+    #[serde(serialize_with = "single_precision")]
     pub u_z: Vec<f64>,
+}
+
+/// Cell values go out in single precision, 7 significant digits (the shortest text
+/// that reads back to the same `f32`): a frame is a picture of the field, and in
+/// double precision one frame of the paper's grid was about 0.3 MB of JSON, most of it
+/// digits beyond what the scheme resolves. The grid's faces keep double precision.
+fn single_precision<S: serde::Serializer>(values: &[f64], out: S) -> Result<S::Ok, S::Error> {
+    out.collect_seq(values.iter().map(|&v| v as f32))
 }
 
 /// One snapshot of both chambers.
@@ -380,4 +392,46 @@ pub struct RunOutput {
     pub series: Series,
     /// Present for axisymmetric runs.
     pub frames: Option<FieldFrames>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Cell values read back to within f32's epsilon (1.2e-7 relative: the shortest
+    /// text of the f32, read as f64), the faces exactly, and the text is a third
+    /// shorter than double precision's.
+    #[test]
+    fn frame_cells_go_out_in_single_precision() {
+        let values: Vec<f64> = (0..200)
+            .map(|i| 101_325.0 * (1.0 + 0.013 * i as f64).ln_1p() + 1e-3 / 7.0)
+            .collect();
+        let field = ChamberField {
+            chamber: "cushion".into(),
+            r_faces: vec![0.0, 0.1 / 3.0, 0.2 / 3.0],
+            z_faces: vec![1.39, 1.4 + 1.0 / 3.0],
+            p: values.clone(),
+            rho: values.clone(),
+            temperature: values.clone(),
+            u_r: values.clone(),
+            u_z: values.clone(),
+        };
+        let text = serde_json::to_string(&field).expect("serialise");
+        let back: ChamberField = serde_json::from_str(&text).expect("parse");
+        assert_eq!(back.r_faces, field.r_faces);
+        assert_eq!(back.z_faces, field.z_faces);
+        for (x, y) in values.iter().zip(&back.u_z) {
+            assert!(
+                ((x - y) / x).abs() < f32::EPSILON as f64,
+                "{x} read back as {y}"
+            );
+        }
+        let double: usize = values.iter().map(|v| v.to_string().len() + 1).sum();
+        let single: usize = back
+            .p
+            .iter()
+            .map(|v| (*v as f32).to_string().len() + 1)
+            .sum();
+        assert!(single * 3 < double * 2, "{single} vs {double} characters");
+    }
 }

@@ -58,6 +58,17 @@ pub struct RiemannSide {
 }
 
 impl RiemannSide {
+    /// The primitive state of this side.
+    #[inline(always)]
+    pub fn primitive(&self) -> Primitive {
+        Primitive {
+            rho: self.rho,
+            u_z: self.u_z,
+            u_r: self.u_r,
+            p: self.p,
+        }
+    }
+
     #[inline(always)]
     fn normal_tangential(&self, normal: usize) -> (f64, f64) {
         if normal == AXIAL {
@@ -361,6 +372,12 @@ impl IdealGas {
         let rho = lane(|w| w.rho);
         let (u_z, u_r) = (lane(|w| w.u_z), lane(|w| w.u_r));
         let p = lane(|w| w.p);
+        self.side_lanes(rho, u_z, u_r, p)
+    }
+
+    /// Sides in lanes from primitive states in lanes.
+    #[inline(always)]
+    pub fn side_lanes(&self, rho: f64x4, u_z: f64x4, u_r: f64x4, p: f64x4) -> SideLanes {
         let inv_rho = f64x4::ONE / rho;
         let e = p * f64x4::splat(1.0 / (self.gamma - 1.0))
             + f64x4::splat(0.5) * rho * (u_z * u_z + u_r * u_r);

@@ -12,7 +12,9 @@
 //! their sum (Toro, *Riemann Solvers and Numerical Methods for Fluid Dynamics*, §16.2).
 
 use super::euler::{Conserved, IdealGas, NonPhysicalCell, Primitive, AXIAL, LANES, RADIAL};
-use super::muscl::{predict_axial, predict_radial, FaceStates, HI, LO};
+use super::muscl::{
+    predict_axial, predict_axial_x4, predict_radial, predict_radial_x4, PrimLanes, HI, LO,
+};
 use super::ports::PortFootprint;
 use super::sides::{load, SideArrays, SidesMut, SidesRef};
 use super::team::Team;
@@ -104,6 +106,10 @@ pub struct Chamber {
     /// cells need no row and ring indices.
     cell_inv_dr: Vec<f64>,
     cell_speed: Vec<f64>,
+    /// Per cell: 1 inside, 0 in the first and last ring (the radial slope's walls),
+    /// and 1/r of its ring's centroid (1/m).
+    cell_radial_mask: Vec<f64>,
+    cell_inv_rc: Vec<f64>,
     /// Per axial face `k · nr + ir` (0 ..= nz rows): its grid speed per unit piston
     /// speed (–).
     face_speed: Vec<f64>,
@@ -119,9 +125,10 @@ pub struct Chamber {
     prim: Vec<Primitive>,
     /// First order: each cell's Riemann-problem side, consistent with `prim`.
     sides: SideArrays,
-    /// Second order: each cell's face states in the current sweep direction, and its
-    /// half-step pressure in the radial sweep.
-    faces: Vec<FaceStates>,
+    /// Second order: each cell's low and high face states in the current sweep
+    /// direction as Riemann sides, and its half-step pressure in the radial sweep.
+    face_lo: SideArrays,
+    face_hi: SideArrays,
     half_pressure: Vec<f64>,
     /// The two threads that split each sweep's rows (see [`Chamber::set_team`]).
     team: Option<Arc<Team>>,
@@ -184,6 +191,8 @@ impl Chamber {
             inv_dr,
             cell_inv_dr: Vec::new(),
             cell_speed: Vec::new(),
+            cell_radial_mask: Vec::new(),
+            cell_inv_rc: Vec::new(),
             face_speed: Vec::new(),
             nr,
             nz: 0,
@@ -193,7 +202,8 @@ impl Chamber {
             cons: Vec::new(),
             prim: Vec::new(),
             sides: SideArrays::default(),
-            faces: Vec::new(),
+            face_lo: SideArrays::default(),
+            face_hi: SideArrays::default(),
             half_pressure: Vec::new(),
             team: None,
             frozen_piston: Vec::new(),
@@ -243,21 +253,31 @@ impl Chamber {
         let nr = self.nr;
         self.cell_inv_dr.clear();
         self.cell_speed.clear();
+        self.cell_radial_mask.clear();
+        self.cell_inv_rc.clear();
         for iz in 0..nz {
             let speed = self.grid_speed((iz as f64 + 0.5) / nz as f64, 1.0);
             self.cell_inv_dr.extend_from_slice(&self.inv_dr);
             self.cell_speed.extend(std::iter::repeat_n(speed, nr));
+            self.cell_radial_mask
+                .extend((0..nr).map(|ir| f64::from(ir > 0 && ir + 1 < nr)));
+            self.cell_inv_rc.extend(
+                self.ring_centroid
+                    .iter()
+                    .map(|r| 1.0 / r.max(f64::MIN_POSITIVE)),
+            );
         }
         self.face_speed.clear();
         for k in 0..=nz {
             let speed = self.grid_speed(k as f64 / nz as f64, 1.0);
             self.face_speed.extend(std::iter::repeat_n(speed, nr));
         }
+        // Order 2 reads its cells' states from the sides too (as lanes).
+        self.sides.resize(n);
         if self.scheme.order >= 2 {
-            self.faces.resize(n, [Primitive::default(); 2]);
+            self.face_lo.resize(n);
+            self.face_hi.resize(n);
             self.half_pressure.resize(n, 0.0);
-        } else {
-            self.sides.resize(n);
         }
     }
 
@@ -592,12 +612,19 @@ impl Chamber {
         }
     }
 
+    /// The state cell `idx` presents at its low (`LO`) or high (`HI`) face in the
+    /// current sweep direction.
     #[inline(always)]
-    fn face_state(&self, idx: usize, slot: usize) -> &Primitive {
+    fn face_state(&self, idx: usize, slot: usize) -> Primitive {
         if self.scheme.order >= 2 {
-            &self.faces[idx][slot]
+            let faces = if slot == LO {
+                &self.face_lo
+            } else {
+                &self.face_hi
+            };
+            faces.get(idx).primitive()
         } else {
-            &self.prim[idx]
+            self.prim[idx]
         }
     }
 
@@ -607,7 +634,7 @@ impl Chamber {
         let idx = self.cover_row() * self.nr + ir;
         let w = self.face_state(idx, if cover_low { LO } else { HI });
         let into = if cover_low { -w.u_z } else { w.u_z };
-        [0.0, self.gas.wall_pressure(w, into), 0.0, 0.0]
+        [0.0, self.gas.wall_pressure(&w, into), 0.0, 0.0]
     }
 
     /// The ALE flux through the piston face (a wall moving at `piston_velocity`) in
@@ -638,6 +665,17 @@ impl Chamber {
         }
     }
 
+    /// The sides a face sees of the cell below it and of the cell above it in the sweep
+    /// direction: each cell's own (order 1), or its high and its low face states
+    /// (order 2).
+    fn sweep_sides(&self) -> (SidesRef<'_>, SidesRef<'_>) {
+        if self.scheme.order >= 2 {
+            (self.face_hi.view(), self.face_lo.view())
+        } else {
+            (self.sides.view(), self.sides.view())
+        }
+    }
+
     /// The fluxes through the interior axial faces `faces` (flat indices `k · nr + ir`,
     /// 0 < k < nz) into `out`, in +z, [`LANES`] faces at a time across ring and row
     /// boundaries: face `f` lies between cells `f − nr` and `f`. A last partial batch
@@ -650,25 +688,19 @@ impl Chamber {
     ) {
         let nr = self.nr;
         let (first_face, count) = (faces.start, faces.len());
-        let order2 = self.scheme.order >= 2;
-        let sides = self.sides.view();
+        let (lower, upper) = self.sweep_sides();
         for (batch, chunk) in out.chunks_mut(LANES).enumerate() {
             let first = first_face + batch * LANES;
             let whole = (batch + 1) * LANES <= count;
             let face: [usize; LANES] =
                 std::array::from_fn(|lane| (first + lane).min(first_face + count - 1));
             let w = face.map(|f| self.face_speed[f] * piston_velocity);
-            let fluxes = if order2 {
-                let lefts = face.map(|f| self.faces[f - nr][HI]);
-                let rights = face.map(|f| self.faces[f][LO]);
-                self.gas.hllc_flux_x4(&lefts, &rights, AXIAL, w)
-            } else if whole {
-                let (l, r) = (sides.lanes_at(first - nr), sides.lanes_at(first));
-                self.gas.hllc_flux_x4_lanes(&l, &r, AXIAL, w)
+            let (l, r) = if whole {
+                (lower.lanes_at(first - nr), upper.lanes_at(first))
             } else {
-                let (l, r) = (sides.lanes(face.map(|f| f - nr)), sides.lanes(face));
-                self.gas.hllc_flux_x4_lanes(&l, &r, AXIAL, w)
+                (lower.lanes(face.map(|f| f - nr)), upper.lanes(face))
             };
+            let fluxes = self.gas.hllc_flux_x4_lanes(&l, &r, AXIAL, w);
             for (dst, src) in chunk.iter_mut().zip(&fluxes) {
                 *dst = *src;
             }
@@ -768,49 +800,33 @@ impl Chamber {
         let mut cons = std::mem::take(&mut self.cons);
         let this = &*self;
         let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, ()| {
-            if order2 {
-                return with_scratch(nr + 1, |flux| {
-                    for (i, iz) in rows.enumerate() {
-                        let row = iz * nr;
-                        let cells = &mut out[i * nr..(i + 1) * nr];
-                        let faces = &this.faces[row..row + nr];
-                        this.radial_wall_fluxes(&faces[0][LO], &faces[nr - 1][HI], flux);
-                        batch_fluxes(
-                            &this.gas,
-                            RADIAL,
-                            0.0,
-                            |j| faces[j][HI],
-                            |j| faces[j + 1][LO],
-                            &mut flux[1..nr],
-                        );
-                        this.radial_update(cells, flux, dt, &this.half_pressure[row..row + nr]);
-                    }
-                    Ok((0.0, 0.0))
-                });
-            }
-            // Order 1: the faces between consecutive cells, flat across the rows
-            // (`flux[c + 1]` between cells c and c + 1 from the first row's start), so
-            // the batches fill their lanes; the faces that cross from one row to the
-            // next are walls instead, set row by row in order: slot `i · nr` is row
-            // i's rod (or axis) face after it was row i − 1's bore.
+            // The faces between consecutive cells, flat across the rows (`flux[c + 1]`
+            // between cells c and c + 1 from the first row's start), so the batches
+            // fill their lanes; the faces that cross from one row to the next are walls
+            // instead, set row by row in order: slot `i · nr` is row i's rod (or axis)
+            // face after it was row i − 1's bore.
             let (first, n) = (rows.start * nr, out.len());
+            let (lower, upper) = this.sweep_sides();
             with_scratch(n + 1, |flux| {
-                let sides = this.sides.view();
                 batch_side_fluxes(
                     &this.gas,
                     RADIAL,
-                    0.0,
-                    sides,
-                    first,
-                    first + 1,
+                    (lower, first),
+                    (upper, first + 1),
                     &mut flux[1..n],
                 );
                 for (i, cells) in out.chunks_exact_mut(nr).enumerate() {
                     let row = first + i * nr;
-                    let states = &this.prim[row..row + nr];
                     let faces = &mut flux[i * nr..=i * nr + nr];
-                    this.radial_wall_fluxes(&states[0], &states[nr - 1], faces);
-                    this.radial_update(cells, faces, dt, states.iter().map(|w| w.p));
+                    let (inner, outer) =
+                        (this.face_state(row, LO), this.face_state(row + nr - 1, HI));
+                    this.radial_wall_fluxes(&inner, &outer, faces);
+                    if order2 {
+                        this.radial_update(cells, faces, dt, &this.half_pressure[row..row + nr]);
+                    } else {
+                        let states = &this.prim[row..row + nr];
+                        this.radial_update(cells, faces, dt, states.iter().map(|w| w.p));
+                    }
                 }
             });
             Ok((0.0, 0.0))
@@ -854,55 +870,116 @@ impl Chamber {
         }
     }
 
+    /// Order 2, axial sweep: every cell's face states (MUSCL–Hancock, see `muscl.rs`)
+    /// into `face_lo` and `face_hi`, four cells at a time where both axial neighbours
+    /// exist, one by one in the rows next to the cover and the piston.
     fn reconstruct_axial(&mut self, dt: f64, dz: f64, piston_velocity: f64) {
         let (nr, nz) = (self.nr, self.nz);
         let k = 0.5 * dt / dz;
-        let mut faces = std::mem::take(&mut self.faces);
+        let mut face_lo = std::mem::take(&mut self.face_lo);
+        let mut face_hi = std::mem::take(&mut self.face_hi);
         let this = &*self;
-        let work = |rows: Range<usize>, Rows(out, _): Rows<FaceStates>, ()| {
-            for (i, iz) in rows.enumerate() {
-                let grid_speed = this.grid_speed((iz as f64 + 0.5) / nz as f64, piston_velocity);
-                for ir in 0..nr {
-                    let idx = iz * nr + ir;
-                    let centre = &this.prim[idx];
-                    let back = (iz > 0).then(|| &this.prim[idx - nr]);
-                    let fwd = (iz + 1 < nz).then(|| &this.prim[idx + nr]);
-                    out[i * nr + ir] = predict_axial(&this.gas, back, centre, fwd, k, grid_speed)
-                        .unwrap_or([*centre; 2]);
-                }
+        let work = |rows: Range<usize>, (mut lo, mut hi): (SidesMut, SidesMut), ()| {
+            let (start, end) = (rows.start * nr, rows.end * nr);
+            let inner_end = rows.end.min(nz - 1) * nr;
+            let (gas, sides) = (&this.gas, this.sides.view());
+            let speed = f64x4::splat(piston_velocity);
+            let mut c = rows.start.max(1) * nr;
+            let simd_start = c;
+            while c + LANES <= inner_end {
+                let lanes = |at: usize| PrimLanes::of(&sides.lanes_at(at));
+                let grid_speed = load(&this.cell_speed, c) * speed;
+                let (l, h) = predict_axial_x4(
+                    gas,
+                    lanes(c - nr),
+                    lanes(c),
+                    lanes(c + nr),
+                    f64x4::ONE,
+                    k,
+                    grid_speed,
+                );
+                lo.store_lanes(c - start, &l.sides(gas));
+                hi.store_lanes(c - start, &h.sides(gas));
+                c += LANES;
+            }
+            for g in (start..simd_start.min(end)).chain(c.max(simd_start)..end) {
+                let iz = g / nr;
+                let centre = &this.prim[g];
+                let back = (iz > 0).then(|| &this.prim[g - nr]);
+                let fwd = (iz + 1 < nz).then(|| &this.prim[g + nr]);
+                let grid_speed = this.cell_speed[g] * piston_velocity;
+                let [l, h] =
+                    predict_axial(gas, back, centre, fwd, k, grid_speed).unwrap_or([*centre; 2]);
+                lo.set(g - start, &gas.riemann_side(&l));
+                hi.set(g - start, &gas.riemann_side(&h));
             }
             Ok((0.0, 0.0))
         };
-        let _ = this.over_rows(Rows(&mut faces, nr), (), work);
-        self.faces = faces;
+        let _ = this.over_rows((face_lo.view_mut(nr), face_hi.view_mut(nr)), (), work);
+        self.face_lo = face_lo;
+        self.face_hi = face_hi;
     }
 
+    /// Order 2, radial sweep: as [`Chamber::reconstruct_axial`] along the rings (the
+    /// rings next to the walls get no slope), with each cell's half-step pressure.
     fn reconstruct_radial(&mut self, dt: f64) {
         let nr = self.nr;
         let half_dt = 0.5 * dt;
-        let mut faces = std::mem::take(&mut self.faces);
+        let mut face_lo = std::mem::take(&mut self.face_lo);
+        let mut face_hi = std::mem::take(&mut self.face_hi);
         let mut half_pressure = std::mem::take(&mut self.half_pressure);
         let this = &*self;
-        let work =
-            |rows: Range<usize>, Rows(out, _): Rows<FaceStates>, Rows(pressures, _): Rows<f64>| {
-                for (i, iz) in rows.enumerate() {
-                    for ir in 0..nr {
-                        let idx = iz * nr + ir;
-                        let centre = &this.prim[idx];
-                        let back = (ir > 0).then(|| &this.prim[idx - 1]);
-                        let fwd = (ir + 1 < nr).then(|| &this.prim[idx + 1]);
-                        let k = half_dt / (this.r_faces[ir + 1] - this.r_faces[ir]);
-                        let r_c = this.ring_centroid[ir];
-                        let (f, p) = predict_radial(&this.gas, back, centre, fwd, k, half_dt, r_c)
-                            .unwrap_or(([*centre; 2], centre.p));
-                        out[i * nr + ir] = f;
-                        pressures[i * nr + ir] = p;
-                    }
-                }
-                Ok((0.0, 0.0))
-            };
-        let _ = this.over_rows(Rows(&mut faces, nr), Rows(&mut half_pressure, nr), work);
-        self.faces = faces;
+        let work = |rows: Range<usize>,
+                    (mut lo, mut hi): (SidesMut, SidesMut),
+                    Rows(pressures, _): Rows<f64>| {
+            let (start, end) = (rows.start * nr, rows.end * nr);
+            let (gas, sides) = (&this.gas, this.sides.view());
+            // Four cells at a time while both neighbours lie in the arrays (the mask
+            // zeroes the slope across a row's walls), the first and the rest one by one.
+            let mut c = start + 1;
+            while c + LANES < end {
+                let lanes = |at: usize| PrimLanes::of(&sides.lanes_at(at));
+                let k = load(&this.cell_inv_dr, c) * f64x4::splat(half_dt);
+                let (l, h, p) = predict_radial_x4(
+                    gas,
+                    lanes(c - 1),
+                    lanes(c),
+                    lanes(c + 1),
+                    load(&this.cell_radial_mask, c),
+                    k,
+                    half_dt,
+                    load(&this.cell_inv_rc, c),
+                );
+                lo.store_lanes(c - start, &l.sides(gas));
+                hi.store_lanes(c - start, &h.sides(gas));
+                let dst: &mut [f64; LANES] = (&mut pressures[c - start..c - start + LANES])
+                    .try_into()
+                    .expect("a range of LANES cells");
+                *dst = p.to_array();
+                c += LANES;
+            }
+            for g in (start..start + 1).chain(c..end) {
+                let ir = g % nr;
+                let centre = &this.prim[g];
+                let back = (ir > 0).then(|| &this.prim[g - 1]);
+                let fwd = (ir + 1 < nr).then(|| &this.prim[g + 1]);
+                let k = half_dt * this.inv_dr[ir];
+                let inv_rc = this.cell_inv_rc[g];
+                let ([l, h], p) = predict_radial(gas, back, centre, fwd, k, half_dt, inv_rc)
+                    .unwrap_or(([*centre; 2], centre.p));
+                lo.set(g - start, &gas.riemann_side(&l));
+                hi.set(g - start, &gas.riemann_side(&h));
+                pressures[g - start] = p;
+            }
+            Ok((0.0, 0.0))
+        };
+        let _ = this.over_rows(
+            (face_lo.view_mut(nr), face_hi.view_mut(nr)),
+            Rows(&mut half_pressure, nr),
+            work,
+        );
+        self.face_lo = face_lo;
+        self.face_hi = face_hi;
         self.half_pressure = half_pressure;
     }
 
@@ -945,7 +1022,7 @@ impl Chamber {
         let first = cells.start;
         let cons = &self.cons[cells];
         let n = cons.len();
-        let order1 = !sides.is_empty();
+        let keep_sides = !sides.is_empty();
         let inv_dz = 1.0 / self.dz();
         let (mut rate4, mut peak4) = (f64x4::ZERO, f64x4::ZERO);
         let (mut rate, mut peak) = (0.0f64, 0.0f64);
@@ -970,14 +1047,14 @@ impl Chamber {
                         peak = peak.max(w.p);
                     }
                     prim[k] = w;
-                    if order1 {
+                    if keep_sides {
                         sides.set(k, &side);
                     }
                 }
                 c += LANES;
                 continue;
             };
-            if order1 {
+            if keep_sides {
                 sides.store_lanes(c, &s4);
             }
             if FULL {
@@ -1091,59 +1168,32 @@ impl Chamber {
     }
 }
 
-/// The fluxes of `out.len()` faces, [`LANES`] at a time: face `i` between the states
-/// `left(i)` and `right(i)`, all at grid speed `w`. A last partial batch repeats its
-/// last face in the spare lanes.
-#[inline(always)]
-fn batch_fluxes(
-    gas: &IdealGas,
-    normal: usize,
-    w: f64,
-    left: impl Fn(usize) -> Primitive,
-    right: impl Fn(usize) -> Primitive,
-    out: &mut [Conserved],
-) {
-    let count = out.len();
-    for (batch, chunk) in out.chunks_mut(LANES).enumerate() {
-        let first = batch * LANES;
-        let face = |lane: usize| (first + lane).min(count - 1);
-        let lefts = [left(face(0)), left(face(1)), left(face(2)), left(face(3))];
-        let rights = [
-            right(face(0)),
-            right(face(1)),
-            right(face(2)),
-            right(face(3)),
-        ];
-        let fluxes = gas.hllc_flux_x4(&lefts, &rights, normal, [w; LANES]);
-        for (dst, src) in chunk.iter_mut().zip(&fluxes) {
-            *dst = *src;
-        }
-    }
-}
-
-/// [`batch_fluxes`] from the first-order sides: face `i` between the cells `left + i`
-/// and `right + i` of `sides`. Whole batches load their sides as vectors.
+/// The fluxes of `out.len()` faces at grid speed 0 from sides, [`LANES`] at a time:
+/// face `i` between cell `left.1 + i` of `left.0` and cell `right.1 + i` of `right.0`.
+/// Whole batches load their sides as vectors; a last partial batch repeats its last
+/// face in the spare lanes.
 #[inline(always)]
 fn batch_side_fluxes(
     gas: &IdealGas,
     normal: usize,
-    w: f64,
-    sides: SidesRef<'_>,
-    left: usize,
-    right: usize,
+    (left, left_at): (SidesRef<'_>, usize),
+    (right, right_at): (SidesRef<'_>, usize),
     out: &mut [Conserved],
 ) {
     let count = out.len();
     for (batch, chunk) in out.chunks_mut(LANES).enumerate() {
         let first = batch * LANES;
         let (l, r) = if first + LANES <= count {
-            (sides.lanes_at(left + first), sides.lanes_at(right + first))
+            (
+                left.lanes_at(left_at + first),
+                right.lanes_at(right_at + first),
+            )
         } else {
             let face = |lane: usize| (first + lane).min(count - 1);
             let cells = |base: usize| std::array::from_fn(|lane| base + face(lane));
-            (sides.lanes(cells(left)), sides.lanes(cells(right)))
+            (left.lanes(cells(left_at)), right.lanes(cells(right_at)))
         };
-        let fluxes = gas.hllc_flux_x4_lanes(&l, &r, normal, [w; LANES]);
+        let fluxes = gas.hllc_flux_x4_lanes(&l, &r, normal, [0.0; LANES]);
         for (dst, src) in chunk.iter_mut().zip(&fluxes) {
             *dst = *src;
         }
@@ -1181,6 +1231,13 @@ impl<T: Send> RowSplit for Rows<'_, T> {
     fn split_at_row(self, row: usize) -> (Self, Self) {
         let (low, high) = self.0.split_at_mut(row * self.1);
         (Rows(low, self.1), Rows(high, self.1))
+    }
+}
+
+impl<A: RowSplit, B: RowSplit> RowSplit for (A, B) {
+    fn split_at_row(self, row: usize) -> (Self, Self) {
+        let ((a0, a1), (b0, b1)) = (self.0.split_at_row(row), self.1.split_at_row(row));
+        ((a0, b0), (a1, b1))
     }
 }
 

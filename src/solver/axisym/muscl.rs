@@ -5,7 +5,8 @@
 //! advection, the radial sweep with the `u_r/r` divergence of the axisymmetric
 //! equations), and extrapolates the two face states the Riemann solver then sees.
 
-use super::euler::{IdealGas, Primitive};
+use super::euler::{IdealGas, Primitive, SideLanes};
+use wide::{f64x4, CmpGt, CmpLt};
 
 /// Face-state slot of the low face of a cell in the sweep direction.
 pub const LO: usize = 0;
@@ -91,7 +92,7 @@ pub fn predict_axial(
 }
 
 /// Radial sweep: reconstruct and predict one cell over `half_dt` (s) with `k` =
-/// `half_dt / dr` (–) and its centroid radius `r_c` (m). Returns the face states and
+/// `half_dt / dr` (–) and `inv_rc` the inverse of its centroid radius (1/m). Returns the face states and
 /// the half-step centre pressure (the geometric source uses it), or `None` if an
 /// extrapolated state is not physical.
 #[inline]
@@ -102,10 +103,10 @@ pub fn predict_radial(
     fwd: Option<&Primitive>,
     k: f64,
     half_dt: f64,
-    r_c: f64,
+    inv_rc: f64,
 ) -> Option<(FaceStates, f64)> {
     let s = slope(back, w, fwd);
-    let div = k * s.u_r + half_dt * w.u_r / r_c.max(f64::MIN_POSITIVE);
+    let div = k * s.u_r + half_dt * w.u_r * inv_rc;
     let pred = Primitive {
         rho: w.rho - w.u_r * k * s.rho - w.rho * div,
         u_z: w.u_z - w.u_r * k * s.u_z,
@@ -113,6 +114,141 @@ pub fn predict_radial(
         p: w.p - w.u_r * k * s.p - gas.gamma * w.p * div,
     };
     faces(&pred, &s).map(|f| (f, pred.p))
+}
+
+/// Four cells' primitive states, one per SIMD lane.
+#[derive(Debug, Clone, Copy)]
+pub struct PrimLanes {
+    pub rho: f64x4,
+    pub u_z: f64x4,
+    pub u_r: f64x4,
+    pub p: f64x4,
+}
+
+impl PrimLanes {
+    /// The primitive part of four sides.
+    #[inline(always)]
+    pub fn of(s: &SideLanes) -> PrimLanes {
+        PrimLanes {
+            rho: s.rho,
+            u_z: s.u_z,
+            u_r: s.u_r,
+            p: s.p,
+        }
+    }
+
+    #[inline(always)]
+    fn map2(self, o: PrimLanes, f: impl Fn(f64x4, f64x4) -> f64x4) -> PrimLanes {
+        PrimLanes {
+            rho: f(self.rho, o.rho),
+            u_z: f(self.u_z, o.u_z),
+            u_r: f(self.u_r, o.u_r),
+            p: f(self.p, o.p),
+        }
+    }
+
+    /// The four lanes' sides (energy, sound speed, √ρ, H, E/ρ).
+    #[inline(always)]
+    pub fn sides(self, gas: &IdealGas) -> SideLanes {
+        gas.side_lanes(self.rho, self.u_z, self.u_r, self.p)
+    }
+}
+
+/// [`limited`] in lanes (the same arithmetic, lane by lane).
+#[inline(always)]
+fn limited4(back: f64x4, fwd: f64x4) -> f64x4 {
+    let two = f64x4::splat(2.0);
+    let magnitude = (f64x4::splat(0.5) * (back + fwd))
+        .abs()
+        .fast_min(two * back.abs())
+        .fast_min(two * fwd.abs());
+    let slope = back.cmp_lt(f64x4::ZERO).blend(-magnitude, magnitude);
+    (back * fwd).cmp_gt(f64x4::ZERO).blend(slope, f64x4::ZERO)
+}
+
+/// [`limited_slope`] in lanes, times `mask` (1 inside, 0 next to a wall: first order
+/// there, as [`slope`]).
+#[inline(always)]
+fn slope4(back: PrimLanes, c: PrimLanes, fwd: PrimLanes, mask: f64x4) -> PrimLanes {
+    let d_back = c.map2(back, |c, b| c - b);
+    let d_fwd = fwd.map2(c, |f, c| f - c);
+    d_back.map2(d_fwd, |b, f| limited4(b, f) * mask)
+}
+
+/// [`faces`] in lanes: the two face states of the predicted centres, and the lanes
+/// where they are physical (elsewhere the caller falls back to the cell's own state).
+#[inline(always)]
+fn faces4(pred: PrimLanes, s: PrimLanes) -> (PrimLanes, PrimLanes, f64x4) {
+    let half = f64x4::splat(0.5);
+    let lo = pred.map2(s, |w, s| w + f64x4::splat(-1.0) * half * s);
+    let hi = pred.map2(s, |w, s| w + half * s);
+    let zero = f64x4::ZERO;
+    let ok = lo.rho.cmp_gt(zero)
+        & lo.p.cmp_gt(zero)
+        & hi.rho.cmp_gt(zero)
+        & hi.p.cmp_gt(zero)
+        & pred.p.cmp_gt(zero);
+    (lo, hi, ok)
+}
+
+/// Where `ok`, `x`; elsewhere `w`.
+#[inline(always)]
+fn keep(ok: f64x4, x: PrimLanes, w: PrimLanes) -> PrimLanes {
+    x.map2(w, |x, w| ok.blend(x, w))
+}
+
+/// [`predict_axial`] of four cells at once (`back`, `w`, `fwd` their axial neighbours
+/// and themselves; `mask` 0 in a lane next to a cover or the piston). Returns the low
+/// and high face states, the cell's own state in a lane where they are not physical.
+#[inline(always)]
+pub fn predict_axial_x4(
+    gas: &IdealGas,
+    back: PrimLanes,
+    w: PrimLanes,
+    fwd: PrimLanes,
+    mask: f64x4,
+    k: f64,
+    grid_speed: f64x4,
+) -> (PrimLanes, PrimLanes) {
+    let s = slope4(back, w, fwd, mask);
+    let k = f64x4::splat(k);
+    let rel = w.u_z - grid_speed;
+    let div = k * s.u_z;
+    let pred = PrimLanes {
+        rho: w.rho - rel * k * s.rho - w.rho * div,
+        u_z: w.u_z - rel * k * s.u_z - k * s.p / w.rho,
+        u_r: w.u_r - rel * k * s.u_r,
+        p: w.p - rel * k * s.p - f64x4::splat(gas.gamma) * w.p * div,
+    };
+    let (lo, hi, ok) = faces4(pred, s);
+    (keep(ok, lo, w), keep(ok, hi, w))
+}
+
+/// [`predict_radial`] of four cells at once (`k` = `half_dt / dr` and `inv_rc` = 1/r_c
+/// per lane; `mask` 0 next to the rod, the axis or the bore). Returns the face states
+/// and the half-step centre pressures, the cell's own where they are not physical.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn predict_radial_x4(
+    gas: &IdealGas,
+    back: PrimLanes,
+    w: PrimLanes,
+    fwd: PrimLanes,
+    mask: f64x4,
+    k: f64x4,
+    half_dt: f64,
+    inv_rc: f64x4,
+) -> (PrimLanes, PrimLanes, f64x4) {
+    let s = slope4(back, w, fwd, mask);
+    let div = k * s.u_r + f64x4::splat(half_dt) * w.u_r * inv_rc;
+    let pred = PrimLanes {
+        rho: w.rho - w.u_r * k * s.rho - w.rho * div,
+        u_z: w.u_z - w.u_r * k * s.u_z,
+        u_r: w.u_r - w.u_r * k * s.u_r - k * s.p / w.rho,
+        p: w.p - w.u_r * k * s.p - f64x4::splat(gas.gamma) * w.p * div,
+    };
+    let (lo, hi, ok) = faces4(pred, s);
+    (keep(ok, lo, w), keep(ok, hi, w), ok.blend(pred.p, w.p))
 }
 
 #[cfg(test)]
@@ -143,7 +279,7 @@ mod tests {
         };
         let f = predict_axial(&gas, Some(&w), &w, Some(&w), 0.3, 1.0).unwrap();
         assert_eq!(f, [w, w]);
-        let (f, p) = predict_radial(&gas, Some(&w), &w, Some(&w), 0.3, 1e-5, 0.05).unwrap();
+        let (f, p) = predict_radial(&gas, Some(&w), &w, Some(&w), 0.3, 1e-5, 1.0 / 0.05).unwrap();
         assert_eq!((f, p), ([w, w], w.p));
     }
 }

@@ -304,8 +304,9 @@ pub struct SideLanes {
 }
 
 impl SideLanes {
-    /// Four scalar sides in lanes.
-    #[inline(always)]
+    /// Four scalar sides in lanes (the tests' way in; the sweeps load lanes from
+    /// [`super::sides::SideArrays`]).
+    #[cfg(test)]
     pub fn gather(sides: &[RiemannSide; LANES]) -> SideLanes {
         let lane = |f: fn(&RiemannSide) -> f64| {
             f64x4::new([f(&sides[0]), f(&sides[1]), f(&sides[2]), f(&sides[3])])
@@ -424,24 +425,6 @@ impl IdealGas {
         let l = self.side_x4(left);
         let r = self.side_x4(right);
         self.hllc_flux_x4_lanes(&l, &r, normal, w)
-    }
-
-    /// [`IdealGas::hllc_flux_x4`] from precomputed sides (a first-order cell's side
-    /// serves all its faces).
-    #[inline(always)]
-    pub fn hllc_flux_x4_sides(
-        &self,
-        left: &[RiemannSide; LANES],
-        right: &[RiemannSide; LANES],
-        normal: usize,
-        w: [f64; LANES],
-    ) -> [Conserved; LANES] {
-        self.hllc_flux_x4_lanes(
-            &SideLanes::gather(left),
-            &SideLanes::gather(right),
-            normal,
-            w,
-        )
     }
 
     /// [`IdealGas::hllc_flux_x4`] from sides already in lanes.

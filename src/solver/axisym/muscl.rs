@@ -282,4 +282,78 @@ mod tests {
         let (f, p) = predict_radial(&gas, Some(&w), &w, Some(&w), 0.3, 1e-5, 1.0 / 0.05).unwrap();
         assert_eq!((f, p), ([w, w], w.p));
     }
+
+    /// The four-lane predictions equal the scalar ones cell by cell, bit for bit: in a
+    /// smooth lane, at an extremum (no slope), next to a wall (mask 0 against `None`),
+    /// and where the extrapolation is not physical (the cell's own state).
+    #[test]
+    fn lanes_predict_as_the_scalar_cells() {
+        let gas = IdealGas {
+            gamma: 1.4,
+            gas_constant: 287.05,
+        };
+        let state = |rho: f64, u_z: f64, u_r: f64, p: f64| Primitive { rho, u_z, u_r, p };
+        let back = [
+            state(1.0, 10.0, 2.0, 1.0e5),
+            state(1.3, 0.0, 1.0, 1.3e5),
+            state(0.8, -5.0, 0.0, 0.9e5),
+            state(5.0, 0.0, 0.0, 9.0e5),
+        ];
+        let centre = [
+            state(1.1, 12.0, 3.0, 1.1e5),
+            state(1.2, 4.0, 0.5, 1.2e5),
+            state(0.9, -4.0, 0.5, 1.0e5),
+            state(0.5, 300.0, 200.0, 1.0e4),
+        ];
+        let fwd = [
+            state(1.25, 15.0, 3.5, 1.2e5),
+            state(1.3, 2.0, 0.0, 1.25e5),
+            state(1.0, -2.0, 1.0, 1.1e5),
+            state(0.01, 0.0, 0.0, 1.0e2),
+        ];
+        let mask = [1.0, 1.0, 0.0, 1.0];
+        let lanes = |cells: &[Primitive; 4]| PrimLanes {
+            rho: f64x4::new(cells.map(|w| w.rho)),
+            u_z: f64x4::new(cells.map(|w| w.u_z)),
+            u_r: f64x4::new(cells.map(|w| w.u_r)),
+            p: f64x4::new(cells.map(|w| w.p)),
+        };
+        let lane = |x: &PrimLanes, i: usize| Primitive {
+            rho: x.rho.to_array()[i],
+            u_z: x.u_z.to_array()[i],
+            u_r: x.u_r.to_array()[i],
+            p: x.p.to_array()[i],
+        };
+        let (b, c, f) = (lanes(&back), lanes(&centre), lanes(&fwd));
+        let (k, speed, half_dt, inv_rc) =
+            (0.3, [0.0, 5.0, -3.0, 1.0], 2e-5, [40.0, 20.0, 10.0, 5.0]);
+        let (lo, hi) = predict_axial_x4(&gas, b, c, f, f64x4::new(mask), k, f64x4::new(speed));
+        let (rlo, rhi, rp) = predict_radial_x4(
+            &gas,
+            b,
+            c,
+            f,
+            f64x4::new(mask),
+            f64x4::splat(k),
+            half_dt,
+            f64x4::new(inv_rc),
+        );
+        let mut fallbacks = 0;
+        for i in 0..crate::solver::axisym::euler::LANES {
+            let inside = mask[i] == 1.0;
+            let (bk, fw) = (inside.then_some(&back[i]), inside.then_some(&fwd[i]));
+            let axial = predict_axial(&gas, bk, &centre[i], fw, k, speed[i]);
+            fallbacks += usize::from(axial.is_none());
+            let axial = axial.unwrap_or([centre[i]; 2]);
+            assert_eq!([lane(&lo, i), lane(&hi, i)], axial, "axial, lane {i}");
+            let (radial, p) = predict_radial(&gas, bk, &centre[i], fw, k, half_dt, inv_rc[i])
+                .unwrap_or(([centre[i]; 2], centre[i].p));
+            assert_eq!([lane(&rlo, i), lane(&rhi, i)], radial, "radial, lane {i}");
+            assert_eq!(rp.to_array()[i], p, "half-step pressure, lane {i}");
+        }
+        assert!(
+            fallbacks >= 1,
+            "one lane must exercise the first-order fallback"
+        );
+    }
 }

@@ -26,16 +26,6 @@ pub fn load(values: &[f64], at: usize) -> f64x4 {
 }
 
 impl SideArrays {
-    /// Cells held.
-    pub fn len(&self) -> usize {
-        self.fields[0].len()
-    }
-
-    /// Whether it holds no cells (order 2 keeps none).
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
     /// Hold `cells` cells (new ones zero).
     pub fn resize(&mut self, cells: usize) {
         for field in &mut self.fields {

@@ -202,14 +202,22 @@ impl Drop for Team {
 mod tests {
     use super::*;
 
-    /// Both halves run, on two threads, with borrowed data; many joins in a row.
-    #[test]
-    fn join_runs_both_sides_with_borrowed_data() {
-        let Some(team) = Team::new() else {
+    /// A team, or `None` on a single core (the only case where there is none).
+    fn team_or_single_core() -> Option<Team> {
+        let team = Team::new();
+        if team.is_none() {
             assert_eq!(
                 std::thread::available_parallelism().map_or(1, |n| n.get()),
                 1
             );
+        }
+        team
+    }
+
+    /// Both halves run, on two threads, with borrowed data; many joins in a row.
+    #[test]
+    fn join_runs_both_sides_with_borrowed_data() {
+        let Some(team) = team_or_single_core() else {
             return;
         };
         let mut data = vec![0u64; 1000];
@@ -250,11 +258,7 @@ mod tests {
     /// A panic on either side reaches the caller after both sides are done.
     #[test]
     fn panics_reach_the_caller() {
-        let Some(team) = Team::new() else {
-            assert_eq!(
-                std::thread::available_parallelism().map_or(1, |n| n.get()),
-                1
-            );
+        let Some(team) = team_or_single_core() else {
             return;
         };
         let on_helper = catch_unwind(AssertUnwindSafe(|| team.join(|| 1, || panic!("b"))));

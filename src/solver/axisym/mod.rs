@@ -34,6 +34,8 @@ pub struct AxisymChambers {
     rv2: PortFootprint,
     /// Courant number (–).
     cfl: f64,
+    /// The two threads the chambers share (see [`AxisymChambers::set_parallel`]).
+    team: Option<std::sync::Arc<team::Team>>,
 }
 
 impl AxisymChambers {
@@ -129,12 +131,15 @@ impl AxisymChambers {
             drive,
             cushion,
             cfl: s.cfl,
+            team: None,
         })
     }
 
-    /// Split each big chamber's sweeps across this thread and a spinning helper
-    /// ([`team::Team`]); the results do not depend on it. For a single run on an idle
-    /// machine: the helper keeps its core busy while the run lasts.
+    /// Share each coupling step between this thread and a spinning helper
+    /// ([`team::Team`]): the chamber with less work runs on the helper while this thread
+    /// runs the other, whose sweeps' halves the helper takes once it is free. The
+    /// results do not depend on it. For a single run on an idle machine: the helper
+    /// keeps its core busy while the run lasts.
     pub fn set_parallel(&mut self, parallel: bool) {
         let team = if parallel {
             team::Team::new().map(std::sync::Arc::new)
@@ -142,7 +147,8 @@ impl AxisymChambers {
             None
         };
         self.drive.set_team(team.clone());
-        self.cushion.set_team(team);
+        self.cushion.set_team(team.clone());
+        self.team = team;
     }
 
     /// The drive chamber.
@@ -230,18 +236,32 @@ impl FieldChambers for AxisymChambers {
     ) -> Result<u64, SolverError> {
         let drive_steps = substeps(dt, self.drive.cfl_dt(self.cfl));
         let cushion_steps = substeps(dt, self.cushion.cfl_dt(self.cfl));
-        let drive_ports = [
-            (&self.supply, &deliveries.supply),
-            (&self.rv1, &deliveries.rv1),
-        ];
-        let updates = self
-            .drive
-            .advance(t, dt, piston, &drive_ports, drive_steps)?;
-        let cushion_ports = [(&self.rv2, &deliveries.rv2)];
-        Ok(updates
-            + self
-                .cushion
-                .advance(t, dt, piston, &cushion_ports, cushion_steps)?)
+        let AxisymChambers {
+            drive,
+            cushion,
+            supply,
+            rv1,
+            rv2,
+            team,
+            ..
+        } = self;
+        let drive_ports = [(&*supply, &deliveries.supply), (&*rv1, &deliveries.rv1)];
+        let cushion_ports = [(&*rv2, &deliveries.rv2)];
+        let drive_work = drive.cells() * drive_steps;
+        let cushion_work = cushion.cells() * cushion_steps;
+        let mut drive_run = || drive.advance(t, dt, piston, &drive_ports, drive_steps);
+        let mut cushion_run = || cushion.advance(t, dt, piston, &cushion_ports, cushion_steps);
+        // Both chambers at once: the one with less work on the helper. The drive's error
+        // comes first, as when they run in turn.
+        let (drive_updates, cushion_updates) = match team.as_deref() {
+            Some(team) if drive_work >= cushion_work => team.join(drive_run, cushion_run),
+            Some(team) => {
+                let (c, d) = team.join(cushion_run, drive_run);
+                (d, c)
+            }
+            None => (drive_run(), cushion_run()),
+        };
+        Ok(drive_updates? + cushion_updates?)
     }
 
     fn frame(&self, t: f64, piston_position: f64) -> FieldFrame {

@@ -143,6 +143,13 @@ pub struct Chamber {
     source_rate: f64,
     /// Largest cell pressure of the current state (Pa).
     peak_pressure: f64,
+    /// The ports' deliveries of the current step, cell by cell (reused storage).
+    deposits: Vec<(usize, Conserved)>,
+    /// The cover's and the piston's axial fluxes of the current sweep, `nr` each.
+    wall_flux: Vec<Conserved>,
+    /// The last sweep refreshed every cell fully (states, rates, peak), so
+    /// [`Chamber::finish`] need not.
+    fresh: bool,
 }
 
 impl Chamber {
@@ -211,6 +218,9 @@ impl Chamber {
             max_rate: 0.0,
             source_rate: 0.0,
             peak_pressure: 0.0,
+            deposits: Vec::new(),
+            wall_flux: Vec::new(),
+            fresh: false,
         };
         let length = chamber.length();
         if !(length > 0.0 && length.is_finite()) {
@@ -475,7 +485,12 @@ impl Chamber {
     /// `cell_size` of the cover (at least one), so a chamber squeezed into short cells
     /// still spreads a port's flow over the same gas depth.
     pub fn cover_rows(&self) -> std::ops::Range<usize> {
-        let rows = ((self.scheme.cell_size / self.dz()).round() as usize).clamp(1, self.nz);
+        self.cover_rows_at(self.dz())
+    }
+
+    /// [`Chamber::cover_rows`] when the cells are `dz` (m) long.
+    pub fn cover_rows_at(&self, dz: f64) -> std::ops::Range<usize> {
+        let rows = ((self.scheme.cell_size / dz).round() as usize).clamp(1, self.nz);
         match self.piston_end {
             PistonEnd::High => 0..rows,
             PistonEnd::Low => self.nz - rows..self.nz,
@@ -495,7 +510,7 @@ impl Chamber {
         piston_speed0: f64,
     ) -> Result<(), SolverError> {
         self.source_rate = 0.0;
-        self.transport_with(t, dt, piston_z1, piston_speed0, false, &[])
+        self.transport_with(t, dt, piston_z1, piston_speed0, false, &[], None)
     }
 
     /// Advance over one coupling step of `dt` (s) in `substeps` equal substeps: the
@@ -546,7 +561,7 @@ impl Chamber {
             let v_start = piston.v0 + (piston.v1 - piston.v0) * (j as f64 / k as f64);
             let t_start = t + j as f64 * h;
             updates += self.cells() as u64;
-            self.transport_with(t_start, h, z1, v_start, true, &shares)?;
+            self.transport_with(t_start, h, z1, v_start, true, &shares, Some(v1))?;
             self.finish(t_start + h, v1)?;
         }
         Ok(updates)
@@ -556,7 +571,12 @@ impl Chamber {
     /// to step (Strang's second-order pairing over two steps), with the ports'
     /// deliveries deposited between them (mid-step) and the primitives recomputed
     /// before the second sweep. `frozen` takes the piston's energy flux from
-    /// `frozen_piston` (see [`Chamber::advance`]).
+    /// `frozen_piston` (see [`Chamber::advance`]). Each sweep deposits and refreshes
+    /// its rows in the same pass as their update (fewer joins of the two threads, and
+    /// the rows still in cache); with `finish` (the piston speed at the step's end,
+    /// m/s) the second sweep also does [`Chamber::finish`]'s full refresh when no remap
+    /// comes between.
+    #[allow(clippy::too_many_arguments)]
     fn transport_with(
         &mut self,
         t: f64,
@@ -565,6 +585,7 @@ impl Chamber {
         piston_speed0: f64,
         frozen: bool,
         deliveries: &[(&PortFootprint, Delivery)],
+        finish: Option<f64>,
     ) -> Result<(), SolverError> {
         let length1 = self.length_at(piston_z1);
         if length1.is_nan() || length1 <= 0.0 {
@@ -575,20 +596,57 @@ impl Chamber {
             });
         }
         self.piston_speed = piston_speed0;
-        if self.axial_first {
-            self.axial_sweep(dt, piston_z1, frozen);
+        self.fresh = false;
+        // The deliveries from the states at the step's start (as the sweeps leave the
+        // primitives alone until their refresh).
+        // They go into the rows next to the cover as long as the cells when deposited:
+        // after the axial sweep when it comes first.
+        let deposit_dz = if self.axial_first {
+            length1 / self.nz as f64
         } else {
-            self.radial_sweep(dt);
-        }
+            self.dz()
+        };
+        let mut deposits = std::mem::take(&mut self.deposits);
+        deposits.clear();
         for (port, delivery) in deliveries {
-            self.add_delivery(port, delivery, dt);
+            self.port_deposits(port, delivery, dt, deposit_dz, &mut deposits);
         }
         // A cell that fails here failed within the step ending at t + dt.
-        self.refresh::<false>(t + dt)?;
-        if self.axial_first {
-            self.radial_sweep(dt);
-        } else {
-            self.axial_sweep(dt, piston_z1, frozen);
+        let mid = Then {
+            deposits: &deposits,
+            refresh: Some(Refresh {
+                t: t + dt,
+                full: false,
+                piston_speed: piston_speed0,
+            }),
+        };
+        let last = Then {
+            deposits: &[],
+            refresh: finish
+                .filter(|_| !self.remap_due(length1))
+                .map(|v1| Refresh {
+                    t: t + dt,
+                    full: true,
+                    piston_speed: v1,
+                }),
+        };
+        let mut sweeps = || -> Result<(Found, Found), SolverError> {
+            if self.axial_first {
+                let first = self.axial_sweep(dt, piston_z1, frozen, &mid)?;
+                Ok((first, self.radial_sweep(dt, &last)?))
+            } else {
+                let first = self.radial_sweep(dt, &mid)?;
+                Ok((first, self.axial_sweep(dt, piston_z1, frozen, &last)?))
+            }
+        };
+        let swept = sweeps();
+        self.deposits = deposits;
+        let (first, second) = swept?;
+        self.source_rate = self.source_rate.max(first.source);
+        if last.refresh.is_some() {
+            self.max_rate = second.rate;
+            self.peak_pressure = second.peak;
+            self.fresh = true;
         }
         self.axial_first = !self.axial_first;
         Ok(())
@@ -596,10 +654,13 @@ impl Chamber {
 
     /// Finish a step at time `t_end` (s): record the piston speed, remap if the cells
     /// left their size band, and recompute the primitives (failing on a non-physical
-    /// cell).
+    /// cell) unless the step's last sweep did.
     pub fn finish(&mut self, t_end: f64, piston_speed: f64) -> Result<(), SolverError> {
         self.piston_speed = piston_speed;
         self.remap_if_needed();
+        if std::mem::take(&mut self.fresh) {
+            return Ok(());
+        }
         self.refresh::<true>(t_end)
     }
 
@@ -717,14 +778,14 @@ impl Chamber {
     /// Run `work(rows, a, b)` over all rows: on two halves at once when
     /// [`Chamber::halves`] says so, else in one go. `a` and `b` are per-cell storage
     /// (`()` for none) split between the halves. Returns the larger of the halves'
-    /// pairs, or the first half's error before the second's. The halves do the same
+    /// findings, or the first half's error before the second's. The halves do the same
     /// arithmetic as one pass, so the results do not depend on the split.
     fn over_rows<A: RowSplit, B: RowSplit>(
         &self,
         a: A,
         b: B,
-        work: impl Fn(Range<usize>, A, B) -> Result<(f64, f64), SolverError> + Sync,
-    ) -> Result<(f64, f64), SolverError> {
+        work: impl Fn(Range<usize>, A, B) -> Result<Found, SolverError> + Sync,
+    ) -> Result<Found, SolverError> {
         let nz = self.nz;
         match self.halves() {
             Some((team, m)) => {
@@ -732,40 +793,70 @@ impl Chamber {
                 let (b0, b1) = b.split_at_row(m);
                 let work = &work;
                 let (r0, r1) = team.join(|| work(0..m, a0, b0), || work(m..nz, a1, b1));
-                let ((x0, y0), (x1, y1)) = (r0?, r1?);
-                Ok((x0.max(x1), y0.max(y1)))
+                Ok(r0?.max(r1?))
             }
             None => work(0..nz, a, b),
         }
     }
 
     /// The axial sweep: the piston moves to `piston_z1` over `dt`, every cell stretches
-    /// with the grid, `U₁Δz₁ = U₀Δz₀ − Δt (F₊ − F₋)` (the ring area cancels).
-    fn axial_sweep(&mut self, dt: f64, piston_z1: f64, frozen: bool) {
+    /// with the grid, `U₁Δz₁ = U₀Δz₀ − Δt (F₊ − F₋)` (the ring area cancels); then
+    /// `then` on the rows.
+    fn axial_sweep(
+        &mut self,
+        dt: f64,
+        piston_z1: f64,
+        frozen: bool,
+        then: &Then,
+    ) -> Result<Found, SolverError> {
         let nr = self.nr;
+        let order2 = self.scheme.order >= 2;
         let dz0 = self.length() / self.nz as f64;
         let dz1 = self.length_at(piston_z1) / self.nz as f64;
         let piston_velocity = (piston_z1 - self.piston_z) / dt;
-        if self.scheme.order >= 2 {
+        if order2 {
             self.reconstruct_axial(dt, dz0, piston_velocity);
         }
+        // The cover's and the piston's fluxes, before a row's refresh changes the
+        // states they read.
+        let mut walls = std::mem::take(&mut self.wall_flux);
+        walls.resize(2 * nr, [0.0; 4]);
+        let (low_wall, high_wall) = walls.split_at_mut(nr);
+        self.boundary_face_fluxes(0, piston_velocity, frozen, low_wall);
+        self.boundary_face_fluxes(self.nz, piston_velocity, frozen, high_wall);
+        // At order 1 the face fluxes read the neighbouring rows' own sides, which the
+        // other half's refresh would overwrite: the refresh is a pass of its own.
+        let fused = if order2 {
+            *then
+        } else {
+            Then {
+                refresh: None,
+                ..*then
+            }
+        };
         let (ratio, k_dt) = (dz0 / dz1, dt / dz1);
         let mut cons = std::mem::take(&mut self.cons);
+        let (mut prim, mut sides) = if order2 {
+            (
+                std::mem::take(&mut self.prim),
+                std::mem::take(&mut self.sides),
+            )
+        } else {
+            Default::default()
+        };
         let this = &*self;
         let nz = self.nz;
-        let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, ()| {
+        let wall_flux = &walls;
+        let sweep = |rows: Range<usize>,
+                     (Rows(out, _), Rows(prim, _)): (Rows<Conserved>, Rows<Primitive>),
+                     mut sides: SidesMut| {
             // The face rows k0 ..= k1 around these cell rows, flat from face k0 · nr.
             let (k0, k1) = (rows.start, rows.end);
             with_scratch((k1 - k0 + 1) * nr, |flux| {
-                for k in [k0, k1] {
-                    if k == 0 || k == nz {
+                for (k, wall) in [(0, &wall_flux[..nr]), (nz, &wall_flux[nr..])] {
+                    if (k0..=k1).contains(&k) {
                         let at = (k - k0) * nr;
-                        this.boundary_face_fluxes(
-                            k,
-                            piston_velocity,
-                            frozen,
-                            &mut flux[at..at + nr],
-                        );
+                        flux[at..at + nr].copy_from_slice(wall);
                     }
                 }
                 let interior = k0.max(1) * nr..k1.min(nz - 1) * nr + nr;
@@ -780,60 +871,106 @@ impl Chamber {
                     *u = (f64x4::new(*u) * ratio - k_dt * (hi - lo)).to_array();
                 }
             });
-            Ok((0.0, 0.0))
+            this.then_rows(&fused, k0 * nr, dz1, dt, out, prim, &mut sides)
         };
-        // A sweep cannot fail: the refresh after it checks the states.
-        let _ = this.over_rows(Rows(&mut cons, nr), (), sweep);
+        let found = this.over_rows(
+            (Rows(&mut cons, nr), Rows(&mut prim, nr)),
+            sides.view_mut(nr),
+            sweep,
+        );
+        self.wall_flux = walls;
         self.cons = cons;
+        if order2 {
+            self.prim = prim;
+            self.sides = sides;
+        }
         self.piston_z = piston_z1;
+        let mut found = found?;
+        if let (false, Some(refresh)) = (order2, then.refresh) {
+            let refreshed = self.refresh_with(refresh)?;
+            found.rate = refreshed.rate;
+            found.peak = refreshed.peak;
+        }
+        Ok(found)
     }
 
     /// The radial sweep on the fixed radial faces, with the geometric source `p ∂A/∂r`:
     /// `U₁ = U₀ − Δt·2/(r₊² − r₋²)·(r₊F₊ − r₋F₋ − p (r₊ − r₋) ê_r)` (the axial cell
-    /// length cancels).
-    fn radial_sweep(&mut self, dt: f64) {
+    /// length cancels); then `then` on the rows. Each row needs only its own cells, so
+    /// the prediction (order 2), the update and `then` are one pass.
+    fn radial_sweep(&mut self, dt: f64, then: &Then) -> Result<Found, SolverError> {
         let nr = self.nr;
         let order2 = self.scheme.order >= 2;
-        if order2 {
-            self.reconstruct_radial(dt);
-        }
+        let dz = self.dz();
         let mut cons = std::mem::take(&mut self.cons);
+        let mut prim = std::mem::take(&mut self.prim);
+        let mut sides = std::mem::take(&mut self.sides);
+        let mut face_lo = std::mem::take(&mut self.face_lo);
+        let mut face_hi = std::mem::take(&mut self.face_hi);
+        let mut half_pressure = std::mem::take(&mut self.half_pressure);
         let this = &*self;
-        let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, ()| {
+        let sweep = |rows: Range<usize>,
+                     (Rows(out, _), Rows(prim, _)): (Rows<Conserved>, Rows<Primitive>),
+                     (mut sides, (mut lo, (mut hi, Rows(pressures, _)))): (
+            SidesMut,
+            (SidesMut, (SidesMut, Rows<f64>)),
+        )| {
+            let (first, n) = (rows.start * nr, out.len());
+            if order2 {
+                this.predict_radial_rows(dt, first, prim, &sides, &mut lo, &mut hi, pressures);
+            }
             // The faces between consecutive cells, flat across the rows (`flux[c + 1]`
             // between cells c and c + 1 from the first row's start), so the batches
             // fill their lanes; the faces that cross from one row to the next are walls
             // instead, set row by row in order: slot `i · nr` is row i's rod (or axis)
             // face after it was row i − 1's bore.
-            let (first, n) = (rows.start * nr, out.len());
-            let (lower, upper) = this.sweep_sides();
+            let (lower, upper) = if order2 {
+                (hi.view(), lo.view())
+            } else {
+                (sides.view(), sides.view())
+            };
             with_scratch(n + 1, |flux| {
-                batch_side_fluxes(
-                    &this.gas,
-                    RADIAL,
-                    (lower, first),
-                    (upper, first + 1),
-                    &mut flux[1..n],
-                );
+                batch_side_fluxes(&this.gas, RADIAL, (lower, 0), (upper, 1), &mut flux[1..n]);
                 for (i, cells) in out.chunks_exact_mut(nr).enumerate() {
-                    let row = first + i * nr;
-                    let faces = &mut flux[i * nr..=i * nr + nr];
-                    let (inner, outer) =
-                        (this.face_state(row, LO), this.face_state(row + nr - 1, HI));
+                    let row = i * nr;
+                    let faces = &mut flux[row..=row + nr];
+                    let (inner, outer) = if order2 {
+                        (
+                            lo.view().get(row).primitive(),
+                            hi.view().get(row + nr - 1).primitive(),
+                        )
+                    } else {
+                        (prim[row], prim[row + nr - 1])
+                    };
                     this.radial_wall_fluxes(&inner, &outer, faces);
                     if order2 {
-                        this.radial_update(cells, faces, dt, &this.half_pressure[row..row + nr]);
+                        this.radial_update(cells, faces, dt, &pressures[row..row + nr]);
                     } else {
-                        let states = &this.prim[row..row + nr];
+                        let states = &prim[row..row + nr];
                         this.radial_update(cells, faces, dt, states.iter().map(|w| w.p));
                     }
                 }
             });
-            Ok((0.0, 0.0))
+            this.then_rows(then, first, dz, dt, out, prim, &mut sides)
         };
-        // A sweep cannot fail: the refresh after it checks the states.
-        let _ = this.over_rows(Rows(&mut cons, nr), (), sweep);
+        let found = this.over_rows(
+            (Rows(&mut cons, nr), Rows(&mut prim, nr)),
+            (
+                sides.view_mut(nr),
+                (
+                    face_lo.view_mut(nr),
+                    (face_hi.view_mut(nr), Rows(&mut half_pressure, nr)),
+                ),
+            ),
+            sweep,
+        );
         self.cons = cons;
+        self.prim = prim;
+        self.sides = sides;
+        self.face_lo = face_lo;
+        self.face_hi = face_hi;
+        self.half_pressure = half_pressure;
+        found
     }
 
     /// The wall fluxes of a row into `flux[0]` (the rod, or nothing on the axis) and
@@ -913,80 +1050,123 @@ impl Chamber {
                 lo.set(g - start, &gas.riemann_side(&l));
                 hi.set(g - start, &gas.riemann_side(&h));
             }
-            Ok((0.0, 0.0))
+            Ok(Found::default())
         };
         let _ = this.over_rows((face_lo.view_mut(nr), face_hi.view_mut(nr)), (), work);
         self.face_lo = face_lo;
         self.face_hi = face_hi;
     }
 
-    /// Order 2, radial sweep: as [`Chamber::reconstruct_axial`] along the rings (the
-    /// rings next to the walls get no slope), with each cell's half-step pressure.
-    fn reconstruct_radial(&mut self, dt: f64) {
-        let nr = self.nr;
+    /// Order 2, radial sweep: the face states (MUSCL–Hancock, see `muscl.rs`) of the
+    /// rows from flat cell `first` (`prim`, `sides` and the outputs from there) into
+    /// `lo` and `hi`, and each cell's half-step pressure into `pressures`: four cells
+    /// at a time along the rings (the rings next to the walls get no slope), the first
+    /// and the last few one by one.
+    #[allow(clippy::too_many_arguments)]
+    fn predict_radial_rows(
+        &self,
+        dt: f64,
+        first: usize,
+        prim: &[Primitive],
+        sides: &SidesMut,
+        lo: &mut SidesMut,
+        hi: &mut SidesMut,
+        pressures: &mut [f64],
+    ) {
+        let (nr, n) = (self.nr, prim.len());
         let half_dt = 0.5 * dt;
-        let mut face_lo = std::mem::take(&mut self.face_lo);
-        let mut face_hi = std::mem::take(&mut self.face_hi);
-        let mut half_pressure = std::mem::take(&mut self.half_pressure);
-        let this = &*self;
-        let work = |rows: Range<usize>,
-                    (mut lo, mut hi): (SidesMut, SidesMut),
-                    Rows(pressures, _): Rows<f64>| {
-            let (start, end) = (rows.start * nr, rows.end * nr);
-            let (gas, sides) = (&this.gas, this.sides.view());
-            // Four cells at a time while both neighbours lie in the arrays (the mask
-            // zeroes the slope across a row's walls), the first and the rest one by one.
-            let mut c = start + 1;
-            while c + LANES < end {
-                let lanes = |at: usize| PrimLanes::of(&sides.lanes_at(at));
-                let k = load(&this.cell_inv_dr, c) * f64x4::splat(half_dt);
-                let (l, h, p) = predict_radial_x4(
-                    gas,
-                    lanes(c - 1),
-                    lanes(c),
-                    lanes(c + 1),
-                    load(&this.cell_radial_mask, c),
-                    k,
-                    half_dt,
-                    load(&this.cell_inv_rc, c),
-                );
-                lo.store_lanes(c - start, &l.sides(gas));
-                hi.store_lanes(c - start, &h.sides(gas));
-                let dst: &mut [f64; LANES] = (&mut pressures[c - start..c - start + LANES])
-                    .try_into()
-                    .expect("a range of LANES cells");
-                *dst = p.to_array();
-                c += LANES;
-            }
-            for g in (start..start + 1).chain(c..end) {
-                let ir = g % nr;
-                let centre = &this.prim[g];
-                let back = (ir > 0).then(|| &this.prim[g - 1]);
-                let fwd = (ir + 1 < nr).then(|| &this.prim[g + 1]);
-                let k = half_dt * this.inv_dr[ir];
-                let inv_rc = this.cell_inv_rc[g];
-                let ([l, h], p) = predict_radial(gas, back, centre, fwd, k, half_dt, inv_rc)
-                    .unwrap_or(([*centre; 2], centre.p));
-                lo.set(g - start, &gas.riemann_side(&l));
-                hi.set(g - start, &gas.riemann_side(&h));
-                pressures[g - start] = p;
-            }
-            Ok((0.0, 0.0))
-        };
-        let _ = this.over_rows(
-            (face_lo.view_mut(nr), face_hi.view_mut(nr)),
-            Rows(&mut half_pressure, nr),
-            work,
-        );
-        self.face_lo = face_lo;
-        self.face_hi = face_hi;
-        self.half_pressure = half_pressure;
+        let (gas, sides) = (&self.gas, sides.view());
+        // Four cells at a time while both neighbours lie in the arrays (the mask
+        // zeroes the slope across a row's walls), the first and the rest one by one.
+        let mut c = 1;
+        while c + LANES < n {
+            let lanes = |at: usize| PrimLanes::of(&sides.lanes_at(at));
+            let g = first + c;
+            let k = load(&self.cell_inv_dr, g) * f64x4::splat(half_dt);
+            let (l, h, p) = predict_radial_x4(
+                gas,
+                lanes(c - 1),
+                lanes(c),
+                lanes(c + 1),
+                load(&self.cell_radial_mask, g),
+                k,
+                half_dt,
+                load(&self.cell_inv_rc, g),
+            );
+            lo.store_lanes(c, &l.sides(gas));
+            hi.store_lanes(c, &h.sides(gas));
+            let dst: &mut [f64; LANES] = (&mut pressures[c..c + LANES])
+                .try_into()
+                .expect("a range of LANES cells");
+            *dst = p.to_array();
+            c += LANES;
+        }
+        for g in (0..1.min(n)).chain(c..n) {
+            let ir = g % nr;
+            let centre = &prim[g];
+            let back = (ir > 0).then(|| &prim[g - 1]);
+            let fwd = (ir + 1 < nr).then(|| &prim[g + 1]);
+            let k = half_dt * self.inv_dr[ir];
+            let inv_rc = self.cell_inv_rc[first + g];
+            let ([l, h], p) = predict_radial(gas, back, centre, fwd, k, half_dt, inv_rc)
+                .unwrap_or(([*centre; 2], centre.p));
+            lo.set(g, &gas.riemann_side(&l));
+            hi.set(g, &gas.riemann_side(&h));
+            pressures[g] = p;
+        }
     }
 
-    /// Recompute primitives (and the first-order sides); when `FULL`, also the CFL rate
+    /// Deposit `then`'s deliveries that fall in the rows from flat cell `first`
+    /// (`cons`, `prim`, `sides` from there; cell length `dz`, m, over `dt`, s), then
+    /// refresh the rows as `then` says. Returns the largest port source rate, and when
+    /// refreshed fully the rows' largest signal rate and pressure.
+    #[allow(clippy::too_many_arguments)]
+    fn then_rows(
+        &self,
+        then: &Then,
+        first: usize,
+        dz: f64,
+        dt: f64,
+        cons: &mut [Conserved],
+        prim: &mut [Primitive],
+        sides: &mut SidesMut,
+    ) -> Result<Found, SolverError> {
+        let mut found = Found::default();
+        let cells = first..first + cons.len();
+        for (cell, delta) in then.deposits.iter().filter(|(c, _)| cells.contains(c)) {
+            let v = self.cell_volume(cell % self.nr, dz);
+            let u = &mut cons[cell - first];
+            found.source = found.source.max((delta[0] / (u[0] * v * dt)).abs());
+            for k in 0..4 {
+                u[k] += delta[k] / v;
+            }
+        }
+        if let Some(r) = then.refresh {
+            let (rate, peak) = if r.full {
+                self.refresh_cells::<true>(r.t, first, cons, prim, sides, r.piston_speed, 1.0 / dz)
+            } else {
+                self.refresh_cells::<false>(r.t, first, cons, prim, sides, r.piston_speed, 1.0 / dz)
+            }?;
+            (found.rate, found.peak) = (rate, peak);
+        }
+        Ok(found)
+    }
+
+    /// Recompute primitives (and the Riemann sides); when `FULL`, also the CFL rate
     /// and the peak pressure. Fails on the first non-physical cell, naming it.
     fn refresh<const FULL: bool>(&mut self, t: f64) -> Result<(), SolverError> {
+        self.refresh_with(Refresh {
+            t,
+            full: FULL,
+            piston_speed: self.piston_speed,
+        })
+        .map(|_| ())
+    }
+
+    /// [`Chamber::refresh`] as `r` says (the grid speeds from `r.piston_speed`).
+    fn refresh_with(&mut self, r: Refresh) -> Result<Found, SolverError> {
         let nr = self.nr;
+        let inv_dz = 1.0 / self.dz();
         let mut prim = std::mem::take(&mut self.prim);
         let mut sides = std::mem::take(&mut self.sides);
         let this = &*self;
@@ -994,36 +1174,64 @@ impl Chamber {
             Rows(&mut prim, nr),
             sides.view_mut(nr),
             |rows, Rows(prim, _), mut sides| {
-                let cells = rows.start * nr..rows.end * nr;
-                this.refresh_cells::<FULL>(t, cells, prim, &mut sides)
+                let (first, end) = (rows.start * nr, rows.end * nr);
+                let cons = &this.cons[first..end];
+                let (rate, peak) = if r.full {
+                    this.refresh_cells::<true>(
+                        r.t,
+                        first,
+                        cons,
+                        prim,
+                        &mut sides,
+                        r.piston_speed,
+                        inv_dz,
+                    )
+                } else {
+                    this.refresh_cells::<false>(
+                        r.t,
+                        first,
+                        cons,
+                        prim,
+                        &mut sides,
+                        r.piston_speed,
+                        inv_dz,
+                    )
+                }?;
+                Ok(Found {
+                    rate,
+                    peak,
+                    source: 0.0,
+                })
             },
         );
         self.prim = prim;
         self.sides = sides;
-        let (rate, peak) = found?;
-        if FULL {
-            self.max_rate = rate;
-            self.peak_pressure = peak;
+        let found = found?;
+        if r.full {
+            self.max_rate = found.rate;
+            self.peak_pressure = found.peak;
         }
-        Ok(())
+        Ok(found)
     }
 
-    /// [`Chamber::refresh`] of the cells `cells` (flat indices, whole rows) into
-    /// `prim` and (first order) `sides` (both from the first of them; `sides` empty at
-    /// order 2), [`LANES`] cells at a time across the rows. When `FULL`, returns their
-    /// largest signal rate ([`IdealGas::signal_rate`]) and pressure (zeros otherwise).
+    /// [`Chamber::refresh`] of the cells from flat index `first` (whole rows): their
+    /// conserved states `cons` into `prim` and `sides` (all from `first`), [`LANES`]
+    /// cells at a time across the rows. When `FULL`, returns their largest signal rate
+    /// ([`IdealGas::signal_rate`], with the grid speeds of `piston_speed`, m/s, and the
+    /// axial cell length `1/inv_dz`) and pressure (zeros otherwise).
+    #[allow(clippy::too_many_arguments)]
     fn refresh_cells<const FULL: bool>(
         &self,
         t: f64,
-        cells: Range<usize>,
+        first: usize,
+        cons: &[Conserved],
         prim: &mut [Primitive],
         sides: &mut SidesMut<'_>,
+        piston_speed: f64,
+        inv_dz: f64,
     ) -> Result<(f64, f64), SolverError> {
-        let first = cells.start;
-        let cons = &self.cons[cells];
         let n = cons.len();
         let keep_sides = !sides.is_empty();
-        let inv_dz = 1.0 / self.dz();
         let (mut rate4, mut peak4) = (f64x4::ZERO, f64x4::ZERO);
         let (mut rate, mut peak) = (0.0f64, 0.0f64);
         let mut c = 0;
@@ -1041,7 +1249,7 @@ impl Chamber {
                         Err(e) => return Err(self.non_physical(t, g / self.nr, g % self.nr, &e)),
                     };
                     if FULL {
-                        let speed = self.cell_speed[g] * self.piston_speed;
+                        let speed = self.cell_speed[g] * piston_speed;
                         let inv_dr = self.cell_inv_dr[g];
                         rate = rate.max(IdealGas::signal_rate(&w, side.a, speed, inv_dz, inv_dr));
                         peak = peak.max(w.p);
@@ -1059,7 +1267,7 @@ impl Chamber {
             }
             if FULL {
                 let g = first + c;
-                let speed = load(&self.cell_speed, g) * f64x4::splat(self.piston_speed);
+                let speed = load(&self.cell_speed, g) * f64x4::splat(piston_speed);
                 let axial = ((s4.u_z - speed).abs() + s4.a) * f64x4::splat(inv_dz);
                 let radial = (s4.u_r.abs() + s4.a) * load(&self.cell_inv_dr, g);
                 rate4 = rate4.fast_max(axial.fast_max(radial));
@@ -1092,15 +1300,18 @@ impl Chamber {
         }
     }
 
+    /// Whether a chamber of `length` (m) is remapped: its cells outside
+    /// [`REMAP_BAND`], and another cell count wanted.
+    fn remap_due(&self, length: f64) -> bool {
+        let ratio = length / self.nz as f64 / self.scheme.cell_size;
+        !(REMAP_BAND.0..=REMAP_BAND.1).contains(&ratio) && self.target_cells(length) != self.nz
+    }
+
     fn remap_if_needed(&mut self) {
         let length = self.length();
-        let ratio = length / self.nz as f64 / self.scheme.cell_size;
-        if (REMAP_BAND.0..=REMAP_BAND.1).contains(&ratio) {
-            return;
-        }
-        let target = self.target_cells(length);
-        if target != self.nz {
-            self.remap(target);
+        if self.remap_due(length) {
+            self.remap(self.target_cells(length));
+            self.fresh = false;
         }
     }
 
@@ -1218,6 +1429,43 @@ fn with_scratch<R>(len: usize, work: impl FnOnce(&mut [Conserved]) -> R) -> R {
     })
 }
 
+/// What a pass over rows found: the largest signal rate (1/s), cell pressure (Pa) and
+/// port source rate (1/s) of its rows, each zero where the pass did not look.
+#[derive(Debug, Clone, Copy, Default)]
+struct Found {
+    rate: f64,
+    peak: f64,
+    source: f64,
+}
+
+impl Found {
+    fn max(self, other: Found) -> Found {
+        Found {
+            rate: self.rate.max(other.rate),
+            peak: self.peak.max(other.peak),
+            source: self.source.max(other.source),
+        }
+    }
+}
+
+/// A refresh of the states after a sweep: at `t` (s, for a failure's report), fully
+/// (also the rates, with the grid speeds of `piston_speed`, m/s, and the peak) or not.
+#[derive(Debug, Clone, Copy)]
+struct Refresh {
+    t: f64,
+    full: bool,
+    piston_speed: f64,
+}
+
+/// What a sweep does to its rows after their update, in the same pass: add the ports'
+/// deliveries that fall in them (flat cell, conserved × volume, in order), then
+/// refresh them.
+#[derive(Debug, Clone, Copy)]
+struct Then<'a> {
+    deposits: &'a [(usize, Conserved)],
+    refresh: Option<Refresh>,
+}
+
 /// Per-cell storage that [`Chamber::over_rows`] splits between two threads by rows.
 trait RowSplit: Send + Sized {
     /// Split before row `row`.
@@ -1229,7 +1477,7 @@ struct Rows<'a, T>(&'a mut [T], usize);
 
 impl<T: Send> RowSplit for Rows<'_, T> {
     fn split_at_row(self, row: usize) -> (Self, Self) {
-        let (low, high) = self.0.split_at_mut(row * self.1);
+        let (low, high) = self.0.split_at_mut((row * self.1).min(self.0.len()));
         (Rows(low, self.1), Rows(high, self.1))
     }
 }

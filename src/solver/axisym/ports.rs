@@ -10,7 +10,7 @@
 //! kinetic energy of the jet is part of the delivered total enthalpy. Outflow takes
 //! the same fraction of each footprint cell's mass, each cell giving its own enthalpy.
 
-use super::euler::{AXIAL, RADIAL};
+use super::euler::{Conserved, AXIAL, RADIAL};
 use super::grid::Chamber;
 use crate::case::Valve;
 use crate::solver::chambers::{Delivery, GasState};
@@ -103,16 +103,25 @@ impl Chamber {
         GasState { p, t }
     }
 
-    /// Add what a port delivered over a step of `dt` (s) to its cells. Inflow is
-    /// shared by cover area; outflow takes the same fraction of every footprint cell's
-    /// mass, each with its own enthalpy (scaled so the total is the delivered energy
-    /// exactly), so a cold cell is never drained of more energy than it holds. Call
-    /// [`Chamber::finish`] afterwards.
-    pub fn add_delivery(&mut self, port: &PortFootprint, delivery: &Delivery, dt: f64) {
+    /// What a port delivered over a step of `dt` (s), cell by cell, appended to `out`
+    /// as (flat cell index, conserved × volume: kg, kg·m/s, kg·m/s, J), from the cells'
+    /// states now, into the rows next to the cover for cells `dz` (m) long (see
+    /// [`Chamber::cover_rows`]). Inflow is shared by cover area; outflow takes the same fraction of
+    /// every footprint cell's mass, each with its own enthalpy (scaled so the total is
+    /// the delivered energy exactly), so a cold cell is never drained of more energy
+    /// than it holds. [`Chamber::deposit`] adds one.
+    pub fn port_deposits(
+        &self,
+        port: &PortFootprint,
+        delivery: &Delivery,
+        dt: f64,
+        dz: f64,
+        out: &mut Vec<(usize, Conserved)>,
+    ) {
         if delivery.mass == 0.0 && delivery.energy == 0.0 {
             return;
         }
-        let rows = self.cover_rows();
+        let rows = self.cover_rows_at(dz);
         let per_row = 1.0 / rows.len() as f64;
         let cells = || {
             rows.clone().flat_map(|iz| {
@@ -135,29 +144,25 @@ impl Chamber {
             .map(|(iz, ir, s)| weight(iz, ir, s) * self.gas().temperature(&self.primitive(iz, ir)))
             .sum();
         let inward = self.inward_from_cover();
-        let deltas: Vec<(usize, usize, [f64; 4])> = cells()
-            .map(|(iz, ir, s)| {
-                let w = self.primitive(iz, ir);
-                let part = weight(iz, ir, s) / total_weight;
-                let mass = part * delivery.mass;
-                let mut delta = [mass, 0.0, 0.0, 0.0];
-                if inflow {
-                    let jet = (delivery.mass / (dt * w.rho * port.flow_area))
-                        .min(self.gas().sound_speed(&w));
-                    delta[AXIAL] = mass * jet * inward;
-                    delta[3] = part * delivery.energy;
-                } else {
-                    delta[AXIAL] = mass * w.u_z;
-                    delta[RADIAL] = mass * w.u_r;
-                    delta[3] =
-                        delivery.energy * weight(iz, ir, s) * self.gas().temperature(&w) / enthalpy;
-                }
-                (iz, ir, delta)
-            })
-            .collect();
-        for (iz, ir, delta) in deltas {
-            self.deposit(iz, ir, &delta, dt);
-        }
+        let nr = self.cells_radial();
+        out.extend(cells().map(|(iz, ir, s)| {
+            let w = self.primitive(iz, ir);
+            let part = weight(iz, ir, s) / total_weight;
+            let mass = part * delivery.mass;
+            let mut delta = [mass, 0.0, 0.0, 0.0];
+            if inflow {
+                let jet =
+                    (delivery.mass / (dt * w.rho * port.flow_area)).min(self.gas().sound_speed(&w));
+                delta[AXIAL] = mass * jet * inward;
+                delta[3] = part * delivery.energy;
+            } else {
+                delta[AXIAL] = mass * w.u_z;
+                delta[RADIAL] = mass * w.u_r;
+                delta[3] =
+                    delivery.energy * weight(iz, ir, s) * self.gas().temperature(&w) / enthalpy;
+            }
+            (iz * nr + ir, delta)
+        }));
     }
 }
 

@@ -42,18 +42,7 @@ impl SideArrays {
 
     /// One cell's side.
     pub fn get(&self, cell: usize) -> RiemannSide {
-        let f = &self.fields;
-        RiemannSide {
-            rho: f[0][cell],
-            u_z: f[1][cell],
-            u_r: f[2][cell],
-            p: f[3][cell],
-            e: f[4][cell],
-            a: f[5][cell],
-            sqrt_rho: f[6][cell],
-            h: f[7][cell],
-            e_per_mass: f[8][cell],
-        }
+        self.view().get(cell)
     }
 
     /// A writable view of every cell, `per_row` cells to a row.
@@ -73,6 +62,22 @@ pub struct SidesRef<'a> {
 }
 
 impl SidesRef<'_> {
+    /// One cell's side.
+    pub fn get(&self, cell: usize) -> RiemannSide {
+        let f = &self.fields;
+        RiemannSide {
+            rho: f[0][cell],
+            u_z: f[1][cell],
+            u_r: f[2][cell],
+            p: f[3][cell],
+            e: f[4][cell],
+            a: f[5][cell],
+            sqrt_rho: f[6][cell],
+            h: f[7][cell],
+            e_per_mass: f[8][cell],
+        }
+    }
+
     /// The sides of the four cells from `first`, in lanes.
     #[inline(always)]
     pub fn lanes_at(&self, first: usize) -> SideLanes {
@@ -122,6 +127,13 @@ impl<'a> SidesMut<'a> {
     /// Whether it holds no cells.
     pub fn is_empty(&self) -> bool {
         self.fields[0].is_empty()
+    }
+
+    /// A read view of its cells (same indices).
+    pub fn view(&self) -> SidesRef<'_> {
+        SidesRef {
+            fields: std::array::from_fn(|k| &*self.fields[k]),
+        }
     }
 
     /// Split before row `row`.

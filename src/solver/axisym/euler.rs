@@ -340,6 +340,17 @@ impl IdealGas {
     /// physical (the caller then finds which, one by one).
     #[inline(always)]
     pub fn try_to_sides_x4(&self, cells: &[Conserved]) -> Option<([Primitive; LANES], SideLanes)> {
+        let (prim, [rho, u_z, u_r, p, e, inv_rho]) = self.try_to_primitive_x4(cells)?;
+        Some((prim, self.derived_lanes(rho, u_z, u_r, p, e, inv_rho)))
+    }
+
+    /// The primitive states of four cells at once, and in lanes `[ρ, u_z, u_r, p, E,
+    /// 1/ρ]`, or `None` if any of them is not physical.
+    #[inline(always)]
+    pub fn try_to_primitive_x4(
+        &self,
+        cells: &[Conserved],
+    ) -> Option<([Primitive; LANES], [f64x4; 6])> {
         let lane = |c: usize| f64x4::new([cells[0][c], cells[1][c], cells[2][c], cells[3][c]]);
         let (rho, m_z, m_r, e) = (lane(0), lane(1), lane(2), lane(3));
         let inv_rho = f64x4::ONE / rho;
@@ -353,7 +364,7 @@ impl IdealGas {
         if ok.move_mask() != 0b1111 {
             return None;
         }
-        let lanes = self.derived_lanes(rho, u_z, u_r, p, e, inv_rho);
+        let lanes = [rho, u_z, u_r, p, e, inv_rho];
         let (rho, u_z, u_r, p) = (rho.to_array(), u_z.to_array(), u_r.to_array(), p.to_array());
         let prim = std::array::from_fn(|i| Primitive {
             rho: rho[i],
@@ -362,6 +373,12 @@ impl IdealGas {
             p: p[i],
         });
         Some((prim, lanes))
+    }
+
+    /// The sound speed in lanes from `p` and `1/ρ` (as in the sides).
+    #[inline(always)]
+    pub fn sound_speed_lanes(&self, p: f64x4, inv_rho: f64x4) -> f64x4 {
+        (f64x4::splat(self.gamma) * p * inv_rho).sqrt()
     }
 
     /// Four primitive states as sides in lanes.
@@ -387,7 +404,7 @@ impl IdealGas {
 
     /// Sides in lanes from the state and `1/ρ`: the sound speed, √ρ, H and E/ρ.
     #[inline(always)]
-    fn derived_lanes(
+    pub fn derived_lanes(
         &self,
         rho: f64x4,
         u_z: f64x4,
@@ -402,7 +419,7 @@ impl IdealGas {
             u_r,
             p,
             e,
-            a: (f64x4::splat(self.gamma) * p * inv_rho).sqrt(),
+            a: self.sound_speed_lanes(p, inv_rho),
             sqrt_rho: rho.sqrt(),
             h: (e + p) * inv_rho,
             e_per_mass: e * inv_rho,

@@ -683,7 +683,7 @@ impl Chamber {
             } else {
                 &self.face_hi
             };
-            faces.get(idx).primitive()
+            faces.view().primitive(idx)
         } else {
             self.prim[idx]
         }
@@ -748,6 +748,7 @@ impl Chamber {
         out: &mut [Conserved],
     ) {
         let nr = self.nr;
+        let order2 = self.scheme.order >= 2;
         let (first_face, count) = (faces.start, faces.len());
         let (lower, upper) = self.sweep_sides();
         for (batch, chunk) in out.chunks_mut(LANES).enumerate() {
@@ -756,7 +757,18 @@ impl Chamber {
             let face: [usize; LANES] =
                 std::array::from_fn(|lane| (first + lane).min(first_face + count - 1));
             let w = face.map(|f| self.face_speed[f] * piston_velocity);
-            let (l, r) = if whole {
+            let (l, r) = if order2 {
+                // Face states keep their primitives only: each is used by one face.
+                let (l, r) = if whole {
+                    (lower.prim_lanes_at(first - nr), upper.prim_lanes_at(first))
+                } else {
+                    (
+                        lower.prim_lanes(face.map(|f| f - nr)),
+                        upper.prim_lanes(face),
+                    )
+                };
+                (l.sides(&self.gas), r.sides(&self.gas))
+            } else if whole {
                 (lower.lanes_at(first - nr), upper.lanes_at(first))
             } else {
                 (lower.lanes(face.map(|f| f - nr)), upper.lanes(face))
@@ -930,15 +942,19 @@ impl Chamber {
                 (sides.view(), sides.view())
             };
             with_scratch(n + 1, |flux| {
-                batch_side_fluxes(&this.gas, RADIAL, (lower, 0), (upper, 1), &mut flux[1..n]);
+                batch_side_fluxes(
+                    &this.gas,
+                    RADIAL,
+                    order2,
+                    (lower, 0),
+                    (upper, 1),
+                    &mut flux[1..n],
+                );
                 for (i, cells) in out.chunks_exact_mut(nr).enumerate() {
                     let row = i * nr;
                     let faces = &mut flux[row..=row + nr];
                     let (inner, outer) = if order2 {
-                        (
-                            lo.view().get(row).primitive(),
-                            hi.view().get(row + nr - 1).primitive(),
-                        )
+                        (lo.view().primitive(row), hi.view().primitive(row + nr - 1))
                     } else {
                         (prim[row], prim[row + nr - 1])
                     };
@@ -1024,7 +1040,7 @@ impl Chamber {
             let mut c = rows.start.max(1) * nr;
             let simd_start = c;
             while c + LANES <= inner_end {
-                let lanes = |at: usize| PrimLanes::of(&sides.lanes_at(at));
+                let lanes = |at: usize| sides.prim_lanes_at(at);
                 let grid_speed = load(&this.cell_speed, c) * speed;
                 let (l, h) = predict_axial_x4(
                     gas,
@@ -1035,8 +1051,8 @@ impl Chamber {
                     k,
                     grid_speed,
                 );
-                lo.store_lanes(c - start, &l.sides(gas));
-                hi.store_lanes(c - start, &h.sides(gas));
+                lo.store_prim_lanes(c - start, &l);
+                hi.store_prim_lanes(c - start, &h);
                 c += LANES;
             }
             for g in (start..simd_start.min(end)).chain(c.max(simd_start)..end) {
@@ -1047,8 +1063,8 @@ impl Chamber {
                 let grid_speed = this.cell_speed[g] * piston_velocity;
                 let [l, h] =
                     predict_axial(gas, back, centre, fwd, k, grid_speed).unwrap_or([*centre; 2]);
-                lo.set(g - start, &gas.riemann_side(&l));
-                hi.set(g - start, &gas.riemann_side(&h));
+                lo.set_primitive(g - start, &l);
+                hi.set_primitive(g - start, &h);
             }
             Ok(Found::default())
         };
@@ -1080,7 +1096,7 @@ impl Chamber {
         // zeroes the slope across a row's walls), the first and the rest one by one.
         let mut c = 1;
         while c + LANES < n {
-            let lanes = |at: usize| PrimLanes::of(&sides.lanes_at(at));
+            let lanes = |at: usize| sides.prim_lanes_at(at);
             let g = first + c;
             let k = load(&self.cell_inv_dr, g) * f64x4::splat(half_dt);
             let (l, h, p) = predict_radial_x4(
@@ -1093,8 +1109,8 @@ impl Chamber {
                 half_dt,
                 load(&self.cell_inv_rc, g),
             );
-            lo.store_lanes(c, &l.sides(gas));
-            hi.store_lanes(c, &h.sides(gas));
+            lo.store_prim_lanes(c, &l);
+            hi.store_prim_lanes(c, &h);
             let dst: &mut [f64; LANES] = (&mut pressures[c..c + LANES])
                 .try_into()
                 .expect("a range of LANES cells");
@@ -1110,8 +1126,8 @@ impl Chamber {
             let inv_rc = self.cell_inv_rc[first + g];
             let ([l, h], p) = predict_radial(gas, back, centre, fwd, k, half_dt, inv_rc)
                 .unwrap_or(([*centre; 2], centre.p));
-            lo.set(g, &gas.riemann_side(&l));
-            hi.set(g, &gas.riemann_side(&h));
+            lo.set_primitive(g, &l);
+            hi.set_primitive(g, &h);
             pressures[g] = p;
         }
     }
@@ -1232,14 +1248,18 @@ impl Chamber {
     ) -> Result<(f64, f64), SolverError> {
         let n = cons.len();
         let keep_sides = !sides.is_empty();
+        // Order 2 reads only its cells' primitive states from the sides (its face states
+        // are predicted from them), so it keeps no more, and forms the sound speed only
+        // for the rates.
+        let order2 = self.scheme.order >= 2;
         let (mut rate4, mut peak4) = (f64x4::ZERO, f64x4::ZERO);
         let (mut rate, mut peak) = (0.0f64, 0.0f64);
         let mut c = 0;
         while c < n {
             let batch = (c + LANES <= n)
-                .then(|| self.gas.try_to_sides_x4(&cons[c..c + LANES]))
+                .then(|| self.gas.try_to_primitive_x4(&cons[c..c + LANES]))
                 .flatten();
-            let Some((w4, s4)) = batch else {
+            let Some((w4, [rho, u_z, u_r, p, e, inv_rho])) = batch else {
                 // A partial batch, or one with a non-physical cell: one by one, which
                 // names the failing cell.
                 for k in c..(c + LANES).min(n) {
@@ -1262,16 +1282,25 @@ impl Chamber {
                 c += LANES;
                 continue;
             };
-            if keep_sides {
-                sides.store_lanes(c, &s4);
-            }
-            if FULL {
+            let a = if order2 {
+                if keep_sides {
+                    sides.store_prim_lanes(c, &PrimLanes { rho, u_z, u_r, p });
+                }
+                FULL.then(|| self.gas.sound_speed_lanes(p, inv_rho))
+            } else {
+                let s4 = self.gas.derived_lanes(rho, u_z, u_r, p, e, inv_rho);
+                if keep_sides {
+                    sides.store_lanes(c, &s4);
+                }
+                Some(s4.a)
+            };
+            if let (true, Some(a)) = (FULL, a) {
                 let g = first + c;
                 let speed = load(&self.cell_speed, g) * f64x4::splat(piston_speed);
-                let axial = ((s4.u_z - speed).abs() + s4.a) * f64x4::splat(inv_dz);
-                let radial = (s4.u_r.abs() + s4.a) * load(&self.cell_inv_dr, g);
+                let axial = ((u_z - speed).abs() + a) * f64x4::splat(inv_dz);
+                let radial = (u_r.abs() + a) * load(&self.cell_inv_dr, g);
                 rate4 = rate4.fast_max(axial.fast_max(radial));
-                peak4 = peak4.fast_max(s4.p);
+                peak4 = peak4.fast_max(p);
             }
             // As a fixed-size array: a slice copy of this size is a memmove call.
             let dst: &mut [Primitive; LANES] = (&mut prim[c..c + LANES])
@@ -1380,13 +1409,15 @@ impl Chamber {
 }
 
 /// The fluxes of `out.len()` faces at grid speed 0 from sides, [`LANES`] at a time:
-/// face `i` between cell `left.1 + i` of `left.0` and cell `right.1 + i` of `right.0`.
-/// Whole batches load their sides as vectors; a last partial batch repeats its last
-/// face in the spare lanes.
+/// face `i` between cell `left.1 + i` of `left.0` and cell `right.1 + i` of `right.0`
+/// (with `derive`, from their primitive states only, the rest derived here). Whole
+/// batches load their sides as vectors; a last partial batch repeats its last face in
+/// the spare lanes.
 #[inline(always)]
 fn batch_side_fluxes(
     gas: &IdealGas,
     normal: usize,
+    derive: bool,
     (left, left_at): (SidesRef<'_>, usize),
     (right, right_at): (SidesRef<'_>, usize),
     out: &mut [Conserved],
@@ -1394,14 +1425,28 @@ fn batch_side_fluxes(
     let count = out.len();
     for (batch, chunk) in out.chunks_mut(LANES).enumerate() {
         let first = batch * LANES;
-        let (l, r) = if first + LANES <= count {
+        let whole = first + LANES <= count;
+        let face = |lane: usize| (first + lane).min(count - 1);
+        let cells = |base: usize| std::array::from_fn(|lane| base + face(lane));
+        let (l, r) = if derive {
+            let (l, r) = if whole {
+                (
+                    left.prim_lanes_at(left_at + first),
+                    right.prim_lanes_at(right_at + first),
+                )
+            } else {
+                (
+                    left.prim_lanes(cells(left_at)),
+                    right.prim_lanes(cells(right_at)),
+                )
+            };
+            (l.sides(gas), r.sides(gas))
+        } else if whole {
             (
                 left.lanes_at(left_at + first),
                 right.lanes_at(right_at + first),
             )
         } else {
-            let face = |lane: usize| (first + lane).min(count - 1);
-            let cells = |base: usize| std::array::from_fn(|lane| base + face(lane));
             (left.lanes(cells(left_at)), right.lanes(cells(right_at)))
         };
         let fluxes = gas.hllc_flux_x4_lanes(&l, &r, normal, [0.0; LANES]);

@@ -4,7 +4,8 @@
 //! radially: four consecutive rings), and a refresh stores its four cells the same way,
 //! instead of gathering and scattering them field by field.
 
-use super::euler::{RiemannSide, SideLanes, LANES};
+use super::euler::{Primitive, RiemannSide, SideLanes, LANES};
+use super::muscl::PrimLanes;
 use wide::f64x4;
 
 /// The quantities of a side, in the order of the arrays.
@@ -95,6 +96,46 @@ impl SidesRef<'_> {
         }
     }
 
+    /// The primitive states (the first four quantities) of the four cells from `first`,
+    /// in lanes: all that order 2 keeps of its cells and face states.
+    #[inline(always)]
+    pub fn prim_lanes_at(&self, first: usize) -> PrimLanes {
+        let f = &self.fields;
+        PrimLanes {
+            rho: load(f[0], first),
+            u_z: load(f[1], first),
+            u_r: load(f[2], first),
+            p: load(f[3], first),
+        }
+    }
+
+    /// The primitive states of four cells anywhere, in lanes.
+    #[inline(always)]
+    pub fn prim_lanes(&self, cells: [usize; LANES]) -> PrimLanes {
+        let f = &self.fields;
+        let lane = |k: usize| {
+            let v = &f[k];
+            f64x4::new([v[cells[0]], v[cells[1]], v[cells[2]], v[cells[3]]])
+        };
+        PrimLanes {
+            rho: lane(0),
+            u_z: lane(1),
+            u_r: lane(2),
+            p: lane(3),
+        }
+    }
+
+    /// One cell's primitive state.
+    pub fn primitive(&self, cell: usize) -> Primitive {
+        let f = &self.fields;
+        Primitive {
+            rho: f[0][cell],
+            u_z: f[1][cell],
+            u_r: f[2][cell],
+            p: f[3][cell],
+        }
+    }
+
     /// The sides of four cells anywhere, in lanes.
     #[inline(always)]
     pub fn lanes(&self, cells: [usize; LANES]) -> SideLanes {
@@ -178,6 +219,25 @@ impl<'a> SidesMut<'a> {
                 .try_into()
                 .expect("a range of LANES values");
             *dst = v.to_array();
+        }
+    }
+
+    /// Store four cells' primitive states (the first four quantities) from `first`.
+    #[inline(always)]
+    pub fn store_prim_lanes(&mut self, first: usize, w: &PrimLanes) {
+        for (field, v) in self.fields.iter_mut().zip([w.rho, w.u_z, w.u_r, w.p]) {
+            let dst: &mut [f64; LANES] = (&mut field[first..first + LANES])
+                .try_into()
+                .expect("a range of LANES values");
+            *dst = v.to_array();
+        }
+    }
+
+    /// Store one cell's primitive state.
+    #[inline(always)]
+    pub fn set_primitive(&mut self, cell: usize, w: &Primitive) {
+        for (field, v) in self.fields.iter_mut().zip([w.rho, w.u_z, w.u_r, w.p]) {
+            field[cell] = v;
         }
     }
 

@@ -336,21 +336,11 @@ impl SideLanes {
 }
 
 impl IdealGas {
-    /// [`IdealGas::try_to_side`] of four cells at once, or `None` if any of them is not
-    /// physical (the caller then finds which, one by one).
+    /// [`IdealGas::try_to_primitive`] of four cells at once, in lanes `[ρ, u_z, u_r, p,
+    /// E, 1/ρ]`, or `None` if any of them is not physical (the caller then finds which,
+    /// one by one); [`IdealGas::derived_lanes`] completes their sides.
     #[inline(always)]
-    pub fn try_to_sides_x4(&self, cells: &[Conserved]) -> Option<([Primitive; LANES], SideLanes)> {
-        let (prim, [rho, u_z, u_r, p, e, inv_rho]) = self.try_to_primitive_x4(cells)?;
-        Some((prim, self.derived_lanes(rho, u_z, u_r, p, e, inv_rho)))
-    }
-
-    /// The primitive states of four cells at once, and in lanes `[ρ, u_z, u_r, p, E,
-    /// 1/ρ]`, or `None` if any of them is not physical.
-    #[inline(always)]
-    pub fn try_to_primitive_x4(
-        &self,
-        cells: &[Conserved],
-    ) -> Option<([Primitive; LANES], [f64x4; 6])> {
+    pub fn try_to_primitive_x4(&self, cells: &[Conserved]) -> Option<[f64x4; 6]> {
         let lane = |c: usize| f64x4::new([cells[0][c], cells[1][c], cells[2][c], cells[3][c]]);
         let (rho, m_z, m_r, e) = (lane(0), lane(1), lane(2), lane(3));
         let inv_rho = f64x4::ONE / rho;
@@ -361,18 +351,7 @@ impl IdealGas {
         let ok = rho.cmp_gt(f64x4::ZERO)
             & p.cmp_gt(f64x4::ZERO)
             & (rho + p).cmp_lt(f64x4::splat(f64::INFINITY));
-        if ok.move_mask() != 0b1111 {
-            return None;
-        }
-        let lanes = [rho, u_z, u_r, p, e, inv_rho];
-        let (rho, u_z, u_r, p) = (rho.to_array(), u_z.to_array(), u_r.to_array(), p.to_array());
-        let prim = std::array::from_fn(|i| Primitive {
-            rho: rho[i],
-            u_z: u_z[i],
-            u_r: u_r[i],
-            p: p[i],
-        });
-        Some((prim, lanes))
+        (ok.move_mask() == 0b1111).then_some([rho, u_z, u_r, p, e, inv_rho])
     }
 
     /// The sound speed in lanes from `p` and `1/ρ` (as in the sides).

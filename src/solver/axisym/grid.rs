@@ -121,9 +121,8 @@ pub struct Chamber {
     piston_speed: f64,
     /// Conserved state per cell, z-major (iz · nr + ir).
     cons: Vec<Conserved>,
-    /// Primitive state per cell, consistent with `cons` between steps.
-    prim: Vec<Primitive>,
-    /// First order: each cell's Riemann-problem side, consistent with `prim`.
+    /// Each cell's primitive state and (order 1) the rest of its Riemann-problem side,
+    /// consistent with `cons` between steps.
     sides: SideArrays,
     /// Second order: each cell's low and high face states in the current sweep
     /// direction as Riemann sides, and its half-step pressure in the radial sweep.
@@ -207,7 +206,6 @@ impl Chamber {
             piston_z,
             piston_speed: 0.0,
             cons: Vec::new(),
-            prim: Vec::new(),
             sides: SideArrays::default(),
             face_lo: SideArrays::default(),
             face_hi: SideArrays::default(),
@@ -259,7 +257,6 @@ impl Chamber {
         self.nz = nz;
         let n = nz * self.nr;
         self.cons.resize(n, [0.0; 4]);
-        self.prim.resize(n, Primitive::default());
         let nr = self.nr;
         self.cell_inv_dr.clear();
         self.cell_speed.clear();
@@ -356,7 +353,7 @@ impl Chamber {
 
     /// Primitive state of cell (iz, ir).
     pub fn primitive(&self, iz: usize, ir: usize) -> Primitive {
-        self.prim[iz * self.nr + ir]
+        self.sides.view().primitive(iz * self.nr + ir)
     }
 
     /// The gas model.
@@ -397,7 +394,10 @@ impl Chamber {
 
     /// The wall-problem pressure of each piston-face ring at the given piston speed.
     fn piston_ring_pressure(&self, ir: usize, piston_speed: f64) -> f64 {
-        let w = &self.prim[self.piston_row() * self.nr + ir];
+        let w = &self
+            .sides
+            .view()
+            .primitive(self.piston_row() * self.nr + ir);
         self.gas
             .wall_pressure(w, self.speed_into_piston(w, piston_speed))
     }
@@ -460,10 +460,12 @@ impl Chamber {
         // Every row has the same cell length, so ring areas weigh the cells; and the
         // mass-weighted temperature is Σ ρV·p/(ρR) / Σ ρV = Σ pV / (R Σ ρV).
         let (mut pa, mut ra) = (0.0, 0.0);
-        for row in self.prim.chunks_exact(self.nr) {
-            for (w, &area) in row.iter().zip(&self.ring_area) {
-                pa += w.p * area;
-                ra += w.rho * area;
+        let sides = self.sides.view();
+        let rows = sides.pressures().chunks_exact(self.nr);
+        for (p, rho) in rows.zip(sides.densities().chunks_exact(self.nr)) {
+            for ((p, rho), &area) in p.iter().zip(rho).zip(&self.ring_area) {
+                pa += p * area;
+                ra += rho * area;
             }
         }
         let area = self.nz as f64 * self.ring_area.iter().sum::<f64>();
@@ -685,7 +687,7 @@ impl Chamber {
             };
             faces.view().primitive(idx)
         } else {
-            self.prim[idx]
+            self.sides.view().primitive(idx)
         }
     }
 
@@ -848,20 +850,15 @@ impl Chamber {
         };
         let (ratio, k_dt) = (dz0 / dz1, dt / dz1);
         let mut cons = std::mem::take(&mut self.cons);
-        let (mut prim, mut sides) = if order2 {
-            (
-                std::mem::take(&mut self.prim),
-                std::mem::take(&mut self.sides),
-            )
+        let mut sides = if order2 {
+            std::mem::take(&mut self.sides)
         } else {
-            Default::default()
+            SideArrays::default()
         };
         let this = &*self;
         let nz = self.nz;
         let wall_flux = &walls;
-        let sweep = |rows: Range<usize>,
-                     (Rows(out, _), Rows(prim, _)): (Rows<Conserved>, Rows<Primitive>),
-                     mut sides: SidesMut| {
+        let sweep = |rows: Range<usize>, Rows(out, _): Rows<Conserved>, mut sides: SidesMut| {
             // The face rows k0 ..= k1 around these cell rows, flat from face k0 · nr.
             let (k0, k1) = (rows.start, rows.end);
             with_scratch((k1 - k0 + 1) * nr, |flux| {
@@ -883,17 +880,12 @@ impl Chamber {
                     *u = (f64x4::new(*u) * ratio - k_dt * (hi - lo)).to_array();
                 }
             });
-            this.then_rows(&fused, k0 * nr, dz1, dt, out, prim, &mut sides)
+            this.then_rows(&fused, k0 * nr, dz1, dt, out, &mut sides)
         };
-        let found = this.over_rows(
-            (Rows(&mut cons, nr), Rows(&mut prim, nr)),
-            sides.view_mut(nr),
-            sweep,
-        );
+        let found = this.over_rows(Rows(&mut cons, nr), sides.view_mut(nr), sweep);
         self.wall_flux = walls;
         self.cons = cons;
         if order2 {
-            self.prim = prim;
             self.sides = sides;
         }
         self.piston_z = piston_z1;
@@ -915,21 +907,20 @@ impl Chamber {
         let order2 = self.scheme.order >= 2;
         let dz = self.dz();
         let mut cons = std::mem::take(&mut self.cons);
-        let mut prim = std::mem::take(&mut self.prim);
         let mut sides = std::mem::take(&mut self.sides);
         let mut face_lo = std::mem::take(&mut self.face_lo);
         let mut face_hi = std::mem::take(&mut self.face_hi);
         let mut half_pressure = std::mem::take(&mut self.half_pressure);
         let this = &*self;
         let sweep = |rows: Range<usize>,
-                     (Rows(out, _), Rows(prim, _)): (Rows<Conserved>, Rows<Primitive>),
+                     Rows(out, _): Rows<Conserved>,
                      (mut sides, (mut lo, (mut hi, Rows(pressures, _)))): (
             SidesMut,
             (SidesMut, (SidesMut, Rows<f64>)),
         )| {
             let (first, n) = (rows.start * nr, out.len());
             if order2 {
-                this.predict_radial_rows(dt, first, prim, &sides, &mut lo, &mut hi, pressures);
+                this.predict_radial_rows(dt, first, &sides, &mut lo, &mut hi, pressures);
             }
             // The faces between consecutive cells, flat across the rows (`flux[c + 1]`
             // between cells c and c + 1 from the first row's start), so the batches
@@ -956,21 +947,24 @@ impl Chamber {
                     let (inner, outer) = if order2 {
                         (lo.view().primitive(row), hi.view().primitive(row + nr - 1))
                     } else {
-                        (prim[row], prim[row + nr - 1])
+                        (
+                            sides.view().primitive(row),
+                            sides.view().primitive(row + nr - 1),
+                        )
                     };
                     this.radial_wall_fluxes(&inner, &outer, faces);
                     if order2 {
                         this.radial_update(cells, faces, dt, &pressures[row..row + nr]);
                     } else {
-                        let states = &prim[row..row + nr];
-                        this.radial_update(cells, faces, dt, states.iter().map(|w| w.p));
+                        let view = sides.view();
+                        this.radial_update(cells, faces, dt, &view.pressures()[row..row + nr]);
                     }
                 }
             });
-            this.then_rows(then, first, dz, dt, out, prim, &mut sides)
+            this.then_rows(then, first, dz, dt, out, &mut sides)
         };
         let found = this.over_rows(
-            (Rows(&mut cons, nr), Rows(&mut prim, nr)),
+            Rows(&mut cons, nr),
             (
                 sides.view_mut(nr),
                 (
@@ -981,7 +975,6 @@ impl Chamber {
             sweep,
         );
         self.cons = cons;
-        self.prim = prim;
         self.sides = sides;
         self.face_lo = face_lo;
         self.face_hi = face_hi;
@@ -1057,12 +1050,13 @@ impl Chamber {
             }
             for g in (start..simd_start.min(end)).chain(c.max(simd_start)..end) {
                 let iz = g / nr;
-                let centre = &this.prim[g];
-                let back = (iz > 0).then(|| &this.prim[g - nr]);
-                let fwd = (iz + 1 < nz).then(|| &this.prim[g + nr]);
+                let centre = sides.primitive(g);
+                let back = (iz > 0).then(|| sides.primitive(g - nr));
+                let fwd = (iz + 1 < nz).then(|| sides.primitive(g + nr));
                 let grid_speed = this.cell_speed[g] * piston_velocity;
                 let [l, h] =
-                    predict_axial(gas, back, centre, fwd, k, grid_speed).unwrap_or([*centre; 2]);
+                    predict_axial(gas, back.as_ref(), &centre, fwd.as_ref(), k, grid_speed)
+                        .unwrap_or([centre; 2]);
                 lo.set_primitive(g - start, &l);
                 hi.set_primitive(g - start, &h);
             }
@@ -1074,7 +1068,7 @@ impl Chamber {
     }
 
     /// Order 2, radial sweep: the face states (MUSCL–Hancock, see `muscl.rs`) of the
-    /// rows from flat cell `first` (`prim`, `sides` and the outputs from there) into
+    /// rows from flat cell `first` (`sides` and the outputs from there) into
     /// `lo` and `hi`, and each cell's half-step pressure into `pressures`: four cells
     /// at a time along the rings (the rings next to the walls get no slope), the first
     /// and the last few one by one.
@@ -1083,13 +1077,12 @@ impl Chamber {
         &self,
         dt: f64,
         first: usize,
-        prim: &[Primitive],
         sides: &SidesMut,
         lo: &mut SidesMut,
         hi: &mut SidesMut,
         pressures: &mut [f64],
     ) {
-        let (nr, n) = (self.nr, prim.len());
+        let (nr, n) = (self.nr, pressures.len());
         let half_dt = 0.5 * dt;
         let (gas, sides) = (&self.gas, sides.view());
         // Four cells at a time while both neighbours lie in the arrays (the mask
@@ -1119,13 +1112,21 @@ impl Chamber {
         }
         for g in (0..1.min(n)).chain(c..n) {
             let ir = g % nr;
-            let centre = &prim[g];
-            let back = (ir > 0).then(|| &prim[g - 1]);
-            let fwd = (ir + 1 < nr).then(|| &prim[g + 1]);
+            let centre = sides.primitive(g);
+            let back = (ir > 0).then(|| sides.primitive(g - 1));
+            let fwd = (ir + 1 < nr).then(|| sides.primitive(g + 1));
             let k = half_dt * self.inv_dr[ir];
             let inv_rc = self.cell_inv_rc[first + g];
-            let ([l, h], p) = predict_radial(gas, back, centre, fwd, k, half_dt, inv_rc)
-                .unwrap_or(([*centre; 2], centre.p));
+            let ([l, h], p) = predict_radial(
+                gas,
+                back.as_ref(),
+                &centre,
+                fwd.as_ref(),
+                k,
+                half_dt,
+                inv_rc,
+            )
+            .unwrap_or(([centre; 2], centre.p));
             lo.set_primitive(g, &l);
             hi.set_primitive(g, &h);
             pressures[g] = p;
@@ -1133,7 +1134,7 @@ impl Chamber {
     }
 
     /// Deposit `then`'s deliveries that fall in the rows from flat cell `first`
-    /// (`cons`, `prim`, `sides` from there; cell length `dz`, m, over `dt`, s), then
+    /// (`cons`, `sides` from there; cell length `dz`, m, over `dt`, s), then
     /// refresh the rows as `then` says. Returns the largest port source rate, and when
     /// refreshed fully the rows' largest signal rate and pressure.
     #[allow(clippy::too_many_arguments)]
@@ -1144,7 +1145,6 @@ impl Chamber {
         dz: f64,
         dt: f64,
         cons: &mut [Conserved],
-        prim: &mut [Primitive],
         sides: &mut SidesMut,
     ) -> Result<Found, SolverError> {
         let mut found = Found::default();
@@ -1159,9 +1159,9 @@ impl Chamber {
         }
         if let Some(r) = then.refresh {
             let (rate, peak) = if r.full {
-                self.refresh_cells::<true>(r.t, first, cons, prim, sides, r.piston_speed, 1.0 / dz)
+                self.refresh_cells::<true>(r.t, first, cons, sides, r.piston_speed, 1.0 / dz)
             } else {
-                self.refresh_cells::<false>(r.t, first, cons, prim, sides, r.piston_speed, 1.0 / dz)
+                self.refresh_cells::<false>(r.t, first, cons, sides, r.piston_speed, 1.0 / dz)
             }?;
             (found.rate, found.peak) = (rate, peak);
         }
@@ -1183,44 +1183,22 @@ impl Chamber {
     fn refresh_with(&mut self, r: Refresh) -> Result<Found, SolverError> {
         let nr = self.nr;
         let inv_dz = 1.0 / self.dz();
-        let mut prim = std::mem::take(&mut self.prim);
         let mut sides = std::mem::take(&mut self.sides);
         let this = &*self;
-        let found = this.over_rows(
-            Rows(&mut prim, nr),
-            sides.view_mut(nr),
-            |rows, Rows(prim, _), mut sides| {
-                let (first, end) = (rows.start * nr, rows.end * nr);
-                let cons = &this.cons[first..end];
-                let (rate, peak) = if r.full {
-                    this.refresh_cells::<true>(
-                        r.t,
-                        first,
-                        cons,
-                        prim,
-                        &mut sides,
-                        r.piston_speed,
-                        inv_dz,
-                    )
-                } else {
-                    this.refresh_cells::<false>(
-                        r.t,
-                        first,
-                        cons,
-                        prim,
-                        &mut sides,
-                        r.piston_speed,
-                        inv_dz,
-                    )
-                }?;
-                Ok(Found {
-                    rate,
-                    peak,
-                    source: 0.0,
-                })
-            },
-        );
-        self.prim = prim;
+        let found = this.over_rows((), sides.view_mut(nr), |rows, (), mut sides| {
+            let (first, end) = (rows.start * nr, rows.end * nr);
+            let cons = &this.cons[first..end];
+            let (rate, peak) = if r.full {
+                this.refresh_cells::<true>(r.t, first, cons, &mut sides, r.piston_speed, inv_dz)
+            } else {
+                this.refresh_cells::<false>(r.t, first, cons, &mut sides, r.piston_speed, inv_dz)
+            }?;
+            Ok(Found {
+                rate,
+                peak,
+                source: 0.0,
+            })
+        });
         self.sides = sides;
         let found = found?;
         if r.full {
@@ -1231,7 +1209,7 @@ impl Chamber {
     }
 
     /// [`Chamber::refresh`] of the cells from flat index `first` (whole rows): their
-    /// conserved states `cons` into `prim` and `sides` (all from `first`), [`LANES`]
+    /// conserved states `cons` into `sides` (both from `first`), [`LANES`]
     /// cells at a time across the rows. When `FULL`, returns their largest signal rate
     /// ([`IdealGas::signal_rate`], with the grid speeds of `piston_speed`, m/s, and the
     /// axial cell length `1/inv_dz`) and pressure (zeros otherwise).
@@ -1241,13 +1219,11 @@ impl Chamber {
         t: f64,
         first: usize,
         cons: &[Conserved],
-        prim: &mut [Primitive],
         sides: &mut SidesMut<'_>,
         piston_speed: f64,
         inv_dz: f64,
     ) -> Result<(f64, f64), SolverError> {
         let n = cons.len();
-        let keep_sides = !sides.is_empty();
         // Order 2 reads only its cells' primitive states from the sides (its face states
         // are predicted from them), so it keeps no more, and forms the sound speed only
         // for the rates.
@@ -1259,7 +1235,7 @@ impl Chamber {
             let batch = (c + LANES <= n)
                 .then(|| self.gas.try_to_primitive_x4(&cons[c..c + LANES]))
                 .flatten();
-            let Some((w4, [rho, u_z, u_r, p, e, inv_rho])) = batch else {
+            let Some([rho, u_z, u_r, p, e, inv_rho]) = batch else {
                 // A partial batch, or one with a non-physical cell: one by one, which
                 // names the failing cell.
                 for k in c..(c + LANES).min(n) {
@@ -1274,24 +1250,17 @@ impl Chamber {
                         rate = rate.max(IdealGas::signal_rate(&w, side.a, speed, inv_dz, inv_dr));
                         peak = peak.max(w.p);
                     }
-                    prim[k] = w;
-                    if keep_sides {
-                        sides.set(k, &side);
-                    }
+                    sides.set(k, &side);
                 }
                 c += LANES;
                 continue;
             };
             let a = if order2 {
-                if keep_sides {
-                    sides.store_prim_lanes(c, &PrimLanes { rho, u_z, u_r, p });
-                }
+                sides.store_prim_lanes(c, &PrimLanes { rho, u_z, u_r, p });
                 FULL.then(|| self.gas.sound_speed_lanes(p, inv_rho))
             } else {
                 let s4 = self.gas.derived_lanes(rho, u_z, u_r, p, e, inv_rho);
-                if keep_sides {
-                    sides.store_lanes(c, &s4);
-                }
+                sides.store_lanes(c, &s4);
                 Some(s4.a)
             };
             if let (true, Some(a)) = (FULL, a) {
@@ -1302,11 +1271,6 @@ impl Chamber {
                 rate4 = rate4.fast_max(axial.fast_max(radial));
                 peak4 = peak4.fast_max(p);
             }
-            // As a fixed-size array: a slice copy of this size is a memmove call.
-            let dst: &mut [Primitive; LANES] = (&mut prim[c..c + LANES])
-                .try_into()
-                .expect("a range of LANES cells");
-            *dst = w4;
             c += LANES;
         }
         let fold = |m: f64, x: f64x4| x.to_array().iter().fold(m, |a, &b| a.max(b));
@@ -1386,7 +1350,7 @@ impl Chamber {
 
     /// A snapshot for the dashboard.
     pub fn field(&self) -> ChamberField {
-        let n = self.prim.len();
+        let n = self.cells();
         let mut field = ChamberField {
             chamber: self.name.to_string(),
             r_faces: self.r_faces.clone(),
@@ -1397,10 +1361,10 @@ impl Chamber {
             u_r: Vec::with_capacity(n),
             u_z: Vec::with_capacity(n),
         };
-        for w in &self.prim {
+        for w in (0..n).map(|i| self.sides.view().primitive(i)) {
             field.p.push(w.p);
             field.rho.push(w.rho);
-            field.temperature.push(self.gas.temperature(w));
+            field.temperature.push(self.gas.temperature(&w));
             field.u_r.push(w.u_r);
             field.u_z.push(w.u_z);
         }

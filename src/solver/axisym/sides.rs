@@ -1,4 +1,5 @@
-//! The first-order Riemann sides of a chamber's cells as a structure of arrays: one
+//! The Riemann sides of a chamber's cells as a structure of arrays (the cells' only
+//! primitive states: order 2 keeps just the first four quantities): one
 //! array per quantity of [`RiemannSide`], so the four neighbouring cells that a flux
 //! batch needs load as one SIMD vector per quantity (axially: four rings of one row;
 //! radially: four consecutive rings), and a refresh stores its four cells the same way,
@@ -123,6 +124,16 @@ impl SidesRef<'_> {
             u_r: lane(2),
             p: lane(3),
         }
+    }
+
+    /// Every cell's density (kg/m³).
+    pub fn densities(&self) -> &[f64] {
+        self.fields[0]
+    }
+
+    /// Every cell's pressure (Pa).
+    pub fn pressures(&self) -> &[f64] {
+        self.fields[3]
     }
 
     /// One cell's primitive state.

@@ -1238,9 +1238,9 @@ impl Chamber {
             let Some([rho, u_z, u_r, p, e, inv_rho]) = batch else {
                 // A partial batch, or one with a non-physical cell: one by one, which
                 // names the failing cell.
-                for k in c..(c + LANES).min(n) {
+                for (k, u) in cons.iter().enumerate().take((c + LANES).min(n)).skip(c) {
                     let g = first + k;
-                    let (w, side) = match self.gas.try_to_side(&cons[k]) {
+                    let (w, side) = match self.gas.try_to_side(u) {
                         Ok(found) => found,
                         Err(e) => return Err(self.non_physical(t, g / self.nr, g % self.nr, &e)),
                     };

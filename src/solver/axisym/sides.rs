@@ -113,17 +113,20 @@ impl SidesRef<'_> {
     /// The primitive states of four cells anywhere, in lanes.
     #[inline(always)]
     pub fn prim_lanes(&self, cells: [usize; LANES]) -> PrimLanes {
-        let f = &self.fields;
-        let lane = |k: usize| {
-            let v = &f[k];
-            f64x4::new([v[cells[0]], v[cells[1]], v[cells[2]], v[cells[3]]])
-        };
+        let lane = |k: usize| self.gather(k, cells);
         PrimLanes {
             rho: lane(0),
             u_z: lane(1),
             u_r: lane(2),
             p: lane(3),
         }
+    }
+
+    /// Quantity `k` of four cells anywhere, in lanes.
+    #[inline(always)]
+    fn gather(&self, k: usize, cells: [usize; LANES]) -> f64x4 {
+        let v = self.fields[k];
+        f64x4::new(cells.map(|c| v[c]))
     }
 
     /// Every cell's density (kg/m³).
@@ -150,11 +153,7 @@ impl SidesRef<'_> {
     /// The sides of four cells anywhere, in lanes.
     #[inline(always)]
     pub fn lanes(&self, cells: [usize; LANES]) -> SideLanes {
-        let f = &self.fields;
-        let lane = |k: usize| {
-            let v = &f[k];
-            f64x4::new([v[cells[0]], v[cells[1]], v[cells[2]], v[cells[3]]])
-        };
+        let lane = |k: usize| self.gather(k, cells);
         SideLanes {
             rho: lane(0),
             u_z: lane(1),
@@ -225,18 +224,19 @@ impl<'a> SidesMut<'a> {
             s.h,
             s.e_per_mass,
         ];
-        for (field, v) in self.fields.iter_mut().zip(values) {
-            let dst: &mut [f64; LANES] = (&mut field[first..first + LANES])
-                .try_into()
-                .expect("a range of LANES values");
-            *dst = v.to_array();
-        }
+        self.store_fields(first, values);
     }
 
     /// Store four cells' primitive states (the first four quantities) from `first`.
     #[inline(always)]
     pub fn store_prim_lanes(&mut self, first: usize, w: &PrimLanes) {
-        for (field, v) in self.fields.iter_mut().zip([w.rho, w.u_z, w.u_r, w.p]) {
+        self.store_fields(first, [w.rho, w.u_z, w.u_r, w.p]);
+    }
+
+    /// Store the first `N` quantities of four cells from `first`.
+    #[inline(always)]
+    fn store_fields<const N: usize>(&mut self, first: usize, values: [f64x4; N]) {
+        for (field, v) in self.fields.iter_mut().zip(values) {
             let dst: &mut [f64; LANES] = (&mut field[first..first + LANES])
                 .try_into()
                 .expect("a range of LANES values");

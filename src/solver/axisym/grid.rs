@@ -472,17 +472,6 @@ impl Chamber {
         (pa / area, pa / (self.gas.gas_constant * ra))
     }
 
-    /// Add `delta` (conserved × volume: kg, kg·m/s, kg·m/s, J) over `dt` (s) to cell
-    /// (iz, ir). The caller must call [`Chamber::finish`] afterwards.
-    pub fn deposit(&mut self, iz: usize, ir: usize, delta: &Conserved, dt: f64) {
-        let v = self.cell_volume(ir, self.dz());
-        let u = &mut self.cons[iz * self.nr + ir];
-        self.source_rate = self.source_rate.max((delta[0] / (u[0] * v * dt)).abs());
-        for k in 0..4 {
-            u[k] += delta[k] / v;
-        }
-    }
-
     /// The cell rows next to the cover that a port's source fills: those within one
     /// `cell_size` of the cover (at least one), so a chamber squeezed into short cells
     /// still spreads a port's flow over the same gas depth.
@@ -503,7 +492,7 @@ impl Chamber {
     /// finite-volume balance (no ports). `piston_speed0` (m/s) is the piston's speed at
     /// the step's start: the piston-face wall problem uses it with the start state, so
     /// the work the gas does equals what the mechanics integrates from
-    /// [`Chamber::piston_face_pressure`]. Call [`Chamber::finish`] after any deposits.
+    /// [`Chamber::piston_face_pressure`]. Call [`Chamber::finish`] afterwards.
     pub fn transport(
         &mut self,
         t: f64,
@@ -1158,12 +1147,7 @@ impl Chamber {
             }
         }
         if let Some(r) = then.refresh {
-            let (rate, peak) = if r.full {
-                self.refresh_cells::<true>(r.t, first, cons, sides, r.piston_speed, 1.0 / dz)
-            } else {
-                self.refresh_cells::<false>(r.t, first, cons, sides, r.piston_speed, 1.0 / dz)
-            }?;
-            (found.rate, found.peak) = (rate, peak);
+            (found.rate, found.peak) = self.refresh_rows(r, first, cons, sides, 1.0 / dz)?;
         }
         Ok(found)
     }
@@ -1188,11 +1172,7 @@ impl Chamber {
         let found = this.over_rows((), sides.view_mut(nr), |rows, (), mut sides| {
             let (first, end) = (rows.start * nr, rows.end * nr);
             let cons = &this.cons[first..end];
-            let (rate, peak) = if r.full {
-                this.refresh_cells::<true>(r.t, first, cons, &mut sides, r.piston_speed, inv_dz)
-            } else {
-                this.refresh_cells::<false>(r.t, first, cons, &mut sides, r.piston_speed, inv_dz)
-            }?;
+            let (rate, peak) = this.refresh_rows(r, first, cons, &mut sides, inv_dz)?;
             Ok(Found {
                 rate,
                 peak,
@@ -1206,6 +1186,22 @@ impl Chamber {
             self.peak_pressure = found.peak;
         }
         Ok(found)
+    }
+
+    /// [`Chamber::refresh_cells`] as `r` says, fully or not.
+    fn refresh_rows(
+        &self,
+        r: Refresh,
+        first: usize,
+        cons: &[Conserved],
+        sides: &mut SidesMut<'_>,
+        inv_dz: f64,
+    ) -> Result<(f64, f64), SolverError> {
+        if r.full {
+            self.refresh_cells::<true>(r.t, first, cons, sides, r.piston_speed, inv_dz)
+        } else {
+            self.refresh_cells::<false>(r.t, first, cons, sides, r.piston_speed, inv_dz)
+        }
     }
 
     /// [`Chamber::refresh`] of the cells from flat index `first` (whole rows): their

@@ -126,17 +126,6 @@ pub struct PrimLanes {
 }
 
 impl PrimLanes {
-    /// The primitive part of four sides.
-    #[inline(always)]
-    pub fn of(s: &SideLanes) -> PrimLanes {
-        PrimLanes {
-            rho: s.rho,
-            u_z: s.u_z,
-            u_r: s.u_r,
-            p: s.p,
-        }
-    }
-
     #[inline(always)]
     fn map2(self, o: PrimLanes, f: impl Fn(f64x4, f64x4) -> f64x4) -> PrimLanes {
         PrimLanes {

@@ -109,7 +109,7 @@ impl Chamber {
     /// [`Chamber::cover_rows`]). Inflow is shared by cover area; outflow takes the same fraction of
     /// every footprint cell's mass, each with its own enthalpy (scaled so the total is
     /// the delivered energy exactly), so a cold cell is never drained of more energy
-    /// than it holds. [`Chamber::deposit`] adds one.
+    /// than it holds. The sweep that follows adds them (`Then`).
     pub fn port_deposits(
         &self,
         port: &PortFootprint,

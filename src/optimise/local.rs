@@ -1,9 +1,11 @@
-//! The evaluator of batch jobs without a server: runs [`crate::solver::run`] on a rayon
-//! pool and caches results in memory by the case's canonical hash.
+//! The evaluator of batch jobs without a server: runs the solver's batch entry point
+//! ([`crate::solver::batch`], metrics only) on a rayon pool and caches results in memory
+//! by the case's canonical hash.
 
 use super::Evaluator;
 use crate::case::Case;
-use crate::solver::{self, RunHooks, RunResult};
+use crate::solver::batch::{self, Workspace};
+use crate::solver::RunResult;
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -41,14 +43,13 @@ impl LocalEvaluator {
             .cloned()
     }
 
-    fn one(&self, case: &Case) -> Result<RunResult, String> {
+    fn one(&self, case: &Case, workspace: &mut Workspace) -> Result<RunResult, String> {
         let hash = case.canonical_hash();
         if let Some(hit) = self.cached(&hash) {
             return hit;
         }
-        let run = solver::run(case, &RunHooks::default())
-            .map(|output| output.result)
-            .map_err(|e| e.to_string());
+        let run =
+            batch::run_metrics_hashed(case, hash.clone(), workspace).map_err(|e| e.to_string());
         self.solver_runs.fetch_add(1, Ordering::Relaxed);
         self.cache
             .lock()
@@ -60,7 +61,13 @@ impl LocalEvaluator {
 
 impl Evaluator for LocalEvaluator {
     fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
-        self.pool
-            .install(|| cases.par_iter().map(|case| self.one(case)).collect())
+        self.pool.install(|| {
+            cases
+                .par_iter()
+                .map_init(Workspace::default, |workspace, case| {
+                    self.one(case, workspace)
+                })
+                .collect()
+        })
     }
 }

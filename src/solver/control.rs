@@ -67,7 +67,7 @@ impl Controller {
             reopened: false,
             impact_speed: 0.0,
             exported_energy: 0.0,
-            events: Vec::new(),
+            events: Vec::with_capacity(16),
         }
     }
 
@@ -124,13 +124,13 @@ impl Controller {
     }
 
     /// The event function of `trigger` (fires when it becomes positive).
-    pub fn g(&self, trigger: Trigger, launcher: &Launcher, t: f64, y: &[f64; N]) -> f64 {
+    pub fn g(&self, trigger: Trigger, launcher: &Launcher, _t: f64, y: &[f64; N]) -> f64 {
         let x = y[ix::X];
         let v = y[ix::V];
         let n = self.tackle_ratio;
         match trigger {
             Trigger::Unlock => {
-                let p = launcher.snapshot(t, y).drive.p;
+                let p = launcher.piston(y).drive.p;
                 p - self.lock_pressure.unwrap_or(0.0)
             }
             Trigger::Release => n * x - self.guide_length,

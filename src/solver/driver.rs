@@ -6,10 +6,11 @@
 //! over the step (events may shorten it) and hands the model the piston motion and the
 //! ports' deliveries.
 
+use super::chambers::GasState;
 use super::chambers::{Delivery, FieldChambers, PistonMotion, PortDeliveries};
 use super::control::{Controller, Trigger};
 use super::integrate::{locate_root, Dense, Integrator, StepError, Tolerances};
-use super::launcher::{ix, Launcher, Snapshot, N};
+use super::launcher::{ix, Launcher, Piston, Snapshot, N};
 use super::metrics::{Phase, Recorder};
 use super::output::{
     Constraints, FieldFrames, Metrics, RunOutput, RunResult, Sample, Series, Stats, Verdict,
@@ -21,10 +22,34 @@ use std::time::Instant;
 /// Events are located to this time tolerance (s); physics.md asks for 1e-7.
 const EVENT_TOLERANCE: f64 = 1e-10;
 
+/// Series rows reserved up front at most (a longer series grows as it goes).
+const MAX_PREALLOCATED_ROWS: usize = 100_000;
+
+/// Event rows a series may hold beyond its regular rows, at least (at most as many as
+/// the regular rows otherwise).
+const MIN_EVENT_ROWS: usize = 1_000;
+
 /// Where the chambers' gas lives.
 pub enum Chambers {
     Lumped,
     Field(Box<dyn FieldChambers>),
+}
+
+/// What a run records besides the result summary.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunOptions {
+    /// Skip the time series (and every snapshot it would take): a metrics-only run, for
+    /// sweeps, scenarios and previews that only read the metrics.
+    pub metrics_only: bool,
+    /// The case's canonical hash when the caller already has it (else it is computed).
+    pub case_hash: Option<String>,
+}
+
+/// Buffers a run reuses from the last one (see [`super::batch::Workspace`]).
+#[derive(Debug, Default)]
+pub struct Scratch {
+    breakpoints: Vec<f64>,
+    triggers: Vec<Trigger>,
 }
 
 struct Run<'a> {
@@ -32,7 +57,13 @@ struct Run<'a> {
     launcher: Launcher,
     control: Controller,
     recorder: Recorder,
+    /// Whether the series is recorded at all.
+    recording: bool,
     series: Series,
+    /// Rows logged at events, and their cap (a chattering event cannot grow the series
+    /// without bound; the regular rows are not affected).
+    event_rows: usize,
+    event_row_cap: usize,
     next_sample: f64,
     breakpoints: Vec<f64>,
     triggers: Vec<Trigger>,
@@ -118,7 +149,7 @@ impl<'a> Run<'a> {
         }
     }
 
-    fn check_physical(&self, t: f64, s: &Snapshot) -> Result<(), SolverError> {
+    fn check_physical(&self, t: f64, s: &Piston, receiver: GasState) -> Result<(), SolverError> {
         let bad = |location: &str, what: &str, value: f64| SolverError::NonPhysical {
             t,
             location: location.to_string(),
@@ -127,7 +158,7 @@ impl<'a> Run<'a> {
         for (location, gas) in [
             ("drive chamber", s.drive),
             ("cushion chamber", s.cushion),
-            ("receiver", s.receiver),
+            ("receiver", receiver),
         ] {
             if !(gas.p > 0.0 && gas.p.is_finite()) {
                 return Err(bad(location, "pressure (Pa)", gas.p));
@@ -163,6 +194,9 @@ impl<'a> Run<'a> {
 
     /// Series rows at the sample times in (t0, end] of the step.
     fn emit_samples(&mut self, dense: &Dense<N>, end: f64) {
+        if !self.recording {
+            return;
+        }
         let interval = self.case.solver.series_interval;
         let n = self.launcher.mechanics.tackle_ratio;
         let mut y = [0.0; N];
@@ -240,13 +274,17 @@ impl<'a> Run<'a> {
                 None => break,
             }
         }
-        let s = self.launcher.snapshot(t, y);
-        let n = self.launcher.mechanics.tackle_ratio;
-        if self.series.t.last().is_none_or(|&last| last < t) {
+        if self.recording
+            && self.event_rows < self.event_row_cap
+            && self.series.t.last().is_none_or(|&last| last < t)
+        {
+            let s = self.launcher.snapshot(t, y);
+            let n = self.launcher.mechanics.tackle_ratio;
             self.series.push(&sample(&s, t, n));
+            self.event_rows += 1;
         }
         let phase = self.phase();
-        self.recorder.point(&s, &phase);
+        self.recorder.point(&self.launcher.piston(y), &phase);
     }
 
     /// Advance the launcher from the integrator's time toward `until`, stopping early at
@@ -279,8 +317,8 @@ impl<'a> Run<'a> {
             self.emit_samples(&dense, end);
             let mut y = [0.0; N];
             dense.at(end, &mut y);
-            let s = self.launcher.snapshot(end, &y);
-            self.check_physical(end, &s)?;
+            let receiver = self.launcher.receiver_state(y[ix::RECEIVER_MASS]);
+            self.check_physical(end, &self.launcher.piston(&y), receiver)?;
             if let Some((te, trig)) = event {
                 self.fire_events(Some(trig), te, &y);
                 it.restart(&self.launcher, te, y);
@@ -314,11 +352,28 @@ impl<'a> Run<'a> {
     }
 }
 
-/// Run a case with the given chambers to `solver.t_end`.
+/// Run a case with the given chambers to `solver.t_end`, with its series.
 pub fn simulate(
+    case: &Case,
+    chambers: Chambers,
+    hooks: &RunHooks,
+) -> Result<RunOutput, SolverError> {
+    simulate_with(
+        case,
+        chambers,
+        hooks,
+        RunOptions::default(),
+        &mut Scratch::default(),
+    )
+}
+
+/// [`simulate`] with options, reusing `scratch`'s buffers.
+pub fn simulate_with(
     case: &Case,
     mut chambers: Chambers,
     hooks: &RunHooks,
+    options: RunOptions,
+    scratch: &mut Scratch,
 ) -> Result<RunOutput, SolverError> {
     let started = Instant::now();
     let mut launcher = Launcher::new(case);
@@ -326,14 +381,24 @@ pub fn simulate(
     let mut control = Controller::new(case);
     control.start(&mut launcher, &y);
     let tol = tolerances(case, &launcher, &y);
+    let recording = !options.metrics_only;
+    // The regular rows, counted up front so the columns never reallocate.
+    let rows = if recording {
+        (case.solver.t_end / case.solver.series_interval).ceil() as usize + 2
+    } else {
+        0
+    };
     let mut run = Run {
         case,
         recorder: Recorder::new(launcher.mechanics.tackle_ratio),
         control,
-        series: Series::default(),
+        recording,
+        series: Series::with_capacity(rows.min(MAX_PREALLOCATED_ROWS)),
+        event_rows: 0,
+        event_row_cap: rows.max(MIN_EVENT_ROWS),
         next_sample: 0.0,
-        breakpoints: Vec::new(),
-        triggers: Vec::new(),
+        breakpoints: std::mem::take(&mut scratch.breakpoints),
+        triggers: std::mem::take(&mut scratch.triggers),
         initial_mass: 0.0,
         initial_energy: 0.0,
         cell_updates: 0,
@@ -347,8 +412,8 @@ pub fn simulate(
     run.initial_energy = run.launcher.energy_invariant(&y, e0);
     let t_end = case.solver.t_end;
     let mut it = Integrator::new(&run.launcher, 0.0, y, tol);
-    let s0 = run.launcher.snapshot(0.0, &y);
-    run.check_physical(0.0, &s0)?;
+    let s0 = run.launcher.piston(&y);
+    run.check_physical(0.0, &s0, run.launcher.receiver_state(y[ix::RECEIVER_MASS]))?;
     let phase = run.phase();
     run.recorder.point(&s0, &phase);
     let mut frames = FrameLog::new(case, &chambers);
@@ -397,8 +462,8 @@ pub fn simulate(
         }
     }
     let y = it.y;
-    let s = run.launcher.snapshot(t_end, &y);
-    if run.series.t.last().is_none_or(|&last| last < t_end) {
+    if run.recording && run.series.t.last().is_none_or(|&last| last < t_end) {
+        let s = run.launcher.snapshot(t_end, &y);
         run.series
             .push(&sample(&s, t_end, run.launcher.mechanics.tackle_ratio));
     }
@@ -426,7 +491,7 @@ pub fn simulate(
     let constraints = constraints(case, &metrics);
     hooks.report(1.0);
     let result = RunResult {
-        case_hash: case.canonical_hash(),
+        case_hash: options.case_hash.unwrap_or_else(|| case.canonical_hash()),
         fidelity: case.solver.fidelity,
         feasible: constraints.all_ok(),
         constraints,
@@ -438,6 +503,8 @@ pub fn simulate(
             wall_time_s: started.elapsed().as_secs_f64(),
         },
     };
+    scratch.breakpoints = std::mem::take(&mut run.breakpoints);
+    scratch.triggers = std::mem::take(&mut run.triggers);
     Ok(RunOutput {
         result,
         series: run.series,

@@ -76,6 +76,57 @@ pub struct Snapshot {
     pub volume_cushion: f64,
 }
 
+/// What the mechanics, the metrics and the physical checks need at an instant (see
+/// [`Launcher::piston`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Piston {
+    pub x: f64,
+    pub v: f64,
+    /// Piston acceleration (m/s²).
+    pub acceleration: f64,
+    /// Mean chamber states.
+    pub drive: GasState,
+    pub cushion: GasState,
+    /// Largest cushion pressure anywhere in the chamber (Pa).
+    pub cushion_peak: f64,
+    pub forces: Forces,
+}
+
+/// The chambers as the piston and the ports see them.
+#[derive(Debug, Clone, Copy)]
+struct ChamberStates {
+    /// Mean pressures on the piston's faces (Pa).
+    face_drive: f64,
+    face_cushion: f64,
+    /// States at the ports.
+    port_supply: GasState,
+    port_rv1: GasState,
+    port_rv2: GasState,
+    /// Mean states.
+    drive: GasState,
+    cushion: GasState,
+    cushion_peak: f64,
+    /// Volumes (m³) (lumped).
+    volume_drive: f64,
+    volume_cushion: f64,
+}
+
+/// The ports' flows at an instant (signs as in [`Snapshot`]).
+#[derive(Debug, Clone, Copy)]
+struct Flows {
+    /// The receiver's state; zero when it was not needed (supply shut).
+    receiver: GasState,
+    f_supply: f64,
+    f_rv1: f64,
+    f_rv2: f64,
+    mdot_supply: f64,
+    mdot_rv1: f64,
+    mdot_rv2: f64,
+    hdot_supply: f64,
+    hdot_rv1: f64,
+    hdot_rv2: f64,
+}
+
 /// The valves' flow laws and actuators.
 #[derive(Debug, Clone)]
 pub struct ValveSet {
@@ -187,43 +238,79 @@ impl Launcher {
         self.receiver_mass0
     }
 
-    /// Every derived quantity at (t, y).
-    pub fn snapshot(&self, t: f64, y: &[f64; N]) -> Snapshot {
+    /// The chambers as the piston and the ports see them at (x, y): the lumped states
+    /// from the ODE vector, or the frozen view of a field model.
+    fn chamber_states(&self, y: &[f64; N]) -> ChamberStates {
         let x = y[ix::X];
-        let v = y[ix::V];
-        let stroke = self.mechanics.stroke;
-        let receiver = self.receiver_state(y[ix::RECEIVER_MASS]);
         let volume_drive = self.drive.volume(x);
-        let volume_cushion = self.cushion.volume(stroke - x);
-        // (face pressures, port states, mean states, cushion peak)
-        let (face_d, face_c, port_s, port_1, port_2, drive, cushion, cushion_peak) =
-            match &self.field {
-                None => {
-                    let d = LumpedChamber::state(
-                        &self.gas,
-                        y[ix::DRIVE_MASS],
-                        y[ix::DRIVE_ENERGY],
-                        volume_drive,
-                    );
-                    let c = LumpedChamber::state(
-                        &self.gas,
-                        y[ix::CUSHION_MASS],
-                        y[ix::CUSHION_ENERGY],
-                        volume_cushion,
-                    );
-                    (d.p, c.p, d, d, c, d, c, c.p)
+        let volume_cushion = self.cushion.volume(self.mechanics.stroke - x);
+        match &self.field {
+            None => {
+                let d = LumpedChamber::state(
+                    &self.gas,
+                    y[ix::DRIVE_MASS],
+                    y[ix::DRIVE_ENERGY],
+                    volume_drive,
+                );
+                let c = LumpedChamber::state(
+                    &self.gas,
+                    y[ix::CUSHION_MASS],
+                    y[ix::CUSHION_ENERGY],
+                    volume_cushion,
+                );
+                ChamberStates {
+                    face_drive: d.p,
+                    face_cushion: c.p,
+                    port_supply: d,
+                    port_rv1: d,
+                    port_rv2: c,
+                    drive: d,
+                    cushion: c,
+                    cushion_peak: c.p,
+                    volume_drive,
+                    volume_cushion,
                 }
-                Some(view) => (
-                    view.drive_face,
-                    view.cushion_face,
-                    view.supply_port,
-                    view.rv1_port,
-                    view.rv2_port,
-                    view.drive_mean,
-                    view.cushion_mean,
-                    view.cushion_peak,
-                ),
-            };
+            }
+            Some(view) => ChamberStates {
+                face_drive: view.drive_face,
+                face_cushion: view.cushion_face,
+                port_supply: view.supply_port,
+                port_rv1: view.rv1_port,
+                port_rv2: view.rv2_port,
+                drive: view.drive_mean,
+                cushion: view.cushion_mean,
+                cushion_peak: view.cushion_peak,
+                volume_drive,
+                volume_cushion,
+            },
+        }
+    }
+
+    fn piston_from(&self, y: &[f64; N], ch: &ChamberStates) -> Piston {
+        let (x, v) = (y[ix::X], y[ix::V]);
+        let forces = self
+            .mechanics
+            .forces(x, v, ch.face_drive, ch.face_cushion, &self.mode);
+        Piston {
+            x,
+            v,
+            acceleration: self.mechanics.acceleration(&forces, &self.mode),
+            drive: ch.drive,
+            cushion: ch.cushion,
+            cushion_peak: ch.cushion_peak,
+            forces,
+        }
+    }
+
+    /// The piston and the chambers at y: what the mechanics, the metrics and the
+    /// physical checks need, without the valve flows or the receiver.
+    pub fn piston(&self, y: &[f64; N]) -> Piston {
+        self.piston_from(y, &self.chamber_states(y))
+    }
+
+    /// The ports' flows at t. The receiver's state (one `powf`) is computed when the
+    /// supply is open or `receiver` asks for it; a shut supply does not need it.
+    fn flows(&self, t: f64, y: &[f64; N], ch: &ChamberStates, receiver: bool) -> Flows {
         let g = &self.gas;
         let atm = self.atmosphere;
         let (supply, supply_act) = &self.valves.supply;
@@ -232,26 +319,20 @@ impl Launcher {
         let f_supply = supply_act.fraction(t);
         let f_rv1 = rv1_act.fraction(t);
         let f_rv2 = rv2_act.fraction(t);
+        let receiver = (receiver || f_supply > 0.0)
+            .then(|| self.receiver_state(y[ix::RECEIVER_MASS]))
+            .unwrap_or_default();
         // The check valve makes the supply one-way: receiver → drive only.
-        let mdot_supply = supply.mass_flow(g, f_supply, receiver.p, receiver.t, port_s.p);
-        let mdot_rv1 = rv1.exchange(g, f_rv1, atm.p, atm.t, port_1.p, port_1.t);
-        let mdot_rv2 = rv2.exchange(g, f_rv2, atm.p, atm.t, port_2.p, port_2.t);
+        let mdot_supply = supply.mass_flow(g, f_supply, receiver.p, receiver.t, ch.port_supply.p);
+        let (p1, p2) = (ch.port_rv1, ch.port_rv2);
+        let mdot_rv1 = rv1.exchange(g, f_rv1, atm.p, atm.t, p1.p, p1.t);
+        let mdot_rv2 = rv2.exchange(g, f_rv2, atm.p, atm.t, p2.p, p2.t);
         let enthalpy = |mdot: f64, inside: GasState| {
             let t_up = if mdot > 0.0 { atm.t } else { inside.t };
             mdot * g.cp * t_up
         };
-        let heat_drive = self.drive.wall_heat(x, drive.t);
-        let heat_cushion = self.cushion.wall_heat(stroke - x, cushion.t);
-        let forces = self.mechanics.forces(x, v, face_d, face_c, &self.mode);
-        let acceleration = self.mechanics.acceleration(&forces, &self.mode);
-        Snapshot {
-            x,
-            v,
-            acceleration,
+        Flows {
             receiver,
-            drive,
-            cushion,
-            cushion_peak,
             f_supply,
             f_rv1,
             f_rv2,
@@ -259,13 +340,41 @@ impl Launcher {
             mdot_rv1,
             mdot_rv2,
             hdot_supply: mdot_supply * g.cp * receiver.t,
-            hdot_rv1: enthalpy(mdot_rv1, port_1),
-            hdot_rv2: enthalpy(mdot_rv2, port_2),
-            heat_drive,
-            heat_cushion,
-            forces,
-            volume_drive,
-            volume_cushion,
+            hdot_rv1: enthalpy(mdot_rv1, p1),
+            hdot_rv2: enthalpy(mdot_rv2, p2),
+        }
+    }
+
+    /// Every derived quantity at (t, y), for the series.
+    pub fn snapshot(&self, t: f64, y: &[f64; N]) -> Snapshot {
+        let x = y[ix::X];
+        let ch = self.chamber_states(y);
+        let piston = self.piston_from(y, &ch);
+        let flows = self.flows(t, y, &ch, true);
+        Snapshot {
+            x,
+            v: piston.v,
+            acceleration: piston.acceleration,
+            receiver: flows.receiver,
+            drive: ch.drive,
+            cushion: ch.cushion,
+            cushion_peak: ch.cushion_peak,
+            f_supply: flows.f_supply,
+            f_rv1: flows.f_rv1,
+            f_rv2: flows.f_rv2,
+            mdot_supply: flows.mdot_supply,
+            mdot_rv1: flows.mdot_rv1,
+            mdot_rv2: flows.mdot_rv2,
+            hdot_supply: flows.hdot_supply,
+            hdot_rv1: flows.hdot_rv1,
+            hdot_rv2: flows.hdot_rv2,
+            heat_drive: self.drive.wall_heat(x, ch.drive.t),
+            heat_cushion: self
+                .cushion
+                .wall_heat(self.mechanics.stroke - x, ch.cushion.t),
+            forces: piston.forces,
+            volume_drive: ch.volume_drive,
+            volume_cushion: ch.volume_cushion,
         }
     }
 
@@ -287,20 +396,29 @@ impl Launcher {
 }
 
 impl System<N> for Launcher {
+    /// The derivatives only: no [`Snapshot`], no receiver state while the supply is shut.
     fn rhs(&self, t: f64, y: &[f64; N], dy: &mut [f64; N]) {
-        let s = self.snapshot(t, y);
-        let v = if self.mode.locked { 0.0 } else { s.v };
+        let x = y[ix::X];
+        let ch = self.chamber_states(y);
+        let piston = self.piston_from(y, &ch);
+        let s = self.flows(t, y, &ch, false);
+        let forces = &piston.forces;
+        let v = if self.mode.locked { 0.0 } else { piston.v };
         dy[ix::X] = v;
-        dy[ix::V] = s.acceleration;
+        dy[ix::V] = piston.acceleration;
         dy[ix::RECEIVER_MASS] = -s.mdot_supply;
+        let heat_drive = self.drive.wall_heat(x, ch.drive.t);
+        let heat_cushion = self
+            .cushion
+            .wall_heat(self.mechanics.stroke - x, ch.cushion.t);
         if self.field.is_none() {
             let nan_if_empty = |vol: f64| if vol > 0.0 { 0.0 } else { f64::NAN };
-            dy[ix::DRIVE_MASS] = s.mdot_supply + s.mdot_rv1 + nan_if_empty(s.volume_drive);
+            dy[ix::DRIVE_MASS] = s.mdot_supply + s.mdot_rv1 + nan_if_empty(ch.volume_drive);
             dy[ix::DRIVE_ENERGY] =
-                s.hdot_supply + s.hdot_rv1 - s.drive.p * self.drive.piston_area * v + s.heat_drive;
-            dy[ix::CUSHION_MASS] = s.mdot_rv2 + nan_if_empty(s.volume_cushion);
+                s.hdot_supply + s.hdot_rv1 - ch.drive.p * self.drive.piston_area * v + heat_drive;
+            dy[ix::CUSHION_MASS] = s.mdot_rv2 + nan_if_empty(ch.volume_cushion);
             dy[ix::CUSHION_ENERGY] =
-                s.hdot_rv2 + s.cushion.p * self.cushion.piston_area * v + s.heat_cushion;
+                s.hdot_rv2 + ch.cushion.p * self.cushion.piston_area * v + heat_cushion;
         } else {
             dy[ix::DRIVE_MASS] = 0.0;
             dy[ix::DRIVE_ENERGY] = 0.0;
@@ -313,9 +431,9 @@ impl System<N> for Launcher {
         dy[ix::RV1_ENERGY] = s.hdot_rv1;
         dy[ix::RV2_MASS] = s.mdot_rv2;
         dy[ix::RV2_ENERGY] = s.hdot_rv2;
-        dy[ix::ATMOSPHERE_WORK] = s.forces.atmosphere * v;
-        dy[ix::DISSIPATED] = -s.forces.resistance * v;
-        dy[ix::STOP_WORK] = s.forces.stop * v;
-        dy[ix::WALL_HEAT] = s.heat_drive + s.heat_cushion;
+        dy[ix::ATMOSPHERE_WORK] = forces.atmosphere * v;
+        dy[ix::DISSIPATED] = -forces.resistance * v;
+        dy[ix::STOP_WORK] = forces.stop * v;
+        dy[ix::WALL_HEAT] = heat_drive + heat_cushion;
     }
 }

@@ -3,7 +3,7 @@
 //! step boundary — so that every metric is a smooth function of the design.
 
 use super::integrate::Dense;
-use super::launcher::{Launcher, Snapshot, N};
+use super::launcher::{Launcher, Piston, N};
 use super::mechanics::G;
 
 /// The extremal quantities, each tracked as a maximum.
@@ -55,7 +55,7 @@ pub struct Recorder {
     last: [f64; COUNT],
 }
 
-fn values(s: &Snapshot, phase: &Phase, tackle_ratio: f64) -> [f64; COUNT] {
+fn values(s: &Piston, phase: &Phase, tackle_ratio: f64) -> [f64; COUNT] {
     let overload = tackle_ratio * s.acceleration / G;
     let off = f64::NEG_INFINITY;
     [
@@ -79,7 +79,7 @@ impl Recorder {
     }
 
     /// Record an instant (the start of the run, or the state right after an event).
-    pub fn point(&mut self, s: &Snapshot, phase: &Phase) {
+    pub fn point(&mut self, s: &Piston, phase: &Phase) {
         self.last = values(s, phase, self.tackle_ratio);
         for (b, v) in self.best.iter_mut().zip(self.last) {
             *b = b.max(v);
@@ -91,7 +91,7 @@ impl Recorder {
         let eval = |t: f64| {
             let mut y = [0.0; N];
             dense.at(t, &mut y);
-            values(&launcher.snapshot(t, &y), phase, self.tackle_ratio)
+            values(&launcher.piston(&y), phase, self.tackle_ratio)
         };
         let (t0, t1) = (dense.t0, end);
         let mid = eval(0.5 * (t0 + t1));

@@ -4,8 +4,10 @@
 //! One code path for mechanics ([`mechanics`]), valves ([`valves`]), control and events
 //! ([`control`]) and metrics ([`metrics`]) serves both gas models: the lumped (0-D)
 //! chambers ([`lumped`]) and the axisymmetric finite-volume chambers ([`axisym`]).
+//! [`batch`] runs many cases for their metrics only (sweeps, scenarios, previews).
 
 pub mod axisym;
+pub mod batch;
 pub mod chambers;
 pub mod control;
 pub mod driver;

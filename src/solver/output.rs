@@ -277,6 +277,29 @@ impl Series {
         ]
     }
 
+    /// An empty series with room for `rows` rows in every column.
+    pub fn with_capacity(rows: usize) -> Series {
+        let column = || Vec::with_capacity(rows);
+        Series {
+            t: column(),
+            x: column(),
+            v: column(),
+            a_cart_g: column(),
+            p_drive: column(),
+            p_cushion: column(),
+            p_receiver: column(),
+            f_supply: column(),
+            f_rv1: column(),
+            f_rv2: column(),
+            T_drive: column(),
+            T_cushion: column(),
+            mdot_supply: column(),
+            mdot_rv1: column(),
+            mdot_rv2: column(),
+            T_receiver: column(),
+        }
+    }
+
     pub fn push(&mut self, s: &Sample) {
         self.t.push(s.t);
         self.x.push(s.x);

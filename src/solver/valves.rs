@@ -26,27 +26,45 @@ pub struct GasProps {
     pub critical_ratio: f64,
     /// sqrt(2γ/((γ−1)R)).
     nozzle_coef: f64,
+    /// ψ(r*): the nozzle's choked flow function, constant below the critical ratio.
+    psi_critical: f64,
+    /// ψ at the laminar-zone edge [`LAMINAR_RATIO`].
+    psi_laminar: f64,
 }
 
 impl GasProps {
     pub fn new(gas: &Gas) -> GasProps {
         let g = gas.gamma;
         let r = gas.gas_constant;
+        let critical_ratio = (2.0 / (g + 1.0)).powf(g / (g - 1.0));
         GasProps {
             gamma: g,
             r,
             cv: r / (g - 1.0),
             cp: g * r / (g - 1.0),
-            critical_ratio: (2.0 / (g + 1.0)).powf(g / (g - 1.0)),
+            critical_ratio,
             nozzle_coef: (2.0 * g / ((g - 1.0) * r)).sqrt(),
+            psi_critical: psi_at(g, critical_ratio),
+            psi_laminar: psi_at(g, LAMINAR_RATIO.max(critical_ratio)),
         }
     }
 
-    /// ψ(r) = sqrt(r^(2/γ) − r^((γ+1)/γ)) for r* ≤ r ≤ 1, with one `powf`.
+    /// ψ(max(r, r*)): the choked value and the laminar edge are precomputed, so only a
+    /// subsonic ratio strictly inside (r*, 1) costs its one `powf`.
     fn psi(&self, ratio: f64) -> f64 {
-        let s = ratio.powf(1.0 / self.gamma);
-        (s * s - ratio * s).max(0.0).sqrt()
+        if ratio <= self.critical_ratio {
+            self.psi_critical
+        } else {
+            psi_at(self.gamma, ratio)
+        }
     }
+}
+
+/// ψ(r) = sqrt(r^(2/γ) − r^((γ+1)/γ)) for r* ≤ r ≤ 1: both powers from one `powf`
+/// (r^(2/γ) = s², r^((γ+1)/γ) = r·s with s = r^(1/γ)).
+fn psi_at(gamma: f64, ratio: f64) -> f64 {
+    let s = ratio.powf(1.0 / gamma);
+    (s * s - ratio * s).max(0.0).sqrt()
 }
 
 /// How a valve's flow is given.
@@ -86,17 +104,31 @@ impl Orifice {
         let ratio = (p_down / p_up).max(0.0);
         if ratio > LAMINAR_RATIO {
             // Linear in (1 − r) from the value at the laminar-zone edge.
-            let edge = self.turbulent_flow(gas, f, p_up, t_up, LAMINAR_RATIO);
+            let edge = self.turbulent_flow(gas, f, p_up, t_up, LAMINAR_RATIO, true);
             return edge * (1.0 - ratio) / (1.0 - LAMINAR_RATIO);
         }
-        self.turbulent_flow(gas, f, p_up, t_up, ratio)
+        self.turbulent_flow(gas, f, p_up, t_up, ratio, false)
     }
 
-    fn turbulent_flow(&self, gas: &GasProps, f: f64, p_up: f64, t_up: f64, ratio: f64) -> f64 {
+    /// The turbulent law at `ratio`; `edge` says `ratio` is the laminar-zone edge (whose
+    /// ψ is precomputed).
+    fn turbulent_flow(
+        &self,
+        gas: &GasProps,
+        f: f64,
+        p_up: f64,
+        t_up: f64,
+        ratio: f64,
+        edge: bool,
+    ) -> f64 {
         match *self {
             Orifice::Nozzle { area } => {
-                let r = ratio.max(gas.critical_ratio);
-                f * area * p_up * gas.nozzle_coef / t_up.sqrt() * gas.psi(r)
+                let psi = if edge {
+                    gas.psi_laminar
+                } else {
+                    gas.psi(ratio)
+                };
+                f * area * p_up * gas.nozzle_coef / t_up.sqrt() * psi
             }
             Orifice::Iso6358 {
                 conductance,
@@ -140,7 +172,7 @@ impl Actuator {
             delay: valve.delay,
             stroke_time: valve.stroke_time,
             initial,
-            moves: Vec::new(),
+            moves: Vec::with_capacity(4),
         }
     }
 

@@ -1,43 +1,178 @@
-//! Lumped runs per second on the reference case (issue 2's target: ≥ 200 runs/s on one
-//! core). `cargo bench --bench lumped`; criterion prints the time per run, and this
-//! bench prints the rate.
+//! Lumped run rates on the reference case (issue 12), per CPU second (the machine is
+//! shared, so CPU time is the figure that means something) and per wall second:
+//!
+//! - full runs (`solver::run`, with the time series), and metrics-only runs through the
+//!   batch entry point (`solver::batch::run_metrics`, one reused workspace);
+//! - what a study pays per design on top of the solve: the canonical hash, the design's
+//!   case (`Study::design_case`: a serde round trip and validation);
+//! - a sweep study (the example's Latin hypercube over three damper variables, 4000
+//!   samples by default) on the local evaluator, both cores;
+//! - `catapult run examples/reference.json` as whole processes, in a loop.
+//!
+//! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N]`.
 
-use catapult::case::Case;
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use catapult::case::{Budget, Case};
+use catapult::optimise::{run_study, LocalEvaluator, Study, StudyHooks};
+use catapult::solver::{self, batch};
+use std::hint::black_box;
+use std::process::{Command, Stdio};
+use std::time::Instant;
 
-fn reference(c: &mut Criterion) {
-    let case = Case::reference();
-    let mut group = c.benchmark_group("lumped");
-    group.throughput(Throughput::Elements(1));
-    group.bench_function("reference_case_run", |b| {
-        b.iter(|| catapult::solver::run(std::hint::black_box(&case), &Default::default()).unwrap())
-    });
-    group.finish();
-    // One explicit rate line, for the README: per wall second and per CPU second of this
-    // (single-threaded) process, which stays meaningful on a loaded machine.
-    let n = 400;
-    let (wall, cpu) = (std::time::Instant::now(), cpu_seconds());
-    for _ in 0..n {
-        catapult::solver::run(&case, &Default::default()).unwrap();
-    }
-    let wall = wall.elapsed().as_secs_f64();
-    let line = match (cpu, cpu_seconds()) {
-        (Some(a), Some(b)) => format!(", {:.0} runs per CPU second", n as f64 / (b - a)),
-        _ => String::new(),
-    };
+fn arg(name: &str) -> Option<usize> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+}
+
+/// CPU time (s) of this process (all threads), or of its finished children.
+fn rusage_cpu(who: libc::c_int) -> f64 {
+    // SAFETY: getrusage writes into the zeroed struct we own.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(who, &mut usage) };
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    secs(usage.ru_utime) + secs(usage.ru_stime)
+}
+
+/// CPU time (s) of this process, at nanosecond resolution.
+fn process_cpu() -> f64 {
+    // SAFETY: clock_gettime writes into the zeroed struct we own.
+    let mut ts: libc::timespec = unsafe { std::mem::zeroed() };
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// (wall s, CPU s) of `f`.
+fn measure(f: impl FnOnce()) -> (f64, f64) {
+    let (wall, cpu0) = (Instant::now(), process_cpu());
+    f();
+    (wall.elapsed().as_secs_f64(), process_cpu() - cpu0)
+}
+
+fn report(what: &str, n: usize, unit: &str, (wall, cpu): (f64, f64)) {
     println!(
-        "lumped reference case: {:.0} runs/s wall{line}",
+        "{what}: {n} {unit} in {wall:.2} s wall, {cpu:.2} s CPU: {:.0} {unit} per CPU second, \
+         {:.0} per wall second",
+        n as f64 / cpu,
         n as f64 / wall
     );
 }
 
-/// User + system CPU time of this process (s), from /proc (Linux); None elsewhere.
-fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    let fields: Vec<&str> = stat.rsplit(')').next()?.split_whitespace().collect();
-    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
-}
+fn main() {
+    let case = Case::reference();
+    let runs = arg("--runs").unwrap_or(3000);
 
-criterion_group!(benches, reference);
-criterion_main!(benches);
+    let full = (runs / 4).max(1);
+    let t = measure(|| {
+        for _ in 0..full {
+            black_box(solver::run(black_box(&case), &Default::default()).expect("run"));
+        }
+    });
+    report("reference case, full runs (with series)", full, "runs", t);
+
+    let mut workspace = batch::Workspace::default();
+    let t = measure(|| {
+        for _ in 0..runs {
+            black_box(batch::run_metrics(black_box(&case), &mut workspace).expect("run"));
+        }
+    });
+    report(
+        "reference case, batch::run_metrics (metrics only)",
+        runs,
+        "runs",
+        t,
+    );
+    let hash = case.canonical_hash();
+    let t = measure(|| {
+        for _ in 0..runs {
+            black_box(
+                batch::run_metrics_hashed(black_box(&case), hash.clone(), &mut workspace)
+                    .expect("run"),
+            );
+        }
+    });
+    report(
+        "reference case, batch::run_metrics_hashed (hash known)",
+        runs,
+        "runs",
+        t,
+    );
+
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-sweep.json");
+    let text = std::fs::read_to_string(path).expect("examples/study-sweep.json");
+    let mut study = Study::from_json(&text, &Budget::default()).expect("valid study");
+    let k = 20_000;
+    let (wall, cpu) = measure(|| {
+        for _ in 0..k {
+            black_box(black_box(&case).canonical_hash());
+        }
+    });
+    println!(
+        "per-design overheads: Case::canonical_hash {:.1} µs CPU ({:.1} wall)",
+        cpu / k as f64 * 1e6,
+        wall / k as f64 * 1e6
+    );
+    let k = 5_000;
+    let values = [0.72, 0.03, 0.06];
+    let (wall, cpu) = measure(|| {
+        for _ in 0..k {
+            black_box(study.design_case(black_box(&values)).expect("design"));
+        }
+    });
+    println!(
+        "per-design overheads: Study::design_case {:.1} µs CPU ({:.1} wall)",
+        cpu / k as f64 * 1e6,
+        wall / k as f64 * 1e6
+    );
+
+    let samples = arg("--samples").unwrap_or(4000);
+    study.samples = Some(samples);
+    study.max_evaluations = samples;
+    let threads = arg("--threads").unwrap_or(0);
+    let evaluator = LocalEvaluator::new(threads).expect("thread pool");
+    let mut result = None;
+    let t = measure(|| {
+        result = Some(run_study(&study, &evaluator, &StudyHooks::default()).expect("sweep"));
+    });
+    let failed = result
+        .iter()
+        .flat_map(|r| &r.evaluations)
+        .filter(|e| e.error.is_some())
+        .count();
+    report(
+        &format!(
+            "sweep study ({samples} LHS samples, {failed} failed, {} threads)",
+            if threads == 0 {
+                rayon::current_num_threads()
+            } else {
+                threads
+            }
+        ),
+        samples,
+        "evaluations",
+        t,
+    );
+
+    let processes = arg("--processes").unwrap_or(300);
+    let binary = env!("CARGO_BIN_EXE_catapult");
+    let reference = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/reference.json");
+    let (wall, children) = (Instant::now(), rusage_cpu(libc::RUSAGE_CHILDREN));
+    for _ in 0..processes {
+        let status = Command::new(binary)
+            .args(["run", reference])
+            .stdout(Stdio::null())
+            .status()
+            .expect("spawn catapult");
+        assert!(status.success());
+    }
+    report(
+        "`catapult run examples/reference.json` as whole processes (CPU of the children)",
+        processes,
+        "runs",
+        (
+            wall.elapsed().as_secs_f64(),
+            rusage_cpu(libc::RUSAGE_CHILDREN) - children,
+        ),
+    );
+}

@@ -102,7 +102,21 @@ fn run_case(
         parallel: true,
         ..Default::default()
     };
-    let output = match catapult::solver::run(&case, &hooks) {
+    // Without --series or --frames only the result is printed: a metrics-only run (the
+    // same result, without the series' snapshots), so a shell loop over cases is fast.
+    let run = if series.is_none() && frames.is_none() {
+        let mut workspace = catapult::solver::batch::Workspace::default();
+        catapult::solver::batch::run_with(&case, None, &hooks, &mut workspace).map(|result| {
+            catapult::solver::RunOutput {
+                result,
+                series: Default::default(),
+                frames: None,
+            }
+        })
+    } else {
+        catapult::solver::run(&case, &hooks)
+    };
+    let output = match run {
         Ok(o) => o,
         Err(e) => {
             eprintln!("run failed: {e}");

@@ -50,8 +50,16 @@ pub struct GradientOptions {
     /// Most quasi-Newton iterations per round.
     pub max_iterations: usize,
     /// Latin-hypercube designs scored first (one parallel batch); the search starts from
-    /// the best of them and the start design (0 = start from the start design).
+    /// the best of them and the start design. 0 = automatic: a fifth of the budget with
+    /// `global`, none without.
     pub start_samples: usize,
+    /// Global search (the default): a feasibility-first space-filling start and
+    /// multi-start local runs from the best distinct designs when a run stalls
+    /// ([`super::global`]). `false`: one local search from the start (or the best sample).
+    pub global: bool,
+    /// Seed of the space-filling start: the study's `seed`.
+    #[serde(skip)]
+    pub seed: u64,
 }
 
 impl Default for GradientOptions {
@@ -65,6 +73,8 @@ impl Default for GradientOptions {
             max_rounds: 12,
             max_iterations: 200,
             start_samples: 0,
+            global: true,
+            seed: 0,
         }
     }
 }
@@ -311,9 +321,30 @@ fn bfgs_update(
     Some(&left * h * &right + s * s.transpose() * rho)
 }
 
-/// Run the augmented-Lagrangian loop until converged, the cap, or a cancel.
+/// Run the gradient search (globally by default: [`super::global`]) until converged, the
+/// cap, or a cancel.
 pub fn minimise(session: &Session, options: &GradientOptions) -> Result<(), String> {
+    if options.global {
+        let n = session.dimension();
+        let plan = super::global::Plan::new(
+            session,
+            options.start_samples,
+            options.seed,
+            6 * (2 * n + 1),
+        );
+        let local_options = GradientOptions {
+            global: false,
+            start_samples: 0,
+            ..options.clone()
+        };
+        return super::global::run(session, &plan, &|s| local(s, &local_options));
+    }
     super::sweep::presample(session, options.start_samples);
+    local(session, options)
+}
+
+/// The augmented-Lagrangian loop from the session's start.
+fn local(session: &Session, options: &GradientOptions) -> Result<(), String> {
     let start = session.initial_unit();
     let Ok(first) = session.score_one(&start) else {
         return Ok(());

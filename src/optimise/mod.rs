@@ -15,10 +15,13 @@
 //! - Sweeps: [`sweep`] (grid, Latin hypercube).
 //! - [`LocalEvaluator`]: the CLI's evaluator (rayon pool, in-memory cache by hash).
 
+pub mod benchmark;
+pub mod global;
 pub mod gradient;
 pub mod local;
 pub mod nelder_mead;
 pub mod problem;
+pub mod robust;
 pub mod study;
 pub mod sweep;
 
@@ -26,6 +29,9 @@ pub use gradient::{Difference, GradientOptions};
 pub use local::LocalEvaluator;
 pub use nelder_mead::NelderMeadOptions;
 pub use problem::{best_of, Bounds, Problem, Score, Scored, Session, Stop};
+pub use robust::{
+    Margin, RobustCheck, RobustObjective, Robustness, ScenarioRun, Scenarios, Spread,
+};
 pub use sweep::SweepKind;
 
 use crate::case::{Case, Fidelity};
@@ -113,6 +119,9 @@ pub struct Study {
     /// Options of `method: "gradient"`.
     #[serde(default)]
     pub gradient: GradientOptions,
+    /// Uncertain parameters: a design is feasible only if it is in every scenario.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robustness: Option<Robustness>,
 }
 
 fn default_max_evaluations() -> usize {
@@ -136,6 +145,13 @@ pub struct Evaluation {
     pub violation: f64,
     /// Why the run failed.
     pub error: Option<String>,
+    /// A robust study's scenario runs of this design, nominal first (`metrics` is the
+    /// nominal one's; `objective`, `feasible` and `violation` judge all of them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scenarios: Vec<ScenarioRun>,
+    /// A robust study's spread of the objective and constraint metrics over the scenarios.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spread: Option<Spread>,
 }
 
 /// The best design of a study.
@@ -149,6 +165,9 @@ pub struct BestDesign {
     /// Why the re-run at `verify_fidelity` failed, when it did.
     #[serde(default)]
     pub verification_error: Option<String>,
+    /// A robust study's worst case of each constraint: margin and binding scenario.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub worst_case: Option<Vec<Margin>>,
 }
 
 /// What a study ends with.

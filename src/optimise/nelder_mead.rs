@@ -32,8 +32,16 @@ pub struct NelderMeadOptions {
     /// Fresh simplices around the best design after the first round.
     pub restarts: usize,
     /// Latin-hypercube designs scored first (one parallel batch); the search starts from
-    /// the best of them and the start design (0 = start from the start design).
+    /// the best of them and the start design. 0 = automatic: a fifth of the budget with
+    /// `global`, none without.
     pub start_samples: usize,
+    /// Global search (the default): a feasibility-first space-filling start and
+    /// multi-start local runs from the best distinct designs when a run stalls
+    /// ([`super::global`]). `false`: one local search from the start (or the best sample).
+    pub global: bool,
+    /// Seed of the space-filling start: the study's `seed`.
+    #[serde(skip)]
+    pub seed: u64,
 }
 
 impl Default for NelderMeadOptions {
@@ -43,6 +51,8 @@ impl Default for NelderMeadOptions {
             sd_tolerance: 1e-10,
             restarts: 4,
             start_samples: 0,
+            global: true,
+            seed: 0,
         }
     }
 }
@@ -98,9 +108,26 @@ fn initial_simplex(start: &[f64], step: f64) -> Vec<Vec<f64>> {
     vertices
 }
 
-/// Run Nelder–Mead rounds until converged, the cap, or a cancel.
+/// Run Nelder–Mead (globally by default: [`super::global`]) until converged, the cap, or
+/// a cancel.
 pub fn minimise(session: &Session, options: &NelderMeadOptions) -> Result<(), String> {
+    if options.global {
+        let n = session.dimension();
+        let plan =
+            super::global::Plan::new(session, options.start_samples, options.seed, 10 * (n + 1));
+        let local_options = NelderMeadOptions {
+            global: false,
+            start_samples: 0,
+            ..options.clone()
+        };
+        return super::global::run(session, &plan, &|s| local(s, &local_options));
+    }
     super::sweep::presample(session, options.start_samples);
+    local(session, options)
+}
+
+/// Nelder–Mead rounds from the session's start.
+fn local(session: &Session, options: &NelderMeadOptions) -> Result<(), String> {
     let mut start = session.initial_unit();
     let scale = match session.score_one(&start) {
         Ok(s) if s.objective.is_finite() && s.objective != 0.0 => s.objective.abs(),

@@ -109,6 +109,10 @@ pub enum Stop {
     Budget,
     #[error("cancelled")]
     Cancelled,
+    /// The current local run of a multi-start search stopped improving (or used up its
+    /// share); the search goes on from another start.
+    #[error("the local run stalled")]
+    Stalled,
 }
 
 /// One scored design of a session.
@@ -124,6 +128,59 @@ struct Ledger {
     scored: Vec<Scored>,
     index: HashMap<Vec<u64>, usize>,
     stop: Option<Stop>,
+    local: Option<LocalRun>,
+}
+
+/// One local run of a multi-start search: its own best, and when it stalls.
+struct LocalRun {
+    /// Best design asked for during the run (memo hits included) and its score.
+    best: Option<(Vec<f64>, Score)>,
+    /// Fresh evaluations without a significant improvement that end the run.
+    stall: usize,
+    /// Fresh evaluations since the last significant improvement.
+    since: usize,
+    /// Most fresh evaluations of the run.
+    room: usize,
+    stalled: bool,
+}
+
+/// Relative objective gain (or violation drop) that counts as progress of a local run.
+const SIGNIFICANT: f64 = 1e-4;
+
+/// Whether `new` improves on `old` by more than [`SIGNIFICANT`] under Deb's rules.
+fn significant(new: &Score, old: &Score) -> bool {
+    match (new.feasible(), old.feasible()) {
+        (true, false) => true,
+        (false, true) => false,
+        (true, true) => {
+            new.objective < old.objective - SIGNIFICANT * old.objective.abs().max(1e-12)
+        }
+        (false, false) => new.violation() < old.violation() * (1.0 - SIGNIFICANT * 100.0),
+    }
+}
+
+impl LocalRun {
+    /// Take note of a design asked for during the run; `fresh` when it was just scored.
+    fn note(&mut self, design: &[f64], score: &Score, fresh: bool) {
+        let improves = match &self.best {
+            None => true,
+            Some((_, best)) => score.deb_cmp(best) == Ordering::Less,
+        };
+        let progress = match &self.best {
+            None => true,
+            Some((_, best)) => significant(score, best),
+        };
+        if improves {
+            self.best = Some((design.to_vec(), score.clone()));
+        }
+        if fresh {
+            self.room = self.room.saturating_sub(1);
+            self.since = if progress { 0 } else { self.since + 1 };
+            if self.since >= self.stall || self.room == 0 {
+                self.stalled = true;
+            }
+        }
+    }
 }
 
 /// The designs a method has asked for: every distinct design is scored once, at most
@@ -158,6 +215,11 @@ impl<'a> Session<'a> {
 
     pub fn bounds(&self) -> &[Bounds] {
         self.problem.bounds()
+    }
+
+    /// The hard cap on designs.
+    pub fn max_evaluations(&self) -> usize {
+        self.max_evaluations
     }
 
     pub fn dimension(&self) -> usize {
@@ -204,7 +266,11 @@ impl<'a> Session<'a> {
 
     fn score(&self, designs: &[Vec<f64>]) -> Result<Vec<Score>, Stop> {
         let mut ledger = self.lock();
-        if let Some(stop) = ledger.stop {
+        let local_stop = ledger
+            .local
+            .as_ref()
+            .and_then(|l| l.stalled.then_some(Stop::Stalled));
+        if let Some(stop) = ledger.stop.or(local_stop) {
             if designs.iter().any(|d| !ledger.index.contains_key(&key(d))) {
                 return Err(stop);
             }
@@ -220,8 +286,11 @@ impl<'a> Session<'a> {
             return Err(Stop::Cancelled);
         }
         let room = self.max_evaluations.saturating_sub(ledger.scored.len());
+        let local_room = ledger.local.as_ref().map_or(usize::MAX, |l| l.room);
         let over_budget = fresh.len() > room;
-        fresh.truncate(room);
+        let over_local = fresh.len() > local_room;
+        fresh.truncate(room.min(local_room));
+        let first_fresh = ledger.scored.len();
         if !fresh.is_empty() {
             let scores = self.problem.evaluate(&fresh);
             for (design, score) in fresh.into_iter().zip(scores) {
@@ -230,14 +299,80 @@ impl<'a> Session<'a> {
                 ledger.scored.push(Scored { design, score });
             }
         }
+        if ledger.local.is_some() {
+            let Ledger {
+                scored,
+                index,
+                local,
+                ..
+            } = &mut *ledger;
+            if let Some(local) = local.as_mut() {
+                let mut noted = std::collections::HashSet::new();
+                for d in designs {
+                    if let Some(&at) = index.get(&key(d)) {
+                        if noted.insert(at) {
+                            local.note(&scored[at].design, &scored[at].score, at >= first_fresh);
+                        }
+                    }
+                }
+            }
+        }
         if over_budget {
             ledger.stop = Some(Stop::Budget);
             return Err(Stop::Budget);
+        }
+        if over_local {
+            if let Some(local) = ledger.local.as_mut() {
+                local.stalled = true;
+            }
+            return Err(Stop::Stalled);
         }
         Ok(designs
             .iter()
             .map(|d| ledger.scored[ledger.index[&key(d)]].score.clone())
             .collect())
+    }
+
+    /// Begin a local run from `start` (unit coordinates): from now on the search starts
+    /// there, [`Session::best_unit`] is the run's own best, and the run stops
+    /// ([`Stop::Stalled`]) after `stall` fresh evaluations without a significant gain
+    /// or `room` fresh evaluations in all.
+    pub fn begin_local(&self, start: Vec<f64>, stall: usize, room: usize) {
+        *self.start.lock().unwrap_or_else(|e| e.into_inner()) = Some(start);
+        self.lock().local = Some(LocalRun {
+            best: None,
+            stall: stall.max(1),
+            since: 0,
+            room: room.max(1),
+            stalled: false,
+        });
+    }
+
+    /// End the local run; its best design in unit coordinates (None when it asked for
+    /// nothing).
+    pub fn end_local(&self) -> Option<Vec<f64>> {
+        *self.start.lock().unwrap_or_else(|e| e.into_inner()) = None;
+        let local = self.lock().local.take()?;
+        let (design, _) = local.best?;
+        Some(self.unit_of(&design))
+    }
+
+    /// Unit coordinates of a design.
+    pub fn unit_of(&self, design: &[f64]) -> Vec<f64> {
+        self.bounds()
+            .iter()
+            .zip(design)
+            .map(|(b, &x)| b.to_unit(x))
+            .collect()
+    }
+
+    /// Every design scored so far with its score, in unit coordinates, in order.
+    pub fn scored_unit(&self) -> Vec<(Vec<f64>, Score)> {
+        self.lock()
+            .scored
+            .iter()
+            .map(|s| (self.unit_of(&s.design), s.score.clone()))
+            .collect()
     }
 
     /// Score one design in unit coordinates.
@@ -251,14 +386,31 @@ impl<'a> Session<'a> {
         self.lock().scored.len()
     }
 
-    /// Why the session stopped taking new designs, if it did.
+    /// Why the session stopped taking new designs, if it did (a stalled local run
+    /// counts while it lasts).
     pub fn stopped(&self) -> Option<Stop> {
-        self.lock().stop
+        let ledger = self.lock();
+        ledger.stop.or(ledger
+            .local
+            .as_ref()
+            .and_then(|l| l.stalled.then_some(Stop::Stalled)))
     }
 
-    /// The best design so far by Deb's rules (the first of equals), in unit coordinates.
+    /// Whether the session takes no more designs at all (budget or cancel).
+    pub fn finished(&self) -> bool {
+        self.lock().stop.is_some()
+    }
+
+    /// The best design so far by Deb's rules (the first of equals), in unit coordinates;
+    /// during a local run, that run's own best.
     pub fn best_unit(&self) -> Option<(Vec<f64>, Score)> {
         let ledger = self.lock();
+        if let Some(local) = &ledger.local {
+            return local
+                .best
+                .as_ref()
+                .map(|(d, s)| (self.unit_of(d), s.clone()));
+        }
         best_of(&ledger.scored).map(|s| {
             let z = self
                 .bounds()

@@ -3,9 +3,10 @@
 //! design, scoring a run, and summarising the search as a [`StudyResult`].
 
 use super::problem::{Bounds, Problem, Score, Stop};
+use super::robust::{self, RobustObjective, Robustness, ScenarioRun, Spread};
 use super::{
-    search, BestDesign, ConstraintSpec, Evaluation, Evaluator, Method, Sense, Strategy, Study,
-    StudyError, StudyHooks, StudyResult,
+    search, BestDesign, ConstraintSpec, Evaluation, Evaluator, GradientOptions, Method,
+    NelderMeadOptions, Sense, Strategy, Study, StudyError, StudyHooks, StudyResult,
 };
 use crate::case::{Budget, Case, CaseError, FieldError, StudyPath, ValidationErrors};
 use crate::solver::{Metrics, RunResult};
@@ -105,6 +106,12 @@ impl Study {
                 }
             }
         }
+        if let (Some(r), true) = (&self.robustness, case_ok) {
+            let variables: Vec<&str> = self.variables.iter().map(|v| v.path.as_str()).collect();
+            for e in r.validate("robustness", &case, &variables, budget) {
+                fail(e.path, e.message);
+            }
+        }
         if self.max_evaluations == 0 {
             fail("max_evaluations".into(), "must be ≥ 1".into());
         }
@@ -202,8 +209,14 @@ impl Study {
     /// The search this study asks for.
     pub fn strategy(&self) -> Strategy {
         match self.method {
-            Method::NelderMead => Strategy::NelderMead(self.nelder_mead.clone()),
-            Method::Gradient => Strategy::Gradient(self.gradient.clone()),
+            Method::NelderMead => Strategy::NelderMead(NelderMeadOptions {
+                seed: self.seed,
+                ..self.nelder_mead.clone()
+            }),
+            Method::Gradient => Strategy::Gradient(GradientOptions {
+                seed: self.seed,
+                ..self.gradient.clone()
+            }),
             Method::Sweep => Strategy::Sweep {
                 kind: self.sweep,
                 samples: self.samples.unwrap_or(self.max_evaluations),
@@ -313,6 +326,63 @@ impl<'a> CaseProblem<'a> {
         })
     }
 
+    /// Score a design's scenario runs (nominal first) and record them as an evaluation.
+    fn assess_robust(
+        &self,
+        robustness: &Robustness,
+        design: &[f64],
+        runs: Vec<ScenarioRun>,
+    ) -> Evaluation {
+        let objective_metric = &self.study.objective.metric;
+        let judged = robust::assess(&self.constraints, &runs);
+        let objectives: Vec<Option<f64>> = runs
+            .iter()
+            .map(|r| r.metrics.as_ref().and_then(|m| m.get(objective_metric)))
+            .collect();
+        let objective = match robustness.objective {
+            RobustObjective::Nominal => objectives.first().copied().flatten(),
+            RobustObjective::Worst => objectives
+                .iter()
+                .map(|o| o.ok_or(()))
+                .collect::<Result<Vec<f64>, ()>>()
+                .ok()
+                .and_then(|all| {
+                    all.into_iter()
+                        .reduce(|a, b| match self.study.objective.sense {
+                            Sense::Maximize => a.min(b),
+                            Sense::Minimize => a.max(b),
+                        })
+                }),
+        };
+        let error = judged.failure.or_else(|| {
+            objective
+                .is_none()
+                .then(|| format!("objective metric `{objective_metric}` has no value"))
+        });
+        let names = robust::spread_metrics(objective_metric, &self.constraints);
+        let metrics: Vec<Option<&Metrics>> = runs.iter().map(|r| r.metrics.as_ref()).collect();
+        let spread = Spread::of(&names, &metrics);
+        let score = robust_score(
+            self.study.objective.sense,
+            objective,
+            judged.constraints,
+            error.is_some(),
+        );
+        let nominal = runs.first();
+        Evaluation {
+            index: 0,
+            variables: design.to_vec(),
+            case_hash: nominal.map(|r| r.case_hash.clone()).unwrap_or_default(),
+            metrics: nominal.and_then(|r| r.metrics.clone()),
+            objective,
+            feasible: score.feasible(),
+            violation: score.violation(),
+            error,
+            scenarios: runs,
+            spread: Some(spread),
+        }
+    }
+
     /// Score a finished (or failed) run and record it as an evaluation.
     fn assess(&self, design: &[f64], hash: String, run: Result<RunResult, String>) -> Evaluation {
         let objective_metric = &self.study.objective.metric;
@@ -336,6 +406,8 @@ impl<'a> CaseProblem<'a> {
             feasible: score.feasible(),
             violation: score.violation(),
             error,
+            scenarios: Vec::new(),
+            spread: None,
         }
     }
 
@@ -358,7 +430,26 @@ impl<'a> CaseProblem<'a> {
     }
 
     fn score_of(&self, e: &Evaluation) -> Score {
+        if !e.scenarios.is_empty() {
+            let judged = robust::assess(&self.constraints, &e.scenarios);
+            return robust_score(
+                self.study.objective.sense,
+                e.objective,
+                judged.constraints,
+                e.error.is_some(),
+            );
+        }
         self.score(e.metrics.as_ref(), e.objective, e.error.is_some())
+    }
+
+    /// The cases to run for each design: the design's case, or its scenario cases
+    /// (nominal first) in a robust study.
+    fn cases_of(&self, design: &[f64]) -> Result<Vec<Case>, String> {
+        let case = self.study.design_case(design)?;
+        match &self.study.robustness {
+            None => Ok(vec![case]),
+            Some(r) => r.scenario_cases(&case, &Budget::default()),
+        }
     }
 }
 
@@ -372,28 +463,39 @@ impl Problem for CaseProblem<'_> {
     }
 
     fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score> {
-        let cases: Vec<Result<Case, String>> =
-            designs.iter().map(|d| self.study.design_case(d)).collect();
+        let cases: Vec<Result<Vec<Case>, String>> =
+            designs.iter().map(|d| self.cases_of(d)).collect();
+        // Every run of the batch (each design's scenarios too) in one parallel batch.
         let runnable: Vec<Case> = cases
             .iter()
             .filter_map(|c| c.as_ref().ok())
+            .flatten()
             .cloned()
             .collect();
         let mut runs = self.evaluator.evaluate(&runnable).into_iter();
+        let mut next_run = || {
+            runs.next()
+                .unwrap_or_else(|| Err("the evaluator returned no result".into()))
+        };
         let mut evaluations = self.evaluations.lock().unwrap_or_else(|e| e.into_inner());
         designs
             .iter()
             .zip(cases)
-            .map(|(design, case)| {
-                let (hash, run) = match case {
-                    Ok(c) => (
-                        c.canonical_hash(),
-                        runs.next()
-                            .unwrap_or_else(|| Err("the evaluator returned no result".into())),
-                    ),
-                    Err(e) => (String::new(), Err(e)),
+            .map(|(design, cases)| {
+                let mut evaluation = match (cases, &self.study.robustness) {
+                    (Ok(cases), Some(r)) => {
+                        let results: Vec<_> = cases.iter().map(|_| next_run()).collect();
+                        let nominal = r.nominal(&cases[0]).unwrap_or_default();
+                        let scenarios = r.scenarios(&nominal);
+                        let runs = robust::scenario_runs(&scenarios, &cases, results);
+                        self.assess_robust(r, design, runs)
+                    }
+                    (Ok(cases), None) => {
+                        let hash = cases.first().map(Case::canonical_hash).unwrap_or_default();
+                        self.assess(design, hash, next_run())
+                    }
+                    (Err(e), _) => self.assess(design, String::new(), Err(e)),
                 };
-                let mut evaluation = self.assess(design, hash, run);
                 evaluation.index = evaluations.len();
                 if let Some(hook) = self.hooks.on_evaluation {
                     hook(&evaluation);
@@ -403,6 +505,27 @@ impl Problem for CaseProblem<'_> {
                 score
             })
             .collect()
+    }
+}
+
+/// The score of a robust design: its objective (nominal or worst) and each constraint's
+/// worst normalised value.
+fn robust_score(
+    sense: Sense,
+    objective: Option<f64>,
+    constraints: Vec<f64>,
+    failed: bool,
+) -> Score {
+    match (objective, failed) {
+        (Some(f), false) => Score {
+            objective: match sense {
+                Sense::Minimize => f,
+                Sense::Maximize => -f,
+            },
+            constraints,
+            failed: false,
+        },
+        _ => Score::failure(constraints.len()),
     }
 }
 
@@ -505,10 +628,13 @@ fn best_design(
             }
         }
     };
+    let worst_case = (!evaluation.scenarios.is_empty())
+        .then(|| robust::assess(&study.resolved_constraints(), &evaluation.scenarios).margins);
     Some(BestDesign {
         evaluation,
         case,
         verification,
         verification_error,
+        worst_case,
     })
 }

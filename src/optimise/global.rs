@@ -1,0 +1,123 @@
+//! Global search around a local method: a feasibility-first space-filling start and
+//! multi-start restarts.
+//!
+//! 1. The start design and a Latin hypercube of `samples` designs are scored in one
+//!    parallel batch.
+//! 2. Every design scored so far is ranked by Deb's rules (feasible first, by objective;
+//!    then infeasible by violation). The best one farther than `radius` (unit
+//!    coordinates, Euclidean) from every earlier start and every earlier run's end starts
+//!    the next local run.
+//! 3. A local run ends when its method converges, or when it stalls: `stall` fresh
+//!    evaluations without a significant gain (objective by 10⁻⁴ relative, violation by
+//!    1%), or `room` fresh evaluations in all. The search goes back to 2 until the budget
+//!    is used up; when no candidate is far enough, the radius halves.
+//!
+//! Each run's share and stall window are small against the budget, so a budget of a few
+//! hundred designs tries several basins; the first run starts from the best sample, so a
+//! single-basin problem is solved as fast as by the local method alone.
+
+use super::problem::Session;
+use super::sweep::{unit_points, SweepKind};
+use std::cmp::Ordering;
+
+/// How a multi-start search spends its budget.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Latin-hypercube designs scored first.
+    pub samples: usize,
+    /// Seed of the hypercube.
+    pub seed: u64,
+    /// Fresh evaluations without a significant gain that end a local run.
+    pub stall: usize,
+    /// Most fresh evaluations of one local run.
+    pub room: usize,
+    /// Least distance (unit coordinates) of a new start from earlier starts and ends.
+    pub radius: f64,
+}
+
+impl Plan {
+    /// The default plan for `session`'s budget: `samples` (0 = a fifth of the budget, at
+    /// least 2 per variable) first, runs of at most a third of the budget, a new start at
+    /// least 0.1 from the others.
+    pub fn new(session: &Session, samples: usize, seed: u64, stall: usize) -> Plan {
+        let budget = session.max_evaluations();
+        let samples = if samples == 0 {
+            (budget / 5)
+                .max(2 * session.dimension())
+                .min(budget.saturating_sub(1))
+        } else {
+            samples
+        };
+        Plan {
+            samples,
+            seed,
+            stall,
+            room: (budget / 3).max(stall),
+            radius: 0.1,
+        }
+    }
+}
+
+/// Smallest radius tried before the search gives up looking for new starts.
+const MIN_RADIUS: f64 = 1e-3;
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// The best scored design (Deb's rules) at least `radius` from every point of `taken`.
+fn next_start(session: &Session, taken: &[Vec<f64>], mut radius: f64) -> Option<Vec<f64>> {
+    let mut scored = session.scored_unit();
+    scored.sort_by(|a, b| a.1.deb_cmp(&b.1).then(Ordering::Equal));
+    while radius >= MIN_RADIUS {
+        if let Some((z, _)) = scored
+            .iter()
+            .filter(|(_, s)| !s.failed)
+            .find(|(z, _)| taken.iter().all(|t| distance(z, t) >= radius))
+        {
+            return Some(z.clone());
+        }
+        radius *= 0.5;
+    }
+    None
+}
+
+/// Run `local` from successive starts until the budget is used up (or a cancel).
+pub fn run(
+    session: &Session,
+    plan: &Plan,
+    local: &dyn Fn(&Session) -> Result<(), String>,
+) -> Result<(), String> {
+    let mut points = vec![session.initial_unit()];
+    points.extend(unit_points(
+        SweepKind::Lhs,
+        session.dimension(),
+        plan.samples,
+        plan.seed,
+    ));
+    if session.score_unit(&points).is_err() {
+        return Ok(());
+    }
+    let mut taken: Vec<Vec<f64>> = Vec::new();
+    while !session.finished() {
+        let Some(start) = next_start(session, &taken, plan.radius) else {
+            break;
+        };
+        taken.push(start.clone());
+        let before = session.evaluations();
+        session.begin_local(start, plan.stall, plan.room);
+        let outcome = local(session);
+        if let Some(end) = session.end_local() {
+            taken.push(end);
+        }
+        outcome?;
+        if session.evaluations() == before && next_start(session, &taken, plan.radius).is_none() {
+            break;
+        }
+    }
+    Ok(())
+}

@@ -9,6 +9,8 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod commands;
+
 #[derive(Parser)]
 #[command(
     name = "catapult",
@@ -35,6 +37,10 @@ enum Command {
         /// Write the field frames (axisymmetric runs) as JSON to this file.
         #[arg(long)]
         frames: Option<PathBuf>,
+        /// Check the case over a robustness block (JSON: parameters, scenarios) instead:
+        /// every scenario is run and judged against the case's limits; prints the check.
+        #[arg(long, conflicts_with_all = ["series", "frames"])]
+        robustness: Option<PathBuf>,
     },
     /// Run an optimisation study without a server: progress on stderr, the study result
     /// JSON (best variables, metrics, the full case to reproduce it) on stdout.
@@ -48,13 +54,73 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         threads: usize,
     },
+    /// The price of robustness: run a robust study at several tolerance widths (its
+    /// robustness ranges scaled about the nominal point) and report the best objective
+    /// against the width, as a Markdown table on stdout and optionally an SVG plot.
+    RobustnessPrice {
+        /// Study document with a `robustness` block.
+        study: PathBuf,
+        /// Width factors (1 = the block's own ranges, 0 = no uncertainty).
+        #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2")]
+        widths: Vec<f64>,
+        /// Write the plot (SVG) here.
+        #[arg(long)]
+        svg: Option<PathBuf>,
+        /// Write the rows as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Override the study's `max_evaluations`.
+        #[arg(long)]
+        max_evaluations: Option<usize>,
+        /// Solver threads (0 = one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
+    /// The optimiser's benchmark set: each problem (DIR/NAME.json, a study) against its
+    /// brute-force reference (DIR/NAME.reference.json). With --reference, (re)compute the
+    /// references first.
+    BenchProblems {
+        /// Directory of the problems.
+        #[arg(default_value = "benches/problems")]
+        dir: PathBuf,
+        /// Recompute the references (Latin hypercube + refinement) and write them.
+        #[arg(long)]
+        reference: bool,
+        /// Reference samples.
+        #[arg(long, default_value_t = 20_000)]
+        samples: usize,
+        /// Reference refinements (local runs from the best distinct samples).
+        #[arg(long, default_value_t = 8)]
+        refine: usize,
+        /// Seeds of the method trials.
+        #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+        seeds: Vec<u64>,
+        /// Only the references: no method trials.
+        #[arg(long, requires = "reference")]
+        no_trials: bool,
+        /// Methods tried.
+        #[arg(long, value_delimiter = ',', default_value = "nelder-mead,gradient")]
+        methods: Vec<String>,
+        /// Trials without the global search (`"global": false`, the local method alone).
+        #[arg(long)]
+        local_only: bool,
+        /// Designs per trial.
+        #[arg(long, default_value_t = 600)]
+        max_evaluations: usize,
+        /// Only the problems whose name contains this.
+        #[arg(long)]
+        only: Option<String>,
+        /// Solver threads (0 = one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
     /// Print the reference case (the paper's arrangement) on stdout.
     Example,
     /// Serve the REST API and the dashboard (default http://127.0.0.1:8080).
     Serve(catapult::service::ServiceConfig),
 }
 
-fn read_input(path: &PathBuf) -> anyhow::Result<String> {
+pub(crate) fn read_input(path: &PathBuf) -> anyhow::Result<String> {
     if path.as_os_str() == "-" {
         let mut s = String::new();
         std::io::Read::read_to_string(&mut std::io::stdin(), &mut s)?;
@@ -64,7 +130,7 @@ fn read_input(path: &PathBuf) -> anyhow::Result<String> {
     }
 }
 
-fn load_case(
+pub(crate) fn load_case(
     path: &PathBuf,
     fidelity: Option<Fidelity>,
 ) -> anyhow::Result<Result<Case, CaseError>> {
@@ -174,7 +240,7 @@ async fn shutdown_signal() {
     }
 }
 
-fn load_study(
+pub(crate) fn load_study(
     path: &PathBuf,
     max_evaluations: Option<usize>,
 ) -> anyhow::Result<Result<Study, CaseError>> {
@@ -269,9 +335,48 @@ fn main() -> anyhow::Result<ExitCode> {
         Command::Run {
             case,
             fidelity,
+            robustness: Some(robustness),
+            ..
+        } => commands::check_robustness(&case, fidelity, &robustness),
+        Command::Run {
+            case,
+            fidelity,
             series,
             frames,
+            robustness: None,
         } => run_case(&case, fidelity, series, frames),
+        Command::RobustnessPrice {
+            study,
+            widths,
+            svg,
+            json,
+            max_evaluations,
+            threads,
+        } => commands::robustness_price(&study, &widths, svg, json, max_evaluations, threads),
+        Command::BenchProblems {
+            dir,
+            reference,
+            samples,
+            refine,
+            seeds,
+            no_trials,
+            methods,
+            local_only,
+            max_evaluations,
+            only,
+            threads,
+        } => commands::bench_problems(commands::BenchArgs {
+            local_only,
+            dir,
+            reference,
+            samples,
+            refine,
+            seeds: if no_trials { Vec::new() } else { seeds },
+            methods,
+            max_evaluations,
+            only,
+            threads,
+        }),
         Command::Serve(config) => serve(config),
         Command::Optimise {
             study,

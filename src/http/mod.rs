@@ -4,6 +4,7 @@
 mod cases;
 mod error;
 mod events;
+mod robust;
 mod studies;
 mod system;
 
@@ -95,6 +96,7 @@ fn api_routes() -> Vec<Route> {
             studies::evaluations,
         ),
         route(Post, "/api/v1/studies/{id}/cancel", studies::cancel),
+        route(Post, "/api/v1/robustness", robust::check),
         route(Get, "/api/v1/events", events::stream),
     ]
 }

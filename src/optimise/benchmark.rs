@@ -160,6 +160,8 @@ pub fn reference(
 pub struct Trial {
     pub problem: String,
     pub method: Method,
+    /// The global search (the default) or the local method alone.
+    pub global: bool,
     pub seed: u64,
     pub evaluations: usize,
     /// Best feasible objective (None when nothing feasible was found).
@@ -173,12 +175,14 @@ pub struct Trial {
     pub pass: bool,
 }
 
-/// Run `study` with `method` and its default options, `max_evaluations` designs, `seed`.
+/// Run `study` with `method` and its default options, `max_evaluations` designs, `seed`
+/// (`global = false`: the local method alone, as before the global search).
 #[allow(clippy::too_many_arguments)]
 pub fn trial(
     name: &str,
     study: &Study,
     method: Method,
+    global: bool,
     seed: u64,
     max_evaluations: usize,
     reference: f64,
@@ -191,6 +195,8 @@ pub fn trial(
     s.max_evaluations = max_evaluations;
     s.nelder_mead = Default::default();
     s.gradient = Default::default();
+    s.nelder_mead.global = global;
+    s.gradient.global = global;
     let result = run_study(&s, evaluator, &StudyHooks::default())?;
     let best = result.best.as_ref().and_then(|b| b.evaluation.objective);
     let ratio = best.map(|f| match study.objective.sense {
@@ -200,6 +206,7 @@ pub fn trial(
     Ok(Trial {
         problem: name.to_string(),
         method,
+        global,
         seed,
         evaluations: result.evaluations.len(),
         best,
@@ -216,10 +223,12 @@ pub fn table(trials: &[Trial]) -> String {
         "| problem | method | seed | reference | best | best / reference | best at / used | within 1% |\n|---|---|---|---|---|---|---|---|\n",
     );
     for t in trials {
-        let method = match t.method {
-            Method::NelderMead => "nelder-mead",
-            Method::Gradient => "gradient",
-            Method::Sweep => "sweep",
+        let method = match (t.method, t.global) {
+            (Method::NelderMead, true) => "nelder-mead",
+            (Method::Gradient, true) => "gradient",
+            (Method::NelderMead, false) => "nelder-mead, local only",
+            (Method::Gradient, false) => "gradient, local only",
+            (Method::Sweep, _) => "sweep",
         };
         out.push_str(&format!(
             "| {} | {method} | {} | {:.3} | {} | {} | {} / {} | {} |\n",

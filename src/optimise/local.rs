@@ -63,4 +63,8 @@ impl Evaluator for LocalEvaluator {
         self.pool
             .install(|| cases.par_iter().map(|case| self.one(case)).collect())
     }
+
+    fn solver_runs(&self) -> Option<usize> {
+        Some(LocalEvaluator::solver_runs(self))
+    }
 }

@@ -20,6 +20,7 @@ pub mod global;
 pub mod gradient;
 pub mod local;
 pub mod nelder_mead;
+pub mod price;
 pub mod problem;
 pub mod robust;
 pub mod study;
@@ -179,12 +180,22 @@ pub struct StudyResult {
     /// The least-violating design when none is feasible (how close the study came).
     pub closest: Option<Evaluation>,
     pub message: String,
+    /// Cases the solver ran for this run of the study (result-cache misses), when the
+    /// evaluator counts them: a study submitted again, or resumed after a restart,
+    /// recomputes nothing it has.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver_runs: Option<usize>,
 }
 
 /// Runs cases for a study. Implementations may cache by canonical hash and run a batch in
 /// parallel; results come back in the order of `cases`.
 pub trait Evaluator: Sync {
     fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>>;
+
+    /// How many cases this evaluator has solved (cache misses), if it counts them.
+    fn solver_runs(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// Callbacks into a running study.

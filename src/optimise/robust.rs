@@ -478,6 +478,24 @@ pub fn assess(constraints: &[ConstraintSpec], runs: &[ScenarioRun]) -> Assessmen
     }
 }
 
+/// The constraints of a case's `limits`: impact speed, bounce-back, and the peak
+/// cushion pressure when `max_pressure` is set.
+pub fn limit_constraints(limits: &crate::case::Limits) -> Vec<ConstraintSpec> {
+    let at_most = |metric: &str, max: f64| ConstraintSpec {
+        metric: metric.into(),
+        max: Some(max),
+        min: None,
+    };
+    let mut list = vec![
+        at_most("impact_speed", limits.impact_speed),
+        at_most("bounce_back", limits.bounce_back),
+    ];
+    if let Some(p) = limits.max_pressure {
+        list.push(at_most("peak_cushion_pressure", p));
+    }
+    list
+}
+
 /// The metrics whose spread over scenarios a study reports: the objective's and the
 /// constraints'.
 pub fn spread_metrics<'a>(objective: &'a str, constraints: &'a [ConstraintSpec]) -> Vec<&'a str> {

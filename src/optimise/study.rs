@@ -190,20 +190,7 @@ impl Study {
         if let Some(list) = &self.constraints {
             return list.clone();
         }
-        let limits = &self.case.limits;
-        let at_most = |metric: &str, max: f64| ConstraintSpec {
-            metric: metric.into(),
-            max: Some(max),
-            min: None,
-        };
-        let mut list = vec![
-            at_most("impact_speed", limits.impact_speed),
-            at_most("bounce_back", limits.bounce_back),
-        ];
-        if let Some(p) = limits.max_pressure {
-            list.push(at_most("peak_cushion_pressure", p));
-        }
-        list
+        robust::limit_constraints(&self.case.limits)
     }
 
     /// The search this study asks for.
@@ -538,6 +525,7 @@ pub(super) fn run(
     study
         .validate(&Budget::default())
         .map_err(StudyError::Invalid)?;
+    let runs_before = evaluator.solver_runs();
     let problem = CaseProblem::new(study, evaluator, *hooks)?;
     let outcome = search(
         &problem,
@@ -556,13 +544,11 @@ pub(super) fn run(
             evaluations: evaluations.len(),
         });
     }
-    Ok(summarise(
-        study,
-        evaluator,
-        evaluations,
-        best,
-        outcome.stopped,
-    ))
+    let mut result = summarise(study, evaluator, evaluations, best, outcome.stopped);
+    result.solver_runs = evaluator
+        .solver_runs()
+        .map(|n| n.saturating_sub(runs_before.unwrap_or(0)));
+    Ok(result)
 }
 
 fn summarise(
@@ -592,6 +578,7 @@ fn summarise(
                 best,
                 closest: None,
                 message,
+                solver_runs: None,
             }
         }
         closest => StudyResult {
@@ -606,6 +593,7 @@ fn summarise(
             evaluations,
             best: None,
             closest,
+            solver_runs: None,
         },
     }
 }

@@ -9,7 +9,10 @@ use super::jobs::supervise;
 use super::pool::{Progress, RunFailure};
 use super::ServiceState;
 use crate::case::{Budget, Case, CaseError, FieldError, ValidationErrors};
-use crate::optimise::{run_study, Evaluation, Evaluator, Sense, Study, StudyError, StudyHooks};
+use crate::optimise::{
+    run_study, ConstraintSpec, Evaluation, Evaluator, RobustCheck, Robustness, Sense, Study,
+    StudyError, StudyHooks,
+};
 use crate::solver::RunResult;
 use crate::store::{ClaimedJob, JobKind, JobStatus, ResultPart};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -63,6 +66,8 @@ struct CachedEvaluator<'a> {
     state: &'a ServiceState,
     runtime: Handle,
     cancel: Arc<AtomicBool>,
+    /// Cases sent to the solver pool (cache misses).
+    solved: AtomicUsize,
 }
 
 enum Pending {
@@ -116,6 +121,7 @@ impl Evaluator for CachedEvaluator<'_> {
                 match self.cached(&hash) {
                     Some(result) => Pending::Ready(Box::new(Ok(result))),
                     None => {
+                        self.solved.fetch_add(1, Ordering::Relaxed);
                         let rx = self.state.pool.submit(
                             case.clone(),
                             self.cancel.clone(),
@@ -133,6 +139,10 @@ impl Evaluator for CachedEvaluator<'_> {
                 Pending::Running(hash, rx) => self.wait(&hash, rx),
             })
             .collect()
+    }
+
+    fn solver_runs(&self) -> Option<usize> {
+        Some(self.solved.load(Ordering::Relaxed))
     }
 }
 
@@ -232,6 +242,7 @@ async fn run_blocking(
             state: &progress.state,
             runtime: progress.runtime.clone(),
             cancel: cancel.clone(),
+            solved: AtomicUsize::new(0),
         };
         let on_evaluation = |e: &Evaluation| progress.record(e);
         let hooks = StudyHooks {
@@ -332,4 +343,115 @@ async fn finish_study(
             None
         }
     }
+}
+
+/// The body of `POST /api/v1/robustness`: one design over a robustness block.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RobustnessRequest {
+    case: Case,
+    robustness: Robustness,
+    /// Defaults to the case's `limits`.
+    #[serde(default)]
+    constraints: Option<Vec<ConstraintSpec>>,
+}
+
+/// A checked robustness request: the case, the block, the constraints in force.
+pub struct RobustnessCheck {
+    pub case: Case,
+    pub robustness: Robustness,
+    pub constraints: Vec<ConstraintSpec>,
+}
+
+/// Parse and validate a robustness request (every offending field with its path:
+/// `case.…`, `robustness.parameters[1].upper`, `constraints[0].metric`).
+pub fn parse_robustness_check(
+    value: serde_json::Value,
+    budget: &Budget,
+) -> Result<RobustnessCheck, ValidationErrors> {
+    let request: RobustnessRequest =
+        crate::case::deserialize_document(value).map_err(|e| match e {
+            CaseError::Invalid(errors) => errors,
+            CaseError::Syntax(message) => ValidationErrors(vec![field("", message)]),
+        })?;
+    let mut case = request.case;
+    case.fill_defaults();
+    let mut errors = Vec::new();
+    match case.validate(budget) {
+        Ok(()) => errors.extend(
+            request
+                .robustness
+                .validate("robustness", &case, &[], budget),
+        ),
+        Err(ValidationErrors(list)) => errors.extend(list.into_iter().map(|e| {
+            field(
+                if e.path.is_empty() {
+                    "case".to_string()
+                } else {
+                    format!("case.{}", e.path)
+                },
+                e.message,
+            )
+        })),
+    }
+    for (j, c) in request.constraints.iter().flatten().enumerate() {
+        if !crate::solver::Metrics::NAMES.contains(&c.metric.as_str()) {
+            errors.push(field(
+                format!("constraints[{j}].metric"),
+                format!("unknown metric `{}`", c.metric),
+            ));
+        }
+        if c.max.is_none() && c.min.is_none() {
+            errors.push(field(
+                format!("constraints[{j}].max"),
+                "a constraint needs `max` and/or `min`",
+            ));
+        }
+        for (name, limit) in [("max", c.max), ("min", c.min)] {
+            if limit.is_some_and(|l| !l.is_finite()) {
+                errors.push(field(
+                    format!("constraints[{j}].{name}"),
+                    "must be a finite number",
+                ));
+            }
+        }
+    }
+    if !errors.is_empty() {
+        return Err(ValidationErrors(errors));
+    }
+    let constraints = request
+        .constraints
+        .unwrap_or_else(|| crate::optimise::robust::limit_constraints(&case.limits));
+    Ok(RobustnessCheck {
+        case,
+        robustness: request.robustness,
+        constraints,
+    })
+}
+
+/// Run a checked robustness request: every scenario through the result cache and the
+/// solver pool (in parallel), judged against the constraints.
+pub async fn check_robustness(
+    state: Arc<ServiceState>,
+    check: RobustnessCheck,
+) -> Result<RobustCheck, String> {
+    let runtime = Handle::current();
+    tokio::task::spawn_blocking(move || {
+        let evaluator = CachedEvaluator {
+            state: &state,
+            runtime,
+            cancel: Arc::new(AtomicBool::new(false)),
+            solved: AtomicUsize::new(0),
+        };
+        let budget = state.config.budget();
+        crate::optimise::robust::check(
+            &check.case,
+            &check.robustness,
+            &check.constraints,
+            &evaluator,
+            &budget,
+        )
+    })
+    .await
+    .map_err(|e| format!("robustness check stopped: {e}"))?
 }

@@ -6,17 +6,22 @@ import { badge, fmt, h, progressBar, replace, setProgress, unitOfMetric, when } 
 
 const FINISHED = ['succeeded', 'failed', 'cancelled'];
 
-/** The study of case-format.md over a given case, with the braking-length bound widened to
- *  0.05 m as in examples/study-*.json: the 0.3 m box holds no feasible design (README). */
+/** The study of case-format.md over a given case, with RV2's re-open time as a fourth
+ *  variable: RV2 re-opens `control.rv2_reopen.time` after the reed switch (the `delay`
+ *  trigger), which vents the cushion before the piston stops instead of after it. The
+ *  methods' defaults search globally (a space-filling start and restarts), so no method
+ *  options are needed (docs/optimisation.md). */
 export function defaultStudy(example) {
   const limits = example.limits || {};
+  const reopen = example.control?.rv2_reopen?.trigger === 'delay' ? example.control.rv2_reopen.time : 0.015;
   return {
     name: 'reference-damper',
-    case: example,
+    case: { ...example, control: { ...example.control, rv2_reopen: { trigger: 'delay', time: reopen } } },
     variables: [
-      { path: 'control.braking_length', lower: 0.05, upper: 4.0 },
+      { path: 'control.braking_length', lower: 0.3, upper: 4.0 },
       { path: 'valves.rv1.diameter', lower: 0.01, upper: 0.08 },
       { path: 'valves.rv2.diameter', lower: 0.02, upper: 0.10 },
+      { path: 'control.rv2_reopen.time', lower: 0.005, upper: 0.08 },
     ],
     objective: { metric: 'uav_exit_speed', sense: 'maximize' },
     constraints: [
@@ -24,9 +29,23 @@ export function defaultStudy(example) {
       { metric: 'bounce_back', max: limits.bounce_back ?? 0.005 },
     ],
     method: 'nelder-mead',
-    // As examples/study-nelder-mead.json: the wider simplex reaches the feasible sheet.
-    nelder_mead: { initial_step: 0.25 },
     max_evaluations: 300,
+  };
+}
+
+/** A robustness block around a case: RV2's delay ±10% and the receiver pressure ±2%,
+ *  every corner and the nominal point (5 scenarios per design). */
+export function robustBlock(doc) {
+  const delay = doc?.valves?.rv2?.delay ?? 0.015;
+  const pressure = doc?.receiver?.pressure ?? 1.0e6;
+  const round = (x) => Number(x.toPrecision(6));
+  return {
+    parameters: [
+      { path: 'valves.rv2.delay', lower: round(delay * 0.9), upper: round(delay * 1.1) },
+      { path: 'receiver.pressure', lower: round(pressure * 0.98), upper: round(pressure * 1.02) },
+    ],
+    scenarios: 'corners',
+    objective: 'nominal',
   };
 }
 
@@ -94,7 +113,9 @@ function studyForm() {
     h('div', { class: 'chips' }, h('span', { class: 'muted small' }, 'method:'),
       preset('Nelder–Mead', (d) => { d.method = 'nelder-mead'; delete d.samples; }),
       preset('Gradient', (d) => { d.method = 'gradient'; delete d.samples; }),
-      preset('Sweep × 20', (d) => { d.method = 'sweep'; d.samples = 20; d.max_evaluations = Math.max(20, d.max_evaluations || 0); })),
+      preset('Sweep × 20', (d) => { d.method = 'sweep'; d.samples = 20; d.max_evaluations = Math.max(20, d.max_evaluations || 0); }),
+      preset('Robust ±10% RV2 delay, ±2% receiver', (d) => { d.robustness = robustBlock(d.case); }),
+      preset('Nominal', (d) => { delete d.robustness; })),
     editor, errors, message, h('div', { class: 'actions' }, submit));
 }
 

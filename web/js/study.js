@@ -1,6 +1,10 @@
 // The study page: live progress, every evaluation (variables, objective, violation,
 // feasibility), the best feasible design with a link to its case, and each variable
-// against the objective with feasible and infeasible designs told apart.
+// against the objective with feasible and infeasible designs told apart. A robust study
+// (with a `robustness` block) also shows, per evaluation, the spread of each constraint
+// metric over the scenarios (best to worst, as a band with the nominal value), and the
+// best design's worst case of each constraint with the scenario where it binds.
+/* global uPlot */
 
 import { api, problemText } from './api.js';
 import { scatterChart } from './charts.js';
@@ -9,7 +13,7 @@ import { badge, fmt, h, num, progressBar, replace, setPath, setProgress, unitOfM
 const FINISHED = ['succeeded', 'failed', 'cancelled'];
 
 export function renderStudy(root, id, ctx) {
-  const state = { id, study: null, summary: null, evaluations: [], charts: [], shownStatus: null };
+  const state = { id, study: null, summary: null, evaluations: [], charts: [], spreads: [], shownStatus: null };
   const head = h('section', { class: 'panel' });
   const best = h('section', { class: 'panel', id: 'best' });
   const chartsBox = h('section', { class: 'panel scatter-grid', id: 'scatters' });
@@ -126,7 +130,58 @@ function renderBest(box, state) {
   replace(box, h('div', { class: 'panel-head' }, h('h3', {}, title), h('span', { class: 'spacer' }), open),
     h('div', { class: 'metrics' },
       h('div', { class: 'metric' }, h('div', { class: 'metric-label' }, study.objective.metric), h('div', { class: 'metric-value', id: 'best-objective' }, fmt(design.objective, unit))),
-      study.variables.map((v, i) => h('div', { class: 'metric' }, h('div', { class: 'metric-label' }, v.path), h('div', { class: 'metric-value' }, fmt(design.variables[i], unitOfPath(v.path)))))));
+      study.variables.map((v, i) => h('div', { class: 'metric' }, h('div', { class: 'metric-label' }, v.path), h('div', { class: 'metric-value' }, fmt(design.variables[i], unitOfPath(v.path)))))),
+    worstCaseTable(study, best ? s.result?.best?.worst_case : null));
+}
+
+/** The best robust design's worst case of each constraint and where it binds. */
+function worstCaseTable(study, margins) {
+  if (!study.robustness || !margins?.length) return null;
+  const params = study.robustness.parameters;
+  return h('div', { class: 'table-scroll' }, h('table', { class: 'table compact', id: 'worst-case' },
+    h('thead', {}, h('tr', {}, ['constraint', 'limit', 'worst', 'margin', 'binding scenario'].map((c) => h('th', {}, c)))),
+    h('tbody', {}, margins.map((m) => {
+      const unit = unitOfMetric(m.metric);
+      const limit = [m.max != null ? `≤ ${fmt(m.max, unit)}` : null, m.min != null ? `≥ ${fmt(m.min, unit)}` : null].filter(Boolean).join(', ');
+      const where = m.scenario === 0 ? 'nominal' : params.map((p, i) => `${p.path} = ${fmt(m.values[i], unitOfPath(p.path))}`).join(', ');
+      return h('tr', { class: m.margin >= 0 ? 'feasible' : 'infeasible' },
+        h('td', {}, m.metric), h('td', {}, limit), h('td', {}, m.worst == null ? 'failed' : fmt(m.worst, unit)),
+        h('td', {}, `${num(m.margin * 100, 2)} %`), h('td', {}, `#${m.scenario} · ${where}`));
+    }))));
+}
+
+/** The constraint metrics of a study (its own constraints, or the case limits'). */
+function constraintMetrics(study) {
+  if (study.constraints?.length) return [...new Set(study.constraints.map((c) => c.metric))];
+  const list = ['impact_speed', 'bounce_back'];
+  if (study.case?.limits?.max_pressure != null) list.push('peak_cushion_pressure');
+  return list;
+}
+
+/** A band chart of one metric over a robust study's evaluations: the best and worst
+ *  scenario (the band) and the nominal value (the line), by evaluation. */
+function spreadChart(container, { title, yLabel, width, limit }) {
+  const opts = {
+    title, width, height: 200,
+    scales: { x: { time: false }, y: { auto: true } },
+    legend: { show: true, live: false },
+    series: [
+      { label: 'evaluation' },
+      { label: 'worst', stroke: '#dc2626', width: 1, points: { show: true, size: 4 } },
+      { label: 'best', stroke: '#059669', width: 1, points: { show: true, size: 4 } },
+      { label: 'nominal', stroke: '#2563eb', width: 1.5, points: { show: false } },
+      { label: 'limit', stroke: '#0f172a', dash: [6, 4], width: 1, points: { show: false } },
+    ],
+    bands: [{ series: [1, 2], fill: 'rgba(220, 38, 38, 0.12)' }],
+    axes: [{ label: 'evaluation', labelSize: 20, size: 36 }, { label: yLabel, labelSize: 20, size: 56 }],
+  };
+  const chart = new uPlot(opts, [[], [], [], [], []], container);
+  return {
+    chart,
+    setRows(rows) {
+      chart.setData([rows.map((r) => r.x), rows.map((r) => r.max), rows.map((r) => r.min), rows.map((r) => r.nominal), rows.map(() => limit ?? null)]);
+    },
+  };
 }
 
 /** The study's case with a design's variables applied. */
@@ -155,23 +210,54 @@ function setupCharts(state, box, table) {
       return { ...make(`${v.path} against objective`, label), x: (e) => e.variables[i] * UNITS[unit].scale };
     }),
   ];
+  const spreadMetrics = study.robustness ? constraintMetrics(study) : [];
+  state.spreads = spreadMetrics.map((metric) => {
+    const unit = unitOfMetric(metric);
+    const holder = h('div', { class: 'scatter spread', dataset: { metric } });
+    box.append(holder);
+    const limit = (study.constraints || []).find((c) => c.metric === metric)?.max ?? study.case?.limits?.[metric];
+    const chart = spreadChart(holder, {
+      title: `${metric} over the ${study.robustness.parameters.length}-parameter scenarios`,
+      yLabel: `${metric}${UNITS[unit].label ? ` (${UNITS[unit].label})` : ''}`, width,
+      limit: limit == null ? null : limit * UNITS[unit].scale,
+    });
+    return { metric, unit, ...chart };
+  });
+  state.charts.push(...state.spreads);
   table.querySelector('thead').append(h('tr', {}, ['#', ...study.variables.map((v) => `${v.path} (${UNITS[unitOfPath(v.path)].label || '–'})`),
-    `${study.objective.metric} (${UNITS[objUnit].label || '–'})`, 'violation', 'feasible'].map((c) => h('th', {}, c))));
+    `${study.objective.metric} (${UNITS[objUnit].label || '–'})`,
+    ...spreadMetrics.map((m) => `${m} best – worst (${UNITS[unitOfMetric(m)].label || '–'})`),
+    'violation', 'feasible'].map((c) => h('th', {}, c))));
 }
 
 function updateCharts(state) {
   const scale = UNITS[unitOfMetric(state.study.objective.metric)].scale;
   for (const c of state.charts) {
-    c.setPoints(state.evaluations.filter((e) => e.objective != null).map((e) => ({ x: c.x(e), y: e.objective * scale, feasible: e.feasible })));
+    if (c.setPoints) c.setPoints(state.evaluations.filter((e) => e.objective != null).map((e) => ({ x: c.x(e), y: e.objective * scale, feasible: e.feasible })));
+  }
+  for (const c of state.spreads || []) {
+    const s = UNITS[c.unit].scale;
+    const rows = state.evaluations.filter((e) => e.spread?.[c.metric]).sort((a, b) => a.index - b.index).map((e) => {
+      const r = e.spread[c.metric];
+      const nominal = e.metrics?.[c.metric];
+      return { x: e.index, min: r.min * s, max: r.max * s, nominal: nominal == null ? null : nominal * s };
+    });
+    c.setRows(rows);
   }
 }
 
 function evaluationRow(study, ev) {
   const objUnit = unitOfMetric(study.objective.metric);
+  const spreadMetrics = study.robustness ? constraintMetrics(study) : [];
   return h('tr', { class: ev.feasible ? 'feasible' : 'infeasible', dataset: { index: ev.index } },
     h('td', {}, ev.index),
     study.variables.map((v, i) => h('td', {}, num(ev.variables[i] * UNITS[unitOfPath(v.path)].scale, 4))),
     h('td', {}, ev.objective == null ? (ev.error || 'failed') : num(ev.objective * UNITS[objUnit].scale, 4)),
+    spreadMetrics.map((m) => {
+      const r = ev.spread?.[m];
+      const s = UNITS[unitOfMetric(m)].scale;
+      return h('td', { class: 'spread-cell', dataset: { metric: m } }, r ? `${num(r.min * s, 3)} – ${num(r.max * s, 3)}` : '–');
+    }),
     h('td', {}, Number.isFinite(ev.violation) ? num(ev.violation, 3) : '∞'),
     h('td', {}, ev.feasible ? h('span', { class: 'ok' }, '● yes') : h('span', { class: 'bad' }, '○ no')));
 }

@@ -70,4 +70,8 @@ impl Evaluator for LocalEvaluator {
                 .collect()
         })
     }
+
+    fn solver_runs(&self) -> Option<usize> {
+        Some(LocalEvaluator::solver_runs(self))
+    }
 }

@@ -15,10 +15,14 @@
 //! - Sweeps: [`sweep`] (grid, Latin hypercube).
 //! - [`LocalEvaluator`]: the CLI's evaluator (rayon pool, in-memory cache by hash).
 
+pub mod benchmark;
+pub mod global;
 pub mod gradient;
 pub mod local;
 pub mod nelder_mead;
+pub mod price;
 pub mod problem;
+pub mod robust;
 pub mod study;
 pub mod sweep;
 
@@ -26,6 +30,9 @@ pub use gradient::{Difference, GradientOptions};
 pub use local::LocalEvaluator;
 pub use nelder_mead::NelderMeadOptions;
 pub use problem::{best_of, Bounds, Problem, Score, Scored, Session, Stop};
+pub use robust::{
+    Margin, RobustCheck, RobustObjective, Robustness, ScenarioRun, Scenarios, Spread,
+};
 pub use sweep::SweepKind;
 
 use crate::case::{Case, Fidelity};
@@ -113,6 +120,9 @@ pub struct Study {
     /// Options of `method: "gradient"`.
     #[serde(default)]
     pub gradient: GradientOptions,
+    /// Uncertain parameters: a design is feasible only if it is in every scenario.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robustness: Option<Robustness>,
 }
 
 fn default_max_evaluations() -> usize {
@@ -136,6 +146,13 @@ pub struct Evaluation {
     pub violation: f64,
     /// Why the run failed.
     pub error: Option<String>,
+    /// A robust study's scenario runs of this design, nominal first (`metrics` is the
+    /// nominal one's; `objective`, `feasible` and `violation` judge all of them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scenarios: Vec<ScenarioRun>,
+    /// A robust study's spread of the objective and constraint metrics over the scenarios.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spread: Option<Spread>,
 }
 
 /// The best design of a study.
@@ -149,6 +166,9 @@ pub struct BestDesign {
     /// Why the re-run at `verify_fidelity` failed, when it did.
     #[serde(default)]
     pub verification_error: Option<String>,
+    /// A robust study's worst case of each constraint: margin and binding scenario.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub worst_case: Option<Vec<Margin>>,
 }
 
 /// What a study ends with.
@@ -160,12 +180,22 @@ pub struct StudyResult {
     /// The least-violating design when none is feasible (how close the study came).
     pub closest: Option<Evaluation>,
     pub message: String,
+    /// Cases the solver ran for this run of the study (result-cache misses), when the
+    /// evaluator counts them: a study submitted again, or resumed after a restart,
+    /// recomputes nothing it has.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver_runs: Option<usize>,
 }
 
 /// Runs cases for a study. Implementations may cache by canonical hash and run a batch in
 /// parallel; results come back in the order of `cases`.
 pub trait Evaluator: Sync {
     fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>>;
+
+    /// How many cases this evaluator has solved (cache misses), if it counts them.
+    fn solver_runs(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// Callbacks into a running study.

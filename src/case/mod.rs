@@ -8,7 +8,7 @@ mod path;
 mod validate;
 
 pub use path::{PathError, StudyPath};
-pub use validate::{Budget, FieldError, ValidationErrors};
+pub use validate::{check_name_length, Budget, FieldError, ValidationErrors, MAX_NAME_CHARS};
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};

@@ -1,6 +1,7 @@
 //! Field-by-field validation of a case: every offending value is reported with its path.
 
-use super::{Case, DriveSide, Fidelity, Rv2Reopen, Valve};
+use super::{Case, DriveSide, Fidelity, Gas, Rv2Reopen, Valve};
+use crate::solver::RunBudget;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -46,7 +47,13 @@ pub struct Budget {
     pub max_cell_updates: f64,
     /// Most axial + radial cells of one axisymmetric chamber grid.
     pub max_cells: usize,
+    /// What one run may spend (checked here from estimates, enforced during the run).
+    #[serde(default)]
+    pub run: RunBudget,
 }
+
+/// Longest `name` of a case or a study (characters).
+pub const MAX_NAME_CHARS: usize = 200;
 
 impl Default for Budget {
     fn default() -> Self {
@@ -55,6 +62,7 @@ impl Default for Budget {
             max_frames: 2000,
             max_cell_updates: 2e10,
             max_cells: 200_000,
+            run: RunBudget::default(),
         }
     }
 }
@@ -111,6 +119,7 @@ impl Case {
     /// Check every field; `Err` lists each offending one with its path.
     pub fn validate(&self, budget: &Budget) -> Result<(), ValidationErrors> {
         let mut c = Checker { errors: Vec::new() };
+        check_name(&mut c, "name", &self.name);
         let g = &self.gas;
         if c.finite("gas.gamma", g.gamma) && g.gamma <= 1.0 {
             c.fail("gas.gamma", format!("must be > 1, got {}", g.gamma));
@@ -160,27 +169,14 @@ impl Case {
             DriveSide::Rod => (rod_radius, 0.0),
             DriveSide::Cap => (0.0, rod_radius),
         };
-        validate_valve(
-            &mut c,
-            "valves.supply",
-            &self.valves.supply,
-            drive_inner,
-            bore_radius,
-        );
-        validate_valve(
-            &mut c,
-            "valves.rv1",
-            &self.valves.rv1,
-            drive_inner,
-            bore_radius,
-        );
-        validate_valve(
-            &mut c,
-            "valves.rv2",
-            &self.valves.rv2,
-            cushion_inner,
-            bore_radius,
-        );
+        for (path, valve, inner) in [
+            ("valves.supply", &self.valves.supply, drive_inner),
+            ("valves.rv1", &self.valves.rv1, drive_inner),
+            ("valves.rv2", &self.valves.rv2, cushion_inner),
+        ] {
+            validate_valve(&mut c, path, valve, inner, bore_radius);
+            validate_valve_size(&mut c, path, valve, &self.gas, inner, bore_radius);
+        }
         self.validate_control(&mut c);
 
         c.positive("limits.impact_speed", self.limits.impact_speed);
@@ -281,19 +277,23 @@ impl Case {
                 format!("must be in [1e-12, 1e-2], got {}", s.rtol),
             );
         }
+        let rows = s.t_end / s.series_interval;
+        let max_rows = budget.run.max_series_samples;
         if c.finite("solver.series_interval", s.series_interval)
-            && !(s.series_interval > 0.0
-                && s.t_end.is_finite()
-                && s.t_end / s.series_interval <= 1e6)
+            && !(s.series_interval > 0.0 && rows.is_finite() && rows < max_rows as f64)
         {
             c.fail(
                 "solver.series_interval",
-                "must be > 0 and give at most 1e6 samples over t_end",
+                format!(
+                    "must be > 0 and give fewer than max_series_samples = {max_rows} rows \
+                     over t_end, got {rows:.3e}"
+                ),
             );
         }
         if s.fidelity != Fidelity::Axisymmetric {
             return;
         }
+        self.validate_axisymmetric(c, budget);
         if s.cells_radial == 0 {
             c.fail("solver.cells_radial", "must be ≥ 1");
         }
@@ -313,7 +313,21 @@ impl Case {
                 ),
             );
         }
-        if let Some((cells, updates)) = self.estimated_work() {
+        let Some((cells, updates)) = self.estimated_work() else {
+            // A non-finite estimate (e.g. cfl = 1e-300) is over budget, never skipped.
+            // (Only when nothing else is wrong: a bad input field is the cause then.)
+            if c.errors.is_empty() {
+                c.fail(
+                    "solver",
+                    "the estimated work of this grid is not a finite number: over budget",
+                );
+            }
+            return;
+        };
+        let steps = updates / cells;
+        let frame_cells = cells * s.frames.max(1) as f64;
+        let bytes = RunBudget::estimated_bytes(rows, frame_cells);
+        {
             if cells > budget.max_cells as f64 {
                 c.fail(
                     "solver.cell_size",
@@ -330,7 +344,60 @@ impl Case {
                         budget.max_cell_updates
                     ),
                 );
+            } else if steps > budget.run.max_steps as f64 {
+                c.fail(
+                    "solver.cfl",
+                    format!(
+                        "about {steps:.3e} time steps exceeds the budget max_steps = {}",
+                        budget.run.max_steps
+                    ),
+                );
+            } else if frame_cells > budget.run.max_frame_cells as f64 {
+                c.fail(
+                    "solver.frames",
+                    format!(
+                        "{} frames of about {cells:.0} cells ({frame_cells:.3e} cells) exceed \
+                         the budget max_frame_cells = {}",
+                        s.frames, budget.run.max_frame_cells
+                    ),
+                );
+            } else if bytes > budget.run.max_result_bytes as f64 {
+                c.fail(
+                    "solver.frames",
+                    format!(
+                        "the result would take about {bytes:.3e} bytes, more than the budget \
+                         max_result_bytes = {}",
+                        budget.run.max_result_bytes
+                    ),
+                );
             }
+        }
+    }
+
+    /// What the axisymmetric model needs of the cylinder: a gas column at each cover
+    /// (positive dead volumes) and adiabatic walls.
+    fn validate_axisymmetric(&self, c: &mut Checker, _budget: &Budget) {
+        let cyl = &self.cylinder;
+        for (path, volume) in [
+            ("cylinder.dead_volume_drive", cyl.dead_volume_drive),
+            ("cylinder.dead_volume_cushion", cyl.dead_volume_cushion),
+        ] {
+            if volume.is_finite() && volume <= 0.0 {
+                c.fail(
+                    path,
+                    format!(
+                        "must be > 0 for fidelity `axisymmetric` (its gas column at the cover), \
+                         got {volume}"
+                    ),
+                );
+            }
+        }
+        if cyl.heat_transfer_coefficient.is_finite() && cyl.heat_transfer_coefficient != 0.0 {
+            c.fail(
+                "cylinder.heat_transfer_coefficient",
+                "must be 0 for fidelity `axisymmetric` (adiabatic walls); use `lumped` for \
+                 wall heat transfer",
+            );
         }
     }
 
@@ -359,6 +426,66 @@ impl Case {
         let dt = s.cfl * dx / (2.0 * sound);
         let updates = cells * s.t_end / dt;
         (cells.is_finite() && updates.is_finite() && cells > 0.0).then_some((cells, updates))
+    }
+}
+
+/// A name (of a case or a study): at most `max` characters.
+pub fn check_name_length(name: &str, max: usize) -> Result<(), String> {
+    let chars = name.chars().count();
+    if chars > max {
+        Err(format!("must be at most {max} characters, got {chars}"))
+    } else {
+        Ok(())
+    }
+}
+
+fn check_name(c: &mut Checker, path: &str, name: &str) {
+    if let Err(message) = check_name_length(name, MAX_NAME_CHARS) {
+        c.fail(path, message);
+    }
+}
+
+/// ISO 6358 reference state: density (kg/m³) at the reference temperature (K).
+const ISO_RHO0: f64 = 1.185;
+const ISO_T0: f64 = 293.15;
+
+/// A valve's port must fit on its cover: its orifice area (ISO 6358 data: the nozzle area
+/// with the same choked flow) at most the cover's annulus π(outer² − inner²).
+fn validate_valve_size(
+    c: &mut Checker,
+    path: &str,
+    v: &Valve,
+    gas: &Gas,
+    inner: f64,
+    outer: f64,
+) {
+    let cover = std::f64::consts::PI * (outer * outer - inner * inner);
+    if !(cover.is_finite() && cover > 0.0) {
+        return;
+    }
+    let (field, area) = match (v.diameter, v.sonic_conductance) {
+        (Some(d), None) if d.is_finite() && d > 0.0 => {
+            ("diameter", std::f64::consts::PI * d * d / 4.0)
+        }
+        (None, Some(cond)) if cond.is_finite() && cond > 0.0 => {
+            let g = gas.gamma;
+            let choked = (g / gas.gas_constant).sqrt()
+                * (2.0 / (g + 1.0)).powf((g + 1.0) / (2.0 * (g - 1.0)));
+            if !(choked.is_finite() && choked > 0.0) {
+                return;
+            }
+            ("sonic_conductance", cond * ISO_RHO0 * ISO_T0.sqrt() / choked)
+        }
+        _ => return,
+    };
+    if area > cover {
+        c.fail(
+            &format!("{path}.{field}"),
+            format!(
+                "the valve is larger than its cover: its orifice area {area:.4e} m² exceeds \
+                 the cover's {cover:.4e} m²"
+            ),
+        );
     }
 }
 

@@ -3,8 +3,8 @@
 use super::{accepted, json_body, query, stored_json, time, ApiError, AppState, ListQuery};
 use crate::case::{Case, CaseError};
 use crate::solver::{FieldFrames, Series};
-use crate::store::{CancelOutcome, CaseRow, JobKind, JobStatus, NewCase, ResultPart};
-use axum::body::Bytes;
+use crate::store::{CancelOutcome, CaseRow, Insert, JobKind, JobStatus, NewCase, ResultPart, Store};
+use axum::body::{Body, Bytes};
 use axum::extract::rejection::{BytesRejection, QueryRejection};
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap};
@@ -59,11 +59,13 @@ pub(super) async fn submit(
         document: serde_json::to_string(&case)
             .map_err(|e| ApiError::Internal(format!("case not serialisable: {e}")))?,
     };
-    let status = state
-        .store
-        .insert_case(&new, state.config.max_queue)
-        .await?
-        .ok_or(ApiError::QueueFull(state.config.max_queue))?;
+    let status = recorded(
+        &state,
+        state
+            .store
+            .insert_case(&new, state.config.max_queue, state.config.max_new_per_hour)
+            .await?,
+    )?;
     if status == JobStatus::Queued {
         state.wake.notify_one();
     }
@@ -77,6 +79,18 @@ pub(super) async fn submit(
         format!("/api/v1/cases/{}", new.id),
         json!({"id": new.id, "status": status, "case_hash": new.case_hash}),
     ))
+}
+
+/// The status of a recorded insert, or 429 (queue full, or the hour's records).
+pub(super) fn recorded(state: &AppState, insert: Insert) -> Result<JobStatus, ApiError> {
+    match insert {
+        Insert::Recorded(status) => Ok(status),
+        Insert::QueueFull => Err(ApiError::QueueFull(state.config.max_queue)),
+        Insert::HourFull => {
+            tracing::warn!(limit = state.config.max_new_per_hour, "new records per hour: cap hit");
+            Err(ApiError::HourFull(state.config.max_new_per_hour))
+        }
+    }
 }
 
 /// `GET /api/v1/cases`.
@@ -156,8 +170,8 @@ fn wants_csv(q: SeriesQuery, headers: &HeaderMap) -> Result<bool, ApiError> {
     }
 }
 
-/// A stored part of a succeeded case's result.
-async fn part(state: &AppState, id: &str, part: ResultPart) -> Result<Option<String>, ApiError> {
+/// A succeeded case, or 404.
+async fn succeeded(state: &AppState, id: &str) -> Result<CaseRow, ApiError> {
     let row = find(state, id).await?;
     if row.status != JobStatus::Succeeded {
         return Err(ApiError::NotFound(format!(
@@ -165,6 +179,12 @@ async fn part(state: &AppState, id: &str, part: ResultPart) -> Result<Option<Str
             row.status.as_str()
         )));
     }
+    Ok(row)
+}
+
+/// A stored part of a succeeded case's result.
+async fn part(state: &AppState, id: &str, part: ResultPart) -> Result<Option<String>, ApiError> {
+    let row = succeeded(state, id).await?;
     Ok(state
         .store
         .result_part(&row.case_hash, part)
@@ -180,6 +200,12 @@ pub(super) async fn series(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let csv = wants_csv(query(q)?, &headers)?;
+    // A few large reads at once: the rest wait, so memory stays bounded.
+    let _permit = state
+        .big_reads
+        .acquire()
+        .await
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
     let json = part(&state, &id, ResultPart::Series)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("case {id} has no stored series")))?;
@@ -202,7 +228,8 @@ pub(super) struct FramesQuery {
 }
 
 /// `GET /api/v1/cases/{id}/frames`: field frames of an axisymmetric run; `?every=N`
-/// keeps every N-th frame and the last (a browser need not load all of them).
+/// keeps every N-th frame and the last (a browser need not load all of them). Streamed
+/// frame by frame from the store; a selection over `max_response_bytes` is refused.
 pub(super) async fn frames(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -214,13 +241,27 @@ pub(super) async fn frames(
             "every must be at least 1, got 0".into(),
         ));
     }
-    let json = part(&state, &id, ResultPart::Frames)
+    let row = succeeded(&state, &id).await?;
+    let json = state
+        .store
+        .result_part(&row.case_hash, ResultPart::Frames)
         .await?
+        .flatten()
         .ok_or_else(|| {
             ApiError::NotFound(format!(
                 "case {id} has no field frames (only axisymmetric runs keep them)"
             ))
         })?;
+    let count = state.store.frame_count(&row.case_hash).await?;
+    if count > 0 {
+        return stream_frames(&state, row.case_hash, &json, every, count).await;
+    }
+    // A result stored whole (before frames were stored one by one).
+    let _permit = state
+        .big_reads
+        .acquire()
+        .await
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
     let json = if every == 1 {
         json
     } else {
@@ -230,6 +271,92 @@ pub(super) async fn frames(
             .map_err(|e| ApiError::Internal(format!("stored frames unreadable: {e}")))?
     };
     Ok(([(header::CONTENT_TYPE, "application/json")], json).into_response())
+}
+
+/// Frames read from the store a page at a time while the body is sent.
+const FRAMES_PAGE: i64 = 4;
+
+/// The frames document of a result stored frame by frame: its header, then the
+/// selected frames as they are read, a few at a time.
+async fn stream_frames(
+    state: &AppState,
+    case_hash: String,
+    header: &str,
+    every: usize,
+    count: i64,
+) -> Result<Response, ApiError> {
+    let every = i64::try_from(every).unwrap_or(i64::MAX);
+    let last = count - 1;
+    let bytes = state.store.frames_bytes(&case_hash, every, last).await?;
+    let cap = state.config.max_response_bytes;
+    if bytes as u64 > cap {
+        let wanted = every.saturating_mul((bytes as u64).div_ceil(cap.max(1)) as i64);
+        return Err(ApiError::BadRequest(format!(
+            "the selected frames take {bytes} bytes, more than max_response_bytes = {cap}; \
+             ask for fewer with ?every={wanted}"
+        )));
+    }
+    // The header is a `FieldFrames` with an empty list, last: `…,"frames":[]}`.
+    let head = header
+        .strip_suffix("[]}")
+        .filter(|h| h.ends_with("\"frames\":"))
+        .ok_or_else(|| ApiError::Internal("stored frames header unreadable".into()))?
+        .to_string();
+    struct Cursor {
+        store: Store,
+        hash: String,
+        from: i64,
+        head: Option<String>,
+        emitted: bool,
+        done: bool,
+    }
+    let start = Cursor {
+        store: state.store.clone(),
+        hash: case_hash,
+        from: 0,
+        head: Some(head),
+        emitted: false,
+        done: false,
+    };
+    let pages = futures::stream::unfold(start, move |mut c| async move {
+        if c.done {
+            return None;
+        }
+        let page = match c
+            .store
+            .frames_page(&c.hash, c.from, every, last, FRAMES_PAGE)
+            .await
+        {
+            Ok(page) => page,
+            Err(e) => {
+                c.done = true;
+                return Some((Err(e), c));
+            }
+        };
+        let mut chunk = String::new();
+        if let Some(head) = c.head.take() {
+            chunk.push_str(&head);
+            chunk.push('[');
+        }
+        for (idx, frame) in &page {
+            if c.emitted {
+                chunk.push(',');
+            }
+            chunk.push_str(frame);
+            c.emitted = true;
+            c.from = idx + 1;
+        }
+        if (page.len() as i64) < FRAMES_PAGE {
+            chunk.push_str("]}");
+            c.done = true;
+        }
+        Some((Ok(Bytes::from(chunk)), c))
+    });
+    Ok((
+        [(header::CONTENT_TYPE, "application/json")],
+        Body::from_stream(pages),
+    )
+        .into_response())
 }
 
 /// Every `every`-th frame of a stored frames document, and the last one.

@@ -18,6 +18,19 @@ pub enum ApiError {
     /// The bearer token is missing or wrong.
     #[error("this route needs `Authorization: Bearer <token>`")]
     Unauthorized,
+    /// A foreign `Host` or `Origin`.
+    #[error("{0}")]
+    Forbidden(String),
+    /// A mutating request whose body is not `application/json` (the type it had).
+    #[error("the body must be `application/json`, got `{0}`")]
+    UnsupportedMediaType(String),
+    #[error("the request target exceeds the limit of {0} bytes")]
+    UriTooLong(usize),
+    #[error("more than {0} new records in the last hour; try again later")]
+    HourFull(i64),
+    /// An error answer made elsewhere (an extractor, the server), as problem+json.
+    #[error("{1}")]
+    Other(axum::http::StatusCode, String),
     #[error("{0}")]
     NotFound(String),
     #[error("{0}")]
@@ -52,6 +65,19 @@ impl ApiError {
             MalformedJson(_) => (StatusCode::BAD_REQUEST, "malformed-json", "Malformed JSON"),
             BadRequest(_) => (StatusCode::BAD_REQUEST, "bad-request", "Bad request"),
             Unauthorized => (StatusCode::UNAUTHORIZED, "unauthorized", "Unauthorized"),
+            Forbidden(_) => (StatusCode::FORBIDDEN, "forbidden", "Forbidden"),
+            UnsupportedMediaType(_) => (
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported-media-type",
+                "Unsupported media type",
+            ),
+            UriTooLong(_) => (StatusCode::URI_TOO_LONG, "uri-too-long", "URI too long"),
+            HourFull(_) => (StatusCode::TOO_MANY_REQUESTS, "rate-limited", "Too many new records"),
+            Other(status, _) => (
+                *status,
+                "http",
+                status.canonical_reason().unwrap_or("Error"),
+            ),
             NotFound(_) => (StatusCode::NOT_FOUND, "not-found", "Not found"),
             MethodNotAllowed(_) => (
                 StatusCode::METHOD_NOT_ALLOWED,
@@ -111,6 +137,9 @@ impl IntoResponse for ApiError {
             }
             ApiError::QueueFull(_) | ApiError::Unavailable => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from_static("5"));
+            }
+            ApiError::HourFull(_) => {
+                headers.insert(header::RETRY_AFTER, HeaderValue::from_static("60"));
             }
             _ => {}
         }

@@ -4,10 +4,12 @@
 mod cases;
 mod error;
 mod events;
+mod guard;
 mod studies;
 mod system;
 
 pub use error::ApiError;
+pub use guard::RequestGuard;
 
 use crate::service::ServiceState;
 use axum::body::Bytes;
@@ -112,7 +114,8 @@ pub fn routes() -> Vec<(Verb, &'static str)> {
 }
 
 /// The whole app: API, events, health and dashboard, with body limit, bearer-token
-/// check on every POST, problem+json for unknown routes and tracing.
+/// check on every POST, the request guard (host, origin, media type, target length),
+/// problem+json for every error answer and tracing.
 pub fn app(state: AppState) -> Router {
     let mut api = Router::new();
     for r in api_routes() {
@@ -123,7 +126,9 @@ pub fn app(state: AppState) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(middleware::from_fn_with_state(state.clone(), require_token))
+        .layer(middleware::from_fn_with_state(state.clone(), guard::check))
         .layer(DefaultBodyLimit::max(limit))
+        .layer(middleware::from_fn(problem_json))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }
@@ -139,16 +144,39 @@ async fn method_not_allowed(method: Method, uri: axum::http::Uri) -> ApiError {
 /// Every mutating request (POST) needs the bearer token when one is configured.
 async fn require_token(State(state): State<AppState>, request: Request, next: Next) -> Response {
     if let (Some(token), &Method::POST) = (&state.config.token, request.method()) {
+        // The scheme is case-insensitive (RFC 9110 §11.1): `Bearer`, `bearer`, `BEARER`.
         let presented = request
             .headers()
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
+            .and_then(|v| v.trim().split_once(' '))
+            .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+            .map(|(_, token)| token.trim());
         if !presented.is_some_and(|p| token.matches(p)) {
             return ApiError::Unauthorized.into_response();
         }
     }
     next.run(request).await
+}
+
+/// Error answers made outside the handlers (extractor rejections such as a path that is
+/// not UTF-8, the body limit) become problem+json like every other error.
+async fn problem_json(request: Request, next: Next) -> Response {
+    let response = next.run(request).await;
+    let status = response.status();
+    let is_problem = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|ct| ct.starts_with("application/problem+json"));
+    if !(status.is_client_error() || status.is_server_error()) || is_problem {
+        return response;
+    }
+    let detail = match axum::body::to_bytes(response.into_body(), 16 << 10).await {
+        Ok(bytes) if !bytes.is_empty() => String::from_utf8_lossy(&bytes).into_owned(),
+        _ => status.canonical_reason().unwrap_or("error").to_string(),
+    };
+    ApiError::Other(status, detail).into_response()
 }
 
 /// The body of a POST as JSON: 413 past the limit, 400 when it is not JSON.

@@ -63,11 +63,13 @@ pub(super) async fn submit(
         document: serde_json::to_string(&study)
             .map_err(|e| ApiError::Internal(format!("study not serialisable: {e}")))?,
     };
-    let status = state
-        .store
-        .insert_study(&new, state.config.max_queue)
-        .await?
-        .ok_or(ApiError::QueueFull(state.config.max_queue))?;
+    let status = super::cases::recorded(
+        &state,
+        state
+            .store
+            .insert_study(&new, state.config.max_queue, state.config.max_new_per_hour)
+            .await?,
+    )?;
     state.wake.notify_waiters();
     state.events.study(&new.id, status.as_str(), 0.0, 0, None);
     Ok(accepted(

@@ -30,7 +30,16 @@ impl Study {
     /// Every offending field of the study, at once.
     pub fn validate(&self, budget: &Budget) -> Result<(), ValidationErrors> {
         let mut errors = Vec::new();
-        let mut fail = |path: String, message: String| errors.push(FieldError { path, message });
+        let failures = std::cell::Cell::new(0usize);
+        let mut fail = |path: String, message: String| {
+            failures.set(failures.get() + 1);
+            errors.push(FieldError { path, message })
+        };
+        // Its designs are named `{name}-design`: room for the suffix.
+        let max_name = crate::case::MAX_NAME_CHARS - 16;
+        if let Err(message) = crate::case::check_name_length(&self.name, max_name) {
+            fail("name".into(), message);
+        }
         let mut case = self.case.clone();
         case.fill_defaults();
         let case_ok = match case.validate(budget) {
@@ -90,6 +99,11 @@ impl Study {
                 if let Err(e) = case.with_number(&v.path, x, budget) {
                     fail(at(field), e.to_string());
                 }
+            }
+        }
+        if case_ok && failures.get() == 0 {
+            if let Some((path, message)) = self.check_ranges(budget) {
+                fail(path, message);
             }
         }
         check_metric(&mut fail, "objective.metric", &self.objective.metric);
@@ -212,9 +226,62 @@ impl Study {
         }
     }
 
+    /// Every corner of the variables' box (all of them up to 8 variables; beyond, the two
+    /// opposite corners) must be a valid design, and so must its verification case: the
+    /// first that is not, as (path, message).
+    fn check_ranges(&self, budget: &Budget) -> Option<(String, String)> {
+        let k = self.variables.len();
+        let corners: Vec<Vec<f64>> = if k <= 8 {
+            (0..1usize << k)
+                .map(|mask| {
+                    self.variables
+                        .iter()
+                        .enumerate()
+                        .map(|(i, v)| if mask >> i & 1 == 1 { v.upper } else { v.lower })
+                        .collect()
+                })
+                .collect()
+        } else {
+            vec![
+                self.variables.iter().map(|v| v.lower).collect(),
+                self.variables.iter().map(|v| v.upper).collect(),
+            ]
+        };
+        for corner in corners {
+            let design = match self.design_case_with(&corner, budget) {
+                Ok(design) => design,
+                Err(e) => {
+                    return Some((
+                        "variables".into(),
+                        format!("the design at the corner {corner:?} of the variables' ranges is {e}"),
+                    ))
+                }
+            };
+            if let Some(fidelity) = self.verify_fidelity {
+                let mut check = design;
+                check.solver.fidelity = fidelity;
+                if let Err(e) = check.validate(budget) {
+                    return Some((
+                        "verify_fidelity".into(),
+                        format!(
+                            "the verification of the design at {corner:?} is invalid: {}",
+                            e.to_string().replace('\n', "; ")
+                        ),
+                    ));
+                }
+            }
+        }
+        None
+    }
+
     /// The case of a design (`values` in the order of `variables`), validated against the
     /// default budget.
     pub fn design_case(&self, values: &[f64]) -> Result<Case, String> {
+        self.design_case_with(values, &Budget::default())
+    }
+
+    /// [`Study::design_case`] against `budget`.
+    pub fn design_case_with(&self, values: &[f64], budget: &Budget) -> Result<Case, String> {
         let mut doc = serde_json::to_value(&self.case).map_err(|e| e.to_string())?;
         for (v, &x) in self.variables.iter().zip(values) {
             let pointer = format!("/{}", v.path.replace('.', "/"));
@@ -225,7 +292,7 @@ impl Study {
                 .map(serde_json::Value::Number)
                 .ok_or_else(|| format!("{} = {x} is not a finite number", v.path))?;
         }
-        Case::from_value(doc, &Budget::default())
+        Case::from_value(doc, budget)
             .map_err(|e| format!("invalid design: {e}"))
             .map(|mut case| {
                 case.name = format!("{}-design", self.name);
@@ -498,6 +565,14 @@ fn best_design(
         Some(fidelity) => {
             let mut check = case.clone();
             check.solver.fidelity = fidelity;
+            if let Err(e) = check.validate(&Budget::default()) {
+                return Some(BestDesign {
+                    evaluation,
+                    case,
+                    verification: None,
+                    verification_error: Some(format!("invalid verification case: {e}")),
+                });
+            }
             match evaluator.evaluate(&[check]).pop() {
                 Some(Ok(r)) => (Some(r), None),
                 Some(Err(e)) => (None, Some(e)),

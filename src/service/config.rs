@@ -1,9 +1,12 @@
 //! Service configuration: one clap struct, every option also an environment variable.
 
 use crate::case::Budget;
+use crate::solver::RunBudget;
 use std::fmt;
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::str::FromStr;
+use std::time::Duration;
 
 /// A bearer token; never printed (its `Debug` and `Display` are redacted).
 #[derive(Clone, PartialEq, Eq)]
@@ -56,9 +59,42 @@ pub struct ServiceConfig {
     /// Studies run at once (their evaluations share the solver workers).
     #[arg(long, env = "CATAPULT_STUDY_RUNNERS", default_value_t = 2)]
     pub study_runners: usize,
-    /// Bearer token every POST must present; none = open.
+    /// Bearer token every POST must present; none = open. Prefer the environment
+    /// variable or `--token-file`: a command-line argument shows in `ps`.
     #[arg(long, env = "CATAPULT_TOKEN", hide_env_values = true)]
     pub token: Option<BearerToken>,
+    /// Read the bearer token from this file (its first line).
+    #[arg(long, env = "CATAPULT_TOKEN_FILE", conflicts_with = "token")]
+    pub token_file: Option<PathBuf>,
+    /// `Host` names (with port) the service answers besides its bound address
+    /// (`localhost:PORT` too when bound to loopback); comma-separated. Bound to an
+    /// unspecified address (0.0.0.0) with none given, any host is accepted.
+    #[arg(long, env = "CATAPULT_ALLOWED_HOSTS", value_delimiter = ',')]
+    pub allowed_hosts: Vec<String>,
+    /// Origins (`scheme://host:port`) besides the service's own that may POST;
+    /// comma-separated.
+    #[arg(long, env = "CATAPULT_ALLOWED_ORIGINS", value_delimiter = ',')]
+    pub allowed_origins: Vec<String>,
+    /// Most open connections; more are closed at once (and logged).
+    #[arg(long, env = "CATAPULT_MAX_CONNECTIONS", default_value_t = 256)]
+    pub max_connections: usize,
+    /// Longest time a client may take to send a request's headers (s); the connection is
+    /// closed then. It also bounds an idle keep-alive connection's wait for its next request.
+    #[arg(long, env = "CATAPULT_HEADER_TIMEOUT_SECONDS", default_value_t = 10.0)]
+    pub header_timeout_seconds: f64,
+    /// Longest a connection may stay open without a request in progress (s).
+    #[arg(long, env = "CATAPULT_IDLE_TIMEOUT_SECONDS", default_value_t = 60.0)]
+    pub idle_timeout_seconds: f64,
+    /// Longest request target (bytes); longer ones get 414.
+    #[arg(long, env = "CATAPULT_MAX_URI_BYTES", default_value_t = 8192)]
+    pub max_uri_bytes: usize,
+    /// Most new cases (and, separately, studies) recorded in any hour, cached or not;
+    /// more get 429.
+    #[arg(long, env = "CATAPULT_MAX_NEW_PER_HOUR", default_value_t = 20_000)]
+    pub max_new_per_hour: i64,
+    /// Largest body of one read of stored output (frames); more needs `?every=N`.
+    #[arg(long, env = "CATAPULT_MAX_RESPONSE_BYTES", default_value_t = 256 << 20)]
+    pub max_response_bytes: u64,
     /// Largest request body (bytes).
     #[arg(long, env = "CATAPULT_MAX_BODY_BYTES", default_value_t = 1 << 20)]
     pub max_body_bytes: usize,
@@ -80,6 +116,24 @@ pub struct ServiceConfig {
     /// Budget: most cells of one axisymmetric chamber grid.
     #[arg(long, env = "CATAPULT_MAX_CELLS", default_value_t = Budget::default().max_cells)]
     pub max_cells: usize,
+    /// Run budget: most integrator steps of one run.
+    #[arg(long, env = "CATAPULT_MAX_STEPS", default_value_t = RunBudget::default().max_steps)]
+    pub max_steps: u64,
+    /// Run budget: longest wall-clock time of one run (s).
+    #[arg(long, env = "CATAPULT_MAX_RUN_SECONDS", default_value_t = RunBudget::default().max_wall_seconds)]
+    pub max_run_seconds: f64,
+    /// Run budget: most control events of one run.
+    #[arg(long, env = "CATAPULT_MAX_EVENTS", default_value_t = RunBudget::default().max_events)]
+    pub max_events: usize,
+    /// Run budget: most rows of one run's time series.
+    #[arg(long, env = "CATAPULT_MAX_SERIES_SAMPLES", default_value_t = RunBudget::default().max_series_samples)]
+    pub max_series_samples: usize,
+    /// Run budget: most cells over all the field frames of one run (frames × cells).
+    #[arg(long, env = "CATAPULT_MAX_FRAME_CELLS", default_value_t = RunBudget::default().max_frame_cells)]
+    pub max_frame_cells: u64,
+    /// Run budget: largest serialised result of one run (bytes).
+    #[arg(long, env = "CATAPULT_MAX_RESULT_BYTES", default_value_t = RunBudget::default().max_result_bytes)]
+    pub max_result_bytes: u64,
     /// Most evaluations one study may ask for.
     #[arg(long, env = "CATAPULT_MAX_STUDY_EVALUATIONS", default_value_t = 5000)]
     pub max_study_evaluations: usize,
@@ -101,7 +155,42 @@ impl ServiceConfig {
             max_frames: self.max_frames,
             max_cell_updates: self.max_cell_updates,
             max_cells: self.max_cells,
+            run: RunBudget {
+                max_steps: self.max_steps,
+                max_wall_seconds: self.max_run_seconds,
+                max_events: self.max_events,
+                max_series_samples: self.max_series_samples,
+                max_frame_cells: self.max_frame_cells,
+                max_result_bytes: self.max_result_bytes,
+            },
         }
+    }
+
+    /// The bearer token: `--token` / `CATAPULT_TOKEN`, or the first line of
+    /// `--token-file` / `CATAPULT_TOKEN_FILE`.
+    pub fn resolve_token(&self) -> Result<Option<BearerToken>, String> {
+        if let Some(token) = &self.token {
+            return Ok(Some(token.clone()));
+        }
+        let Some(path) = &self.token_file else {
+            return Ok(None);
+        };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("reading the token file {}: {e}", path.display()))?;
+        let line = text.lines().next().unwrap_or("").trim();
+        line.parse()
+            .map(Some)
+            .map_err(|e| format!("token file {}: {e}", path.display()))
+    }
+
+    /// Header-read timeout.
+    pub fn header_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.header_timeout_seconds.clamp(0.1, 3600.0))
+    }
+
+    /// Idle-connection timeout.
+    pub fn idle_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.idle_timeout_seconds.clamp(0.1, 86_400.0))
     }
 
     /// Worker threads, resolving the default.
@@ -136,5 +225,21 @@ mod tests {
         assert_eq!(c.bind.to_string(), "127.0.0.1:8080");
         assert_eq!(c.database, "catapult.db");
         assert_eq!(c.budget(), Budget::default());
+    }
+
+    #[test]
+    fn token_from_a_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("token");
+        std::fs::write(&path, "fr0m-file\nignored\n").unwrap();
+        let c = <ServiceConfig as clap::Parser>::parse_from([
+            "serve",
+            "--token-file",
+            path.to_str().unwrap(),
+        ]);
+        let token = c.resolve_token().unwrap().unwrap();
+        assert!(token.matches("fr0m-file"));
+        std::fs::write(&path, "\n").unwrap();
+        assert!(c.resolve_token().is_err());
     }
 }

@@ -4,7 +4,7 @@
 use super::pool::{Progress, RunFailure};
 use super::ServiceState;
 use crate::case::Case;
-use crate::store::{ClaimedJob, JobKind, JobStatus, ResultPart};
+use crate::store::{ClaimedJob, JobKind, JobStatus, ResultPart, StoreError, Suspects};
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -12,22 +12,65 @@ use std::time::{Duration, Instant};
 
 /// Progress is written and broadcast at most this often (the ~5 per second of the contract).
 const TICK: Duration = Duration::from_millis(200);
-/// A job whose run was interrupted this many times (it brings its worker down) fails.
+/// A job whose lease was taken back this many times fails.
 const MAX_ATTEMPTS: i64 = 5;
+
+/// Jobs this process holds, and whether one of them is a suspect (its process died
+/// under it before): a suspect runs alone, so that a second crash is surely its own.
+#[derive(Debug, Default)]
+pub struct Claims {
+    held: std::sync::atomic::AtomicUsize,
+    suspect: AtomicBool,
+    gate: tokio::sync::Mutex<()>,
+}
+
+/// Claim a job of `kind` unless a suspect runs here: a suspect only when nothing else
+/// runs here, else a job that is not one.
+async fn claim(state: &ServiceState, kind: JobKind) -> Result<Option<ClaimedJob>, StoreError> {
+    let claims = &state.claims;
+    let _gate = claims.gate.lock().await;
+    if claims.suspect.load(Ordering::Acquire) {
+        return Ok(None);
+    }
+    let lease = state.config.lease_ms();
+    let store = &state.store;
+    let mut job = None;
+    if claims.held.load(Ordering::Acquire) == 0 {
+        job = store
+            .claim(kind, &state.owner, lease, MAX_ATTEMPTS, Suspects::Only)
+            .await?;
+    }
+    if job.is_none() {
+        job = store
+            .claim(kind, &state.owner, lease, MAX_ATTEMPTS, Suspects::Exclude)
+            .await?;
+    }
+    if let Some(job) = &job {
+        claims.held.fetch_add(1, Ordering::AcqRel);
+        if job.suspect {
+            tracing::warn!(id = %job.id, ?kind, "running alone a job whose process died under it");
+            claims.suspect.store(true, Ordering::Release);
+        }
+    }
+    Ok(job)
+}
 
 /// Claim and run jobs of `kind` until shutdown.
 pub(super) async fn job_loop(state: Arc<ServiceState>, kind: JobKind) {
-    let lease = state.config.lease_ms();
     while !state.shutting_down() {
-        match state
-            .store
-            .claim(kind, &state.owner, lease, MAX_ATTEMPTS)
-            .await
-        {
-            Ok(Some(job)) => match kind {
-                JobKind::Case => run_case(&state, job).await,
-                JobKind::Study => super::study::run_study_job(&state, job).await,
-            },
+        match claim(&state, kind).await {
+            Ok(Some(job)) => {
+                let suspect = job.suspect;
+                match kind {
+                    JobKind::Case => run_case(&state, job).await,
+                    JobKind::Study => super::study::run_study_job(&state, job).await,
+                }
+                state.claims.held.fetch_sub(1, Ordering::AcqRel);
+                if suspect {
+                    state.claims.suspect.store(false, Ordering::Release);
+                    state.wake.notify_waiters();
+                }
+            }
             Ok(None) => {
                 tokio::select! {
                     _ = state.wake.notified() => {}
@@ -172,7 +215,12 @@ async fn run_case(state: &ServiceState, job: ClaimedJob) {
     match outcome {
         Ok((_, stored)) => {
             if let Err(e) = state.store.put_result(&hash, &stored).await {
+                // Not run again: the same run would meet the same storage error.
                 tracing::error!(error = %e, id, "storing a result failed");
+                let reason = format!("storing the result failed: {e}");
+                if finish(state, JobKind::Case, id, JobStatus::Failed, Some(&reason)).await {
+                    state.events.case(id, "failed", progress.get());
+                }
                 return;
             }
             if finish(state, JobKind::Case, id, JobStatus::Succeeded, None).await {

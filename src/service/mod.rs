@@ -3,6 +3,7 @@
 
 pub mod config;
 pub mod events;
+mod connections;
 mod jobs;
 pub mod pool;
 pub mod study;
@@ -30,6 +31,8 @@ pub enum ServiceError {
     Pool(#[from] rayon::ThreadPoolBuildError),
     #[error("listener: {0}")]
     Io(#[from] std::io::Error),
+    #[error("configuration: {0}")]
+    Config(String),
 }
 
 /// Cancel flags of the jobs running in this process, by job id.
@@ -82,6 +85,12 @@ pub struct ServiceState {
     /// Queued and running jobs as last counted (refreshed every 200 ms), so `/healthz`
     /// answers without waiting on the database while the queue is busy.
     pub queue_counts: QueueCounts,
+    /// Jobs this process holds (a suspect runs alone).
+    pub claims: jobs::Claims,
+    /// What requests must look like to be served (hosts, origins).
+    pub guard: crate::http::RequestGuard,
+    /// Reads of large stored output (series, frames) at once; more wait.
+    pub big_reads: tokio::sync::Semaphore,
     shutdown: watch::Receiver<bool>,
 }
 
@@ -137,6 +146,15 @@ impl Service {
     /// Open the store, take back jobs left running by a previous process, start the
     /// solver pool, the case and study loops and the lease reaper.
     pub async fn start(config: ServiceConfig) -> Result<Service, ServiceError> {
+        Self::start_on(config, None).await
+    }
+
+    /// [`Service::start`] for a listener bound to `bound` (its `Host` is then accepted).
+    pub async fn start_on(
+        mut config: ServiceConfig,
+        bound: Option<std::net::SocketAddr>,
+    ) -> Result<Service, ServiceError> {
+        config.token = config.resolve_token().map_err(ServiceError::Config)?;
         let store = Store::open(&config.database).await?;
         for kind in [JobKind::Case, JobKind::Study] {
             let n = store.requeue_stale(kind, true).await?;
@@ -144,7 +162,8 @@ impl Service {
                 tracing::info!(?kind, jobs = n, "re-queued jobs left running");
             }
         }
-        let pool = SolverPool::new(config.worker_count())?;
+        let pool = SolverPool::new(config.worker_count(), config.budget())?;
+        let guard = crate::http::RequestGuard::new(&config, bound.unwrap_or(config.bind));
         let (stop, shutdown) = watch::channel(false);
         let state = Arc::new(ServiceState {
             store,
@@ -154,6 +173,9 @@ impl Service {
             owner: format!("catapult-{}", uuid::Uuid::new_v4()),
             pool,
             queue_counts: QueueCounts::default(),
+            claims: jobs::Claims::default(),
+            guard,
+            big_reads: tokio::sync::Semaphore::new(BIG_READS),
             shutdown,
             config,
         });
@@ -207,6 +229,9 @@ impl Service {
     }
 }
 
+/// Reads of large stored output served at once.
+const BIG_READS: usize = 2;
+
 /// Serve the API and dashboard on `listener` until `stop` resolves, then shut down
 /// gracefully (open event streams end, running jobs go back to the queue).
 pub async fn serve(
@@ -214,7 +239,7 @@ pub async fn serve(
     listener: TcpListener,
     stop: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServiceError> {
-    let service = Service::start(config).await?;
+    let service = Service::start_on(config, Some(listener.local_addr()?)).await?;
     let app = crate::http::app(crate::http::AppState(service.state()));
     let state = service.state();
     let stop_tx = service.stop.clone();
@@ -224,9 +249,7 @@ pub async fn serve(
         let _ = stop_tx.send(true);
         state.running.cancel_all();
     };
-    let served = axum::serve(listener, app)
-        .with_graceful_shutdown(graceful)
-        .await;
+    let served = connections::serve(listener, app, &service.state.config, graceful).await;
     service.shutdown().await;
     Ok(served?)
 }

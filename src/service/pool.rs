@@ -1,7 +1,11 @@
 //! The solver worker pool: dedicated threads (never the async runtime's) that run cases,
 //! catching panics, serialising the output for the store on the same thread.
+//!
+//! Every case the pool runs (a posted case, a study's design, scenario or verification)
+//! is validated against the service's [`Budget`] first and runs under its run budget.
 
-use crate::case::Case;
+use crate::case::{Budget, Case};
+use crate::solver::budget::check_result_bytes;
 use crate::solver::{self, RunHooks, RunResult, SolverError};
 use crate::store::StoredOutput;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -37,16 +41,20 @@ impl Progress {
 /// A fixed set of solver threads with a FIFO queue.
 pub struct SolverPool {
     threads: rayon::ThreadPool,
+    budget: Arc<Budget>,
 }
 
 impl SolverPool {
-    pub fn new(workers: usize) -> Result<SolverPool, rayon::ThreadPoolBuildError> {
+    pub fn new(workers: usize, budget: Budget) -> Result<SolverPool, rayon::ThreadPoolBuildError> {
         let threads = rayon::ThreadPoolBuilder::new()
             .num_threads(workers)
             .thread_name(|i| format!("solver-{i}"))
             .start_handler(|_| yield_to_the_api())
             .build()?;
-        Ok(SolverPool { threads })
+        Ok(SolverPool {
+            threads,
+            budget: Arc::new(budget),
+        })
     }
 
     pub fn workers(&self) -> usize {
@@ -61,11 +69,12 @@ impl SolverPool {
         progress: Arc<Progress>,
     ) -> oneshot::Receiver<Solved> {
         let (tx, rx) = oneshot::channel();
+        let budget = self.budget.clone();
         self.threads.spawn_fifo(move || {
             let outcome = if cancel.load(Ordering::Relaxed) {
                 Err(RunFailure::Cancelled)
             } else {
-                solve(&case, &cancel, &progress)
+                solve(&case, &cancel, &progress, &budget)
             };
             // The job may have given up waiting; nothing to do then.
             let _ = tx.send(outcome);
@@ -93,13 +102,34 @@ pub(super) fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "unknown panic".into())
 }
 
-/// Run one case on this thread, a panic becoming a failure with its message.
-pub fn solve(case: &Case, cancel: &AtomicBool, progress: &Progress) -> Solved {
+/// The case name that makes a run abort its process (`CATAPULT_TEST_ABORT_ON`): a hidden
+/// trigger for the crash-recovery tests only.
+fn abort_trigger() -> Option<&'static str> {
+    static NAME: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+    NAME.get_or_init(|| std::env::var("CATAPULT_TEST_ABORT_ON").ok().filter(|n| !n.is_empty()))
+        .as_deref()
+}
+
+/// Run one case on this thread under `budget`, a panic becoming a failure with its
+/// message. The case is validated against `budget` first: a design, scenario or
+/// verification a study builds gets the checks a posted case gets.
+pub fn solve(case: &Case, cancel: &AtomicBool, progress: &Progress, budget: &Budget) -> Solved {
+    if let Err(errors) = case.validate(budget) {
+        return Err(RunFailure::Failed(format!(
+            "invalid case: {}",
+            errors.to_string().replace('\n', "; ")
+        )));
+    }
+    if abort_trigger() == Some(case.name.as_str()) {
+        tracing::error!(name = %case.name, "CATAPULT_TEST_ABORT_ON: aborting the process");
+        std::process::abort();
+    }
     let report = |f: f64| progress.set(f);
     let hooks = RunHooks {
         progress: Some(&report),
         cancel: Some(cancel),
         parallel: false,
+        budget: Some(&budget.run),
     };
     let output = match catch_unwind(AssertUnwindSafe(|| solver::run(case, &hooks))) {
         Ok(Ok(output)) => output,
@@ -112,24 +142,54 @@ pub fn solve(case: &Case, cancel: &AtomicBool, progress: &Progress) -> Solved {
             )))
         }
     };
-    let serialise = || -> Result<StoredOutput, serde_json::Error> {
-        Ok(StoredOutput {
-            fidelity: output.result.fidelity.as_str().to_string(),
-            feasible: output.result.feasible,
-            metrics: serde_json::to_string(&output.result.metrics)?,
-            result: serde_json::to_string(&output.result)?,
-            series: serde_json::to_string(&output.series)?,
-            frames: output
-                .frames
-                .as_ref()
-                .map(serde_json::to_string)
-                .transpose()?,
-        })
-    };
-    match serialise() {
+    let mut output = output;
+    let frames = output.frames.take();
+    match serialise(&output, frames, budget) {
         Ok(stored) => Ok((output.result, stored)),
-        Err(e) => Err(RunFailure::Failed(format!(
-            "result not serialisable (non-finite value?): {e}"
-        ))),
+        Err(e) => Err(RunFailure::Failed(e)),
     }
+}
+
+/// The output's parts as stored: the frames one by one (the header apart), each part
+/// counted against `max_result_bytes` as it is written.
+fn serialise(
+    output: &solver::RunOutput,
+    frames: Option<solver::FieldFrames>,
+    budget: &Budget,
+) -> Result<StoredOutput, String> {
+    let over = |e: SolverError| e.to_string();
+    let metrics = json(&output.result.metrics)?;
+    let result = json(&output.result)?;
+    let series = json(&output.series)?;
+    let mut bytes = (metrics.len() + result.len() + series.len()) as u64;
+    check_result_bytes(&budget.run, bytes).map_err(over)?;
+    let (header, frame_parts) = match frames {
+        None => (None, Vec::new()),
+        Some(mut frames) => {
+            let list = std::mem::take(&mut frames.frames);
+            let header = json(&frames)?;
+            let mut parts = Vec::with_capacity(list.len());
+            for frame in list {
+                let part = json(&frame)?;
+                bytes += part.len() as u64 + 1;
+                check_result_bytes(&budget.run, bytes).map_err(over)?;
+                parts.push(part);
+            }
+            (Some(header), parts)
+        }
+    };
+    Ok(StoredOutput {
+        fidelity: output.result.fidelity.as_str().to_string(),
+        feasible: output.result.feasible,
+        metrics,
+        result,
+        series,
+        frames: header,
+        frame_parts,
+    })
+}
+
+fn json<T: serde::Serialize>(value: &T) -> Result<String, String> {
+    serde_json::to_string(value)
+        .map_err(|e| format!("result not serialisable (non-finite value?): {e}"))
 }

@@ -165,18 +165,21 @@ impl StudyProgress {
         if evaluation.error.as_deref() == Some(CANCELLED_RUN) {
             return;
         }
-        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
         let Ok(value) = serde_json::to_value(evaluation) else {
             return;
         };
         let (store, id) = (&self.state.store, self.id.as_str());
         let index = evaluation.index as i64;
-        if let Err(e) = self
+        match self
             .runtime
             .block_on(store.put_evaluation(id, index, &value.to_string()))
         {
-            tracing::error!(error = %e, study = id, "storing an evaluation failed");
+            // The study is no longer running (cancelled): it adds no evaluations.
+            Ok(false) => return,
+            Ok(true) => {}
+            Err(e) => tracing::error!(error = %e, study = id, "storing an evaluation failed"),
         }
+        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
         let new_best = self.improve_best(evaluation).then(|| value.to_string());
         if let Err(e) =
             self.runtime
@@ -284,6 +287,10 @@ pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
     .await;
     state.running.remove(id);
     let status = match outcome {
+        Ok(Ok(result)) if all_failed(&result).is_some() => {
+            let reason = all_failed(&result).unwrap_or_default();
+            finish_study(state, id, JobStatus::Failed, Some(&reason)).await
+        }
         Ok(Ok(result)) => match serde_json::to_string(&result) {
             Ok(json) => match state.store.set_study_result(id, &state.owner, &json).await {
                 Ok(true) => finish_study(state, id, JobStatus::Succeeded, None).await,
@@ -311,6 +318,25 @@ pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
     if let Some(status) = status {
         progress.announce(status);
     }
+}
+
+/// When every evaluation of a study failed: the reason, naming the commonest error.
+fn all_failed(result: &crate::optimise::StudyResult) -> Option<String> {
+    let errors: Vec<&str> = result
+        .evaluations
+        .iter()
+        .map(|e| e.error.as_deref())
+        .collect::<Option<Vec<_>>>()?;
+    let mut counts: std::collections::BTreeMap<&str, usize> = Default::default();
+    for e in &errors {
+        *counts.entry(e).or_default() += 1;
+    }
+    let (commonest, n) = counts.into_iter().max_by_key(|&(_, n)| n)?;
+    Some(format!(
+        "every evaluation failed ({} of them); the commonest reason ({n} of {}): {commonest}",
+        errors.len(),
+        errors.len()
+    ))
 }
 
 /// Record the end of a study this process held; the status when it was recorded.

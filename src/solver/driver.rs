@@ -14,6 +14,7 @@ use super::metrics::{Phase, Recorder};
 use super::output::{
     Constraints, FieldFrames, Metrics, RunOutput, RunResult, Sample, Series, Stats, Verdict,
 };
+use super::budget::{Meter, RunBudget};
 use super::{RunHooks, SolverError};
 use crate::case::{Case, DriveSide};
 use std::time::Instant;
@@ -39,6 +40,7 @@ struct Run<'a> {
     initial_mass: f64,
     initial_energy: f64,
     cell_updates: u64,
+    meter: Meter<'a>,
 }
 
 fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N]) -> Tolerances {
@@ -162,17 +164,19 @@ impl<'a> Run<'a> {
     }
 
     /// Series rows at the sample times in (t0, end] of the step.
-    fn emit_samples(&mut self, dense: &Dense<N>, end: f64) {
+    fn emit_samples(&mut self, dense: &Dense<N>, end: f64) -> Result<(), SolverError> {
         let interval = self.case.solver.series_interval;
         let n = self.launcher.mechanics.tackle_ratio;
         let mut y = [0.0; N];
         while self.next_sample <= end + 1e-15 {
             let t = self.next_sample;
+            self.meter.series_row(self.series.len(), t)?;
             dense.at(t, &mut y);
             let s = self.launcher.snapshot(t, &y);
             self.series.push(&sample(&s, t, n));
             self.next_sample = (self.series.len() as f64) * interval;
         }
+        Ok(())
     }
 
     /// The earliest state event inside the step, if any: (time, trigger). Each event
@@ -222,7 +226,12 @@ impl<'a> Run<'a> {
     }
 
     /// Fire `first` and every other trigger already positive at (t, y); log a series row.
-    fn fire_events(&mut self, first: Option<Trigger>, t: f64, y: &[f64; N]) {
+    fn fire_events(
+        &mut self,
+        first: Option<Trigger>,
+        t: f64,
+        y: &[f64; N],
+    ) -> Result<(), SolverError> {
         if let Some(trig) = first {
             self.control.fire(trig, &mut self.launcher, t, y);
         }
@@ -242,11 +251,14 @@ impl<'a> Run<'a> {
         }
         let s = self.launcher.snapshot(t, y);
         let n = self.launcher.mechanics.tackle_ratio;
+        self.meter.event(self.control.events.len(), t)?;
         if self.series.t.last().is_none_or(|&last| last < t) {
+            self.meter.series_row(self.series.len(), t)?;
             self.series.push(&sample(&s, t, n));
         }
         let phase = self.phase();
         self.recorder.point(&s, &phase);
+        Ok(())
     }
 
     /// Advance the launcher from the integrator's time toward `until`, stopping early at
@@ -261,6 +273,7 @@ impl<'a> Run<'a> {
             if hooks.cancelled() {
                 return Err(SolverError::Cancelled { t: it.t });
             }
+            self.meter.step(it.t)?;
             let y0 = it.y;
             let dense = it.step(&self.launcher, until).map_err(|e| match e {
                 StepError::Underflow { t, h } => SolverError::StepUnderflow { t, dt: h },
@@ -276,13 +289,13 @@ impl<'a> Run<'a> {
             let end = event.map_or(dense.t1(), |(te, _)| te);
             let phase = self.phase();
             self.recorder.step(&self.launcher, &dense, end, &phase);
-            self.emit_samples(&dense, end);
+            self.emit_samples(&dense, end)?;
             let mut y = [0.0; N];
             dense.at(end, &mut y);
             let s = self.launcher.snapshot(end, &y);
             self.check_physical(end, &s)?;
             if let Some((te, trig)) = event {
-                self.fire_events(Some(trig), te, &y);
+                self.fire_events(Some(trig), te, &y)?;
                 it.restart(&self.launcher, te, y);
                 return Ok(true);
             }
@@ -292,7 +305,7 @@ impl<'a> Run<'a> {
                 .is_some_and(|te| te <= it.t + 1e-12)
             {
                 let y = it.y;
-                self.fire_events(None, it.t, &y);
+                self.fire_events(None, it.t, &y)?;
                 it.restart(&self.launcher, it.t, y);
                 return Ok(true);
             }
@@ -321,6 +334,8 @@ pub fn simulate(
     hooks: &RunHooks,
 ) -> Result<RunOutput, SolverError> {
     let started = Instant::now();
+    let default_budget = RunBudget::default();
+    let budget = hooks.budget.unwrap_or(&default_budget);
     let mut launcher = Launcher::new(case);
     let y = launcher.initial_state(case);
     let mut control = Controller::new(case);
@@ -337,6 +352,7 @@ pub fn simulate(
         initial_mass: 0.0,
         initial_energy: 0.0,
         cell_updates: 0,
+        meter: Meter::new(budget),
         launcher,
     };
     if let Chambers::Field(field) = &chambers {
@@ -352,7 +368,7 @@ pub fn simulate(
     let phase = run.phase();
     run.recorder.point(&s0, &phase);
     let mut frames = FrameLog::new(case, &chambers);
-    frames.capture(&chambers, 0.0, 0.0);
+    frames.capture(&chambers, 0.0, 0.0, &mut run.meter)?;
     let mut next_progress = 0.0;
     while it.t < t_end {
         match &mut chambers {
@@ -388,9 +404,10 @@ pub fn simulate(
                     v1: y1[ix::V],
                 };
                 run.cell_updates += field.advance(t0, it.t - t0, &motion, &deliveries)?;
+                run.meter.check_clock(it.t)?;
             }
         }
-        frames.capture(&chambers, it.t, it.y[ix::X]);
+        frames.capture(&chambers, it.t, it.y[ix::X], &mut run.meter)?;
         if it.t >= next_progress {
             hooks.report(it.t / t_end);
             next_progress = it.t + 0.01 * t_end;
@@ -428,7 +445,10 @@ pub fn simulate(
     let result = RunResult {
         case_hash: case.canonical_hash(),
         fidelity: case.solver.fidelity,
-        feasible: constraints.all_ok(),
+        // No launch (no release, no exit speed) is never a feasible design.
+        feasible: constraints.all_ok()
+            && metrics.release_time.is_some()
+            && metrics.uav_exit_speed.is_some(),
         constraints,
         metrics,
         events: run.control.events,
@@ -488,13 +508,22 @@ impl FrameLog {
         }
     }
 
-    fn capture(&mut self, chambers: &Chambers, t: f64, x: f64) {
+    fn capture(
+        &mut self,
+        chambers: &Chambers,
+        t: f64,
+        x: f64,
+        meter: &mut Meter,
+    ) -> Result<(), SolverError> {
         if let (Some(log), Chambers::Field(field)) = (&mut self.frames, chambers) {
             if t >= self.next - 1e-15 {
-                log.frames.push(field.frame(t, x));
+                let frame = field.frame(t, x);
+                meter.frame((frame.drive.p.len() + frame.cushion.p.len()) as u64, t)?;
+                log.frames.push(frame);
                 self.next = (log.frames.len() as f64) * self.interval;
             }
         }
+        Ok(())
     }
 
     fn finish(self) -> Option<FieldFrames> {

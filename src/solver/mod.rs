@@ -6,6 +6,7 @@
 //! chambers ([`lumped`]) and the axisymmetric finite-volume chambers ([`axisym`]).
 
 pub mod axisym;
+pub mod budget;
 pub mod chambers;
 pub mod control;
 pub mod driver;
@@ -17,6 +18,7 @@ pub mod metrics;
 pub mod output;
 pub mod valves;
 
+pub use budget::RunBudget;
 pub use output::{
     ChamberField, Constraints, Event, EventKind, FieldFrame, FieldFrames, Metrics, RunOutput,
     RunResult, Sample, Series, Stats, Verdict,
@@ -44,6 +46,9 @@ pub enum SolverError {
     /// The case asks for something this build cannot do.
     #[error("unsupported: {0}")]
     Unsupported(String),
+    /// The run went past a limit of its [`RunBudget`] (named by `limit`).
+    #[error("over budget: {limit}: {detail}")]
+    OverBudget { limit: &'static str, detail: String },
 }
 
 /// Callbacks a caller passes into a run.
@@ -57,6 +62,8 @@ pub struct RunHooks<'a> {
     /// For a single run on an otherwise idle machine (the CLI); the service and studies
     /// run cases side by side instead and leave it off. The results do not depend on it.
     pub parallel: bool,
+    /// What the run may spend; `None` = [`RunBudget::default`].
+    pub budget: Option<&'a RunBudget>,
 }
 
 impl RunHooks<'_> {

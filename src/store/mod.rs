@@ -9,8 +9,8 @@
 mod queue;
 mod records;
 
-pub use queue::{CancelOutcome, ClaimedJob, JobKind};
-pub use records::{CaseRow, NewCase, NewStudy, ResultPart, StoredOutput, StudyRow};
+pub use queue::{CancelOutcome, ClaimedJob, JobKind, Suspects, MAX_CRASHES};
+pub use records::{CaseRow, Insert, NewCase, NewStudy, ResultPart, StoredOutput, StudyRow};
 
 use serde::{Deserialize, Serialize};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};

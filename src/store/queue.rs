@@ -31,7 +31,21 @@ pub struct ClaimedJob {
     pub id: String,
     /// The stored (validated) document.
     pub document: String,
+    /// Its process died under it before: it runs alone.
+    pub suspect: bool,
 }
+
+/// Which queued jobs a claim may take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Suspects {
+    /// Only jobs that never were running when their process died.
+    Exclude,
+    /// Only jobs that were (the caller runs nothing else meanwhile).
+    Only,
+}
+
+/// A job that was running when its process died this many times is failed, not claimed.
+pub const MAX_CRASHES: i64 = 2;
 
 /// What cancelling a job did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -46,41 +60,55 @@ pub enum CancelOutcome {
 }
 
 impl Store {
-    /// Claim the oldest queued job of `kind` for `owner` with a lease of `lease_ms`.
-    /// A job already tried `max_attempts` times (it keeps killing its worker) is failed.
+    /// Claim the oldest queued job of `kind` (of those `suspects` admits) for `owner` with
+    /// a lease of `lease_ms`. First, a job whose process died under it [`MAX_CRASHES`]
+    /// times, or that was taken back `max_attempts` times, is failed with the reason.
     pub async fn claim(
         &self,
         kind: JobKind,
         owner: &str,
         lease_ms: i64,
         max_attempts: i64,
+        suspects: Suspects,
     ) -> Result<Option<ClaimedJob>, StoreError> {
         let table = kind.table();
         let now = now_ms();
-        sqlx::query(&format!(
+        let failed = sqlx::query(&format!(
             "UPDATE {table} SET status = 'failed', finished_at = ?1, lease_owner = NULL,
-                 error = 'abandoned: the job was interrupted ' || attempts || ' times'
-             WHERE status = 'queued' AND attempts >= ?2"
+                 lease_until = NULL,
+                 error = CASE WHEN crashes >= ?3
+                     THEN 'the run ended its process ' || crashes || ' times (it was killed, \
+                           aborted or ran out of memory); not retried'
+                     ELSE 'abandoned: the job was interrupted ' || attempts || ' times' END
+             WHERE status = 'queued' AND (attempts >= ?2 OR crashes >= ?3)
+             RETURNING id"
         ))
         .bind(now)
         .bind(max_attempts)
-        .execute(self.pool())
+        .bind(MAX_CRASHES)
+        .fetch_all(self.pool())
         .await?;
+        for row in &failed {
+            tracing::warn!(id = %row.get::<String, _>("id"), ?kind, "a job that crashed its process failed");
+        }
         let row = sqlx::query(&format!(
             "UPDATE {table} SET status = 'running', lease_owner = ?1, lease_until = ?2,
                  started_at = COALESCE(started_at, ?3), attempts = attempts + 1
-             WHERE id = (SELECT id FROM {table} WHERE status = 'queued' ORDER BY rowid LIMIT 1)
+             WHERE id = (SELECT id FROM {table} WHERE status = 'queued'
+                             AND (crashes > 0) = ?4 ORDER BY rowid LIMIT 1)
                AND status = 'queued'
-             RETURNING id, document"
+             RETURNING id, document, crashes"
         ))
         .bind(owner)
         .bind(now + lease_ms)
         .bind(now)
+        .bind(suspects == Suspects::Only)
         .fetch_optional(self.pool())
         .await?;
         Ok(row.map(|r| ClaimedJob {
             id: r.get("id"),
             document: r.get("document"),
+            suspect: r.get::<i64, _>("crashes") > 0,
         }))
     }
 
@@ -173,14 +201,22 @@ impl Store {
 
     /// Put back into the queue the running jobs whose lease ended before now; with
     /// `all_running`, every running job (start-up of the only service on this file).
+    /// Those left running at start-up had their process die under them (a graceful stop
+    /// releases its jobs): each counts a crash, not an attempt, and runs alone next time.
     pub async fn requeue_stale(&self, kind: JobKind, all_running: bool) -> Result<u64, StoreError> {
         let table = kind.table();
-        let cutoff = if all_running { i64::MAX } else { now_ms() };
+        let (cutoff, crashed) = if all_running {
+            (i64::MAX, 1)
+        } else {
+            (now_ms(), 0)
+        };
         let done = sqlx::query(&format!(
-            "UPDATE {table} SET status = 'queued', lease_owner = NULL, lease_until = NULL
+            "UPDATE {table} SET status = 'queued', lease_owner = NULL, lease_until = NULL,
+                 crashes = crashes + ?2, attempts = MAX(attempts - ?2, 0)
              WHERE status = 'running' AND (lease_until IS NULL OR lease_until < ?1)"
         ))
         .bind(cutoff)
+        .bind(crashed)
         .execute(self.pool())
         .await?;
         Ok(done.rows_affected())

@@ -78,8 +78,25 @@ pub struct StoredOutput {
     pub metrics: String,
     pub result: String,
     pub series: String,
+    /// The frames' header (`FieldFrames` with an empty `frames` list).
     pub frames: Option<String>,
+    /// Each `FieldFrame`, in order, stored one row each.
+    pub frame_parts: Vec<String>,
 }
+
+/// What inserting a case or a study did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Insert {
+    /// Recorded with this status.
+    Recorded(JobStatus),
+    /// Not recorded: the queue holds its most jobs.
+    QueueFull,
+    /// Not recorded: the hour's most new records are there already.
+    HourFull,
+}
+
+/// One hour (ms).
+const HOUR_MS: i64 = 3_600_000;
 
 /// One of the stored parts of a result.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -152,12 +169,15 @@ fn study_row(row: &SqliteRow, full: bool) -> StudyRow {
 
 impl Store {
     /// Queue a case, or record it as succeeded at once when its result is stored
-    /// already. None when the queue holds `max_queued` cases (nothing is stored then).
+    /// already. Refused (nothing stored) when the queue holds `max_queued` cases or the
+    /// last hour recorded `max_per_hour` new ones, cached or not.
     pub async fn insert_case(
         &self,
         case: &NewCase,
         max_queued: i64,
-    ) -> Result<Option<JobStatus>, StoreError> {
+        max_per_hour: i64,
+    ) -> Result<Insert, StoreError> {
+        let now = now_ms();
         let status: Option<String> = sqlx::query_scalar(
             "INSERT INTO cases (id, name, case_hash, fidelity, document, status, progress,
                                 created_at, started_at, finished_at)
@@ -168,8 +188,8 @@ impl Store {
                     CASE WHEN cached THEN ?6 END,
                     CASE WHEN cached THEN ?6 END
              FROM (SELECT EXISTS (SELECT 1 FROM results WHERE case_hash = ?3) AS cached)
-             WHERE cached
-                OR (SELECT COUNT(*) FROM cases WHERE status = 'queued') < ?7
+             WHERE (cached OR (SELECT COUNT(*) FROM cases WHERE status = 'queued') < ?7)
+               AND (SELECT COUNT(*) FROM cases WHERE created_at > ?6 - ?9) < ?8
              RETURNING status",
         )
         .bind(&case.id)
@@ -177,11 +197,40 @@ impl Store {
         .bind(&case.case_hash)
         .bind(&case.fidelity)
         .bind(&case.document)
-        .bind(now_ms())
+        .bind(now)
         .bind(max_queued)
+        .bind(max_per_hour)
+        .bind(HOUR_MS)
         .fetch_optional(self.pool())
         .await?;
-        Ok(status.and_then(|s| s.parse().ok()))
+        self.insert_outcome("cases", status, now, max_per_hour).await
+    }
+
+    /// Why an insert into `table` returned `status` (None = refused).
+    async fn insert_outcome(
+        &self,
+        table: &str,
+        status: Option<String>,
+        now: i64,
+        max_per_hour: i64,
+    ) -> Result<Insert, StoreError> {
+        if let Some(status) = status {
+            return Ok(Insert::Recorded(
+                status.parse().unwrap_or(JobStatus::Queued),
+            ));
+        }
+        let recent: i64 = sqlx::query_scalar(&format!(
+            "SELECT COUNT(*) FROM {table} WHERE created_at > ?1 - ?2"
+        ))
+        .bind(now)
+        .bind(HOUR_MS)
+        .fetch_one(self.pool())
+        .await?;
+        Ok(if recent >= max_per_hour {
+            Insert::HourFull
+        } else {
+            Insert::QueueFull
+        })
     }
 
     /// One case with its document.
@@ -221,9 +270,11 @@ impl Store {
         Ok((rows.iter().map(|r| case_row(r, false)).collect(), total))
     }
 
-    /// Store a run's output under its case hash (the first one stored wins).
+    /// Store a run's output under its case hash (the first one stored wins), its frames
+    /// one row each, in one transaction.
     pub async fn put_result(&self, case_hash: &str, out: &StoredOutput) -> Result<(), StoreError> {
-        sqlx::query(
+        let mut tx = self.pool().begin().await?;
+        let inserted = sqlx::query(
             "INSERT OR IGNORE INTO results
                  (case_hash, fidelity, feasible, metrics, result, series, frames, created_at)
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
@@ -236,9 +287,77 @@ impl Store {
         .bind(&out.series)
         .bind(&out.frames)
         .bind(now_ms())
-        .execute(self.pool())
+        .execute(&mut *tx)
         .await?;
+        if inserted.rows_affected() == 1 {
+            for (idx, frame) in out.frame_parts.iter().enumerate() {
+                sqlx::query("INSERT INTO result_frames (case_hash, idx, frame) VALUES (?1, ?2, ?3)")
+                    .bind(case_hash)
+                    .bind(idx as i64)
+                    .bind(frame)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+        }
+        tx.commit().await?;
         Ok(())
+    }
+
+    /// Number of frames stored one by one for `case_hash` (0 for a result stored whole).
+    pub async fn frame_count(&self, case_hash: &str) -> Result<i64, StoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT COUNT(*) FROM result_frames WHERE case_hash = ?1")
+                .bind(case_hash)
+                .fetch_one(self.pool())
+                .await?,
+        )
+    }
+
+    /// Bytes of the stored frames a read with `every` (every N-th and the last, index
+    /// `last`) selects.
+    pub async fn frames_bytes(
+        &self,
+        case_hash: &str,
+        every: i64,
+        last: i64,
+    ) -> Result<i64, StoreError> {
+        Ok(sqlx::query_scalar(
+            "SELECT COALESCE(SUM(LENGTH(frame)), 0) FROM result_frames
+             WHERE case_hash = ?1 AND (idx % ?2 = 0 OR idx = ?3)",
+        )
+        .bind(case_hash)
+        .bind(every.max(1))
+        .bind(last)
+        .fetch_one(self.pool())
+        .await?)
+    }
+
+    /// Up to `limit` stored frames with index ≥ `from` that a read with `every` selects:
+    /// (index, `FieldFrame` JSON), by index.
+    pub async fn frames_page(
+        &self,
+        case_hash: &str,
+        from: i64,
+        every: i64,
+        last: i64,
+        limit: i64,
+    ) -> Result<Vec<(i64, String)>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT idx, frame FROM result_frames
+             WHERE case_hash = ?1 AND idx >= ?2 AND (idx % ?3 = 0 OR idx = ?4)
+             ORDER BY idx LIMIT ?5",
+        )
+        .bind(case_hash)
+        .bind(from)
+        .bind(every.max(1))
+        .bind(last)
+        .bind(limit)
+        .fetch_all(self.pool())
+        .await?;
+        Ok(rows
+            .iter()
+            .map(|r| (r.get("idx"), r.get("frame")))
+            .collect())
     }
 
     /// One stored part of the result of `case_hash`: None when there is no result;
@@ -258,16 +377,20 @@ impl Store {
         Ok(row.map(|r| r.get("part")))
     }
 
-    /// Queue a study. None when the queue holds `max_queued` studies.
+    /// Queue a study. Refused when the queue holds `max_queued` studies or the last hour
+    /// recorded `max_per_hour` new ones.
     pub async fn insert_study(
         &self,
         study: &NewStudy,
         max_queued: i64,
-    ) -> Result<Option<JobStatus>, StoreError> {
+        max_per_hour: i64,
+    ) -> Result<Insert, StoreError> {
+        let now = now_ms();
         let status: Option<String> = sqlx::query_scalar(
             "INSERT INTO studies (id, name, method, max_evaluations, document, status, created_at)
              SELECT ?1, ?2, ?3, ?4, ?5, 'queued', ?6
              WHERE (SELECT COUNT(*) FROM studies WHERE status = 'queued') < ?7
+               AND (SELECT COUNT(*) FROM studies WHERE created_at > ?6 - ?9) < ?8
              RETURNING status",
         )
         .bind(&study.id)
@@ -275,11 +398,13 @@ impl Store {
         .bind(&study.method)
         .bind(study.max_evaluations)
         .bind(&study.document)
-        .bind(now_ms())
+        .bind(now)
         .bind(max_queued)
+        .bind(max_per_hour)
+        .bind(HOUR_MS)
         .fetch_optional(self.pool())
         .await?;
-        Ok(status.and_then(|s| s.parse().ok()))
+        self.insert_outcome("studies", status, now, max_per_hour).await
     }
 
     /// One study with its document and result.
@@ -319,22 +444,25 @@ impl Store {
         Ok((rows.iter().map(|r| study_row(r, false)).collect(), total))
     }
 
-    /// Store one evaluation of a study (a re-run after a restart replaces it).
+    /// Store one evaluation of a running study (a re-run after a restart replaces it);
+    /// false, storing nothing, once the study is no longer running (e.g. cancelled).
     pub async fn put_evaluation(
         &self,
         study_id: &str,
         index: i64,
         evaluation: &str,
-    ) -> Result<(), StoreError> {
-        sqlx::query(
-            "INSERT OR REPLACE INTO evaluations (study_id, idx, evaluation) VALUES (?1, ?2, ?3)",
+    ) -> Result<bool, StoreError> {
+        let done = sqlx::query(
+            "INSERT OR REPLACE INTO evaluations (study_id, idx, evaluation)
+             SELECT ?1, ?2, ?3
+             WHERE EXISTS (SELECT 1 FROM studies WHERE id = ?1 AND status = 'running')",
         )
         .bind(study_id)
         .bind(index)
         .bind(evaluation)
         .execute(self.pool())
         .await?;
-        Ok(())
+        Ok(done.rows_affected() == 1)
     }
 
     /// Evaluations of a study with index > `after` (all when None), by index.

@@ -453,9 +453,8 @@ fn collapsing_chamber_fails_with_a_reason() {
 fn cancel_flag_stops_the_run() {
     let flag = std::sync::atomic::AtomicBool::new(true);
     let hooks = solver::RunHooks {
-        progress: None,
         cancel: Some(&flag),
-        parallel: false,
+        ..Default::default()
     };
     assert!(matches!(
         solver::run(&Case::reference(), &hooks),

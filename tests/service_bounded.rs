@@ -1,0 +1,776 @@
+//! Issue 18 over loopback: no valid request can crash, stall or flood the service. Each
+//! finding gets a document of its own: a 422 naming the field, or a run that fails in
+//! bounded time with a reason naming the limit, while the server stays up, its RSS stays
+//! under a bound, and the job beside it succeeds. Also: the request guard (415, 403,
+//! Host), problem+json for 414 and bad paths, connection limits, storage bounds, honest
+//! verdicts, the crash loop (a real `catapult serve` process that aborts), and a
+//! property-based test over the case document.
+
+mod service_support;
+
+use catapult::case::{Budget, Case, CaseError};
+use catapult::solver::{self, RunBudget, RunHooks, SolverError};
+use serde_json::{json, Value};
+use service_support::{reference, start, TestServer};
+use std::io::{Read, Write};
+use std::time::{Duration, Instant};
+
+/// The RSS bound the service must stay under (bytes).
+const RSS_BOUND: u64 = 1 << 30;
+
+/// Resident set of this process (the in-process server's), from /proc/self/status.
+fn rss_bytes(pid: Option<u32>) -> u64 {
+    let path = match pid {
+        Some(p) => format!("/proc/{p}/status"),
+        None => "/proc/self/status".into(),
+    };
+    let status = std::fs::read_to_string(path).unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        .map_or(0, |kb| kb * 1024)
+}
+
+fn set(case: &mut Value, path: &str, value: Value) {
+    let mut slot = case;
+    for part in path.split('.') {
+        slot = &mut slot[part];
+    }
+    *slot = value;
+}
+
+fn with(changes: &[(&str, Value)]) -> Value {
+    let mut case = reference();
+    for (path, value) in changes {
+        set(&mut case, path, value.clone());
+    }
+    case
+}
+
+/// POST a document; (status, body) with the paths of a 422's errors.
+async fn post(server: &TestServer, path: &str, body: &Value) -> (u16, Value, Vec<String>) {
+    let (status, body) = server.post_json(path, body).await;
+    let paths = body["errors"]
+        .as_array()
+        .map(|list| {
+            list.iter()
+                .filter_map(|e| e["path"].as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    (status, body, paths)
+}
+
+/// Findings answered at submission: each document gets a 422 naming its field.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_budget_and_inconsistent_documents_get_422_naming_the_field() {
+    let server = start(|_| {}).await;
+    let axisym = |extra: &[(&str, Value)]| {
+        let mut changes = vec![("solver.fidelity", json!("axisymmetric"))];
+        changes.extend_from_slice(extra);
+        with(&changes)
+    };
+    let cases: Vec<(&str, Value, &str)> = vec![
+        // A relief valve wider than the whole bore (the cover is π·0.16² m²).
+        (
+            "valve larger than its cover",
+            with(&[("valves.rv2.diameter", json!(0.7))]),
+            "valves.rv2.diameter",
+        ),
+        (
+            "ISO 6358 valve larger than its cover",
+            with(&[(
+                "valves.supply",
+                json!({"sonic_conductance": 1e-3, "critical_ratio": 0.3,
+                       "delay": 0.015, "stroke_time": 0.005, "port_radius": 0.1}),
+            )]),
+            "valves.supply.sonic_conductance",
+        ),
+        // The work estimate overflows: a non-finite estimate is over budget.
+        (
+            "vanishing Courant number",
+            axisym(&[("solver.cfl", json!(1e-200))]),
+            "solver",
+        ),
+        (
+            "frames × cells",
+            axisym(&[
+                ("solver.t_end", json!(2e-4)),
+                ("solver.cell_size", json!(2e-4)),
+                ("solver.frames", json!(1500)),
+            ]),
+            "solver.frames",
+        ),
+        (
+            "axisymmetric without a drive dead volume",
+            axisym(&[("cylinder.dead_volume_drive", json!(0.0))]),
+            "cylinder.dead_volume_drive",
+        ),
+        (
+            "axisymmetric without a cushion dead volume",
+            axisym(&[("cylinder.dead_volume_cushion", json!(0.0))]),
+            "cylinder.dead_volume_cushion",
+        ),
+        (
+            "axisymmetric with wall heat transfer",
+            axisym(&[("cylinder.heat_transfer_coefficient", json!(50.0))]),
+            "cylinder.heat_transfer_coefficient",
+        ),
+        (
+            "a series past max_series_samples",
+            with(&[("solver.t_end", json!(9.0)), ("solver.series_interval", json!(3e-5))]),
+            "solver.series_interval",
+        ),
+        (
+            "a name of 300 characters",
+            with(&[("name", json!("n".repeat(300)))]),
+            "name",
+        ),
+    ];
+    for (what, case, field) in cases {
+        let (status, body, paths) = post(&server, "/api/v1/cases", &case).await;
+        assert_eq!(status, 422, "{what}: {body}");
+        assert!(paths.iter().any(|p| p == field), "{what}: {field} not in {paths:?}");
+    }
+
+    // Studies: the verification grid and the variables' whole range pass the same checks.
+    let study = |variables: Value, verify: Option<&str>| {
+        let mut s = json!({
+            "name": "bounded",
+            "case": reference(),
+            "variables": variables,
+            "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
+            "method": "sweep", "samples": 4, "max_evaluations": 4
+        });
+        if let Some(f) = verify {
+            s["verify_fidelity"] = json!(f);
+        }
+        s
+    };
+    // The reference case verified with 0.1 mm cells would need about 280 000 cells
+    // (max_cells = 200 000): the verification is refused at submission.
+    let mut fine = study(
+        json!([{"path": "control.braking_length", "lower": 0.6, "upper": 0.9}]),
+        Some("axisymmetric"),
+    );
+    fine["case"]["solver"]["cell_size"] = json!(1e-4);
+    let (status, body, paths) = post(&server, "/api/v1/studies", &fine).await;
+    assert_eq!(status, 422, "{body}");
+    assert!(paths.iter().any(|p| p == "verify_fidelity"), "{paths:?}");
+    // Each bound alone is valid for a valve on a bigger bore; the corner of both is not.
+    let mut wide = study(
+        json!([
+            {"path": "valves.rv1.diameter", "lower": 0.02, "upper": 0.28},
+            {"path": "cylinder.rod_diameter", "lower": 0.05, "upper": 0.2}
+        ]),
+        None,
+    );
+    wide["case"]["valves"]["rv1"]["diameter"] = json!(0.03);
+    let (status, body, paths) = post(&server, "/api/v1/studies", &wide).await;
+    assert_eq!(status, 422, "{body}");
+    assert!(paths.iter().any(|p| p == "variables"), "{paths:?}: {body}");
+    assert!(body.to_string().contains("corner"), "{body}");
+    // The same study over a range whose corners are valid is accepted.
+    let ok = study(
+        json!([{"path": "valves.rv1.diameter", "lower": 0.02, "upper": 0.05}]),
+        None,
+    );
+    let (status, body, _) = post(&server, "/api/v1/studies", &ok).await;
+    assert_eq!(status, 202, "{body}");
+    server.stop().await;
+}
+
+/// Findings that only show while running: each fails within 10 s past its budget with a
+/// reason naming the limit; the server stays up under the RSS bound and the case beside
+/// them succeeds.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn runs_past_their_budget_fail_in_bounded_time_and_the_neighbour_succeeds() {
+    let budget_s = 3.0;
+    let server = start(|c| {
+        c.workers = Some(2);
+        c.max_run_seconds = budget_s;
+    })
+    .await;
+    let peak = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(rss_bytes(None)));
+    let watch = {
+        let peak = peak.clone();
+        tokio::spawn(async move {
+            loop {
+                peak.fetch_max(rss_bytes(None), std::sync::atomic::Ordering::Relaxed);
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        })
+    };
+    let runaway: Vec<(&str, Value, &[&str])> = vec![
+        // Seal friction regularised to nothing: event rows pile up (memory before).
+        (
+            "friction velocity",
+            with(&[("mechanics.friction_velocity", json!(3e-14))]),
+            &["max_series_samples", "max_events", "max_steps", "max_wall_seconds"],
+        ),
+        // A stiff gas: millions of steps.
+        (
+            "stiff gas",
+            with(&[("gas.gamma", json!(3e5))]),
+            &["max_steps", "max_wall_seconds"],
+        ),
+    ];
+    let started = Instant::now();
+    let mut ids = Vec::new();
+    for (what, case, _) in &runaway {
+        let (status, body) = server.post_json("/api/v1/cases", case).await;
+        assert_eq!(status, 202, "{what}: {body}");
+        ids.push(body["id"].as_str().unwrap().to_string());
+    }
+    let neighbour = server
+        .submit(&with(&[("control.braking_length", json!(0.77))]))
+        .await;
+    for ((what, _, limits), id) in runaway.iter().zip(&ids) {
+        let done = server
+            .wait_finished(id, Duration::from_secs_f64(2.0 * budget_s + 10.0 + 10.0))
+            .await;
+        assert_eq!(done["status"], "failed", "{what}: {done}");
+        let error = done["error"].as_str().unwrap_or("");
+        assert!(
+            limits.iter().any(|l| error.contains(l)),
+            "{what}: reason {error:?} names none of {limits:?}"
+        );
+    }
+    // Two runs on two workers, one after the other at worst: each within 10 s past the
+    // wall-clock budget.
+    assert!(
+        started.elapsed() < Duration::from_secs_f64(2.0 * (budget_s + 10.0)),
+        "took {:?}",
+        started.elapsed()
+    );
+    let done = server.wait_finished(&neighbour, Duration::from_secs(60)).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let (code, _) = server.get_json("/healthz").await;
+    assert_eq!(code, 200);
+    watch.abort();
+    let peak = peak.load(std::sync::atomic::Ordering::Relaxed);
+    assert!(peak < RSS_BOUND, "peak RSS {peak} bytes");
+    eprintln!("peak RSS {:.0} MB", peak as f64 / 1e6);
+    server.stop().await;
+}
+
+/// A design that never launches is infeasible, whatever its other constraints say.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_run_with_no_launch_is_infeasible() {
+    let server = start(|_| {}).await;
+    let id = server
+        .submit(&with(&[("valves.supply.diameter", json!(3e-6))]))
+        .await;
+    let done = server.wait_finished(&id, Duration::from_secs(60)).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["result"]["metrics"]["uav_exit_speed"], Value::Null);
+    assert_eq!(done["feasible"], false, "{done}");
+    assert_eq!(done["result"]["feasible"], false);
+    server.stop().await;
+}
+
+/// Raw request bytes over a fresh connection; the whole answer as text.
+fn raw_http(base: &str, request: &[u8]) -> String {
+    let addr = base.trim_start_matches("http://");
+    let mut stream = std::net::TcpStream::connect(addr).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(20)))
+        .unwrap();
+    stream.write_all(request).unwrap();
+    let mut out = Vec::new();
+    let _ = stream.read_to_end(&mut out);
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn requests_from_elsewhere_are_refused() {
+    let server = start(|c| c.token = Some("t0ken".parse().unwrap())).await;
+    let body = reference().to_string();
+    let post = |ct: &'static str| {
+        server
+            .client
+            .post(server.url("/api/v1/cases"))
+            .header("authorization", "bearer t0ken")
+            .header("content-type", ct)
+            .body(body.clone())
+    };
+    let problem = |r: &reqwest::Response| {
+        r.headers()["content-type"]
+            .to_str()
+            .unwrap()
+            .starts_with("application/problem+json")
+    };
+    // A simple (no-preflight) cross-site POST: text/plain.
+    let r = post("text/plain").send().await.unwrap();
+    assert_eq!(r.status(), 415);
+    assert!(problem(&r));
+    let r = post("application/json")
+        .header("origin", "http://attacker.example")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 403);
+    assert!(problem(&r));
+    // Lower-case `bearer`, same origin, JSON: accepted.
+    let r = post("application/json; charset=utf-8")
+        .header("origin", server.base.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    // No token: 401.
+    let r = server
+        .client
+        .post(server.url("/api/v1/cases"))
+        .json(&reference())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 401);
+    // A rebound name: refused on reads too.
+    let r = server
+        .client
+        .get(server.url("/api/v1/cases"))
+        .header("host", "rebind.attacker.example")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 403);
+    // 414 and a path that is not UTF-8: problem+json.
+    let long = format!("/api/v1/cases?status={}", "q".repeat(20_000));
+    let r = server.client.get(server.url(&long)).send().await.unwrap();
+    assert_eq!(r.status(), 414);
+    assert!(problem(&r));
+    let base = server.base.clone();
+    let addr = base.trim_start_matches("http://").to_string();
+    let answer = tokio::task::spawn_blocking(move || {
+        raw_http(
+            &base,
+            format!("GET /api/v1/cases/%FF%FE HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n")
+                .as_bytes(),
+        )
+    })
+    .await
+    .unwrap();
+    assert!(answer.starts_with("HTTP/1.1 400"), "{answer}");
+    assert!(answer.contains("application/problem+json"), "{answer}");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn connections_are_bounded_and_partial_headers_time_out() {
+    let server = start(|c| {
+        c.max_connections = 20;
+        c.header_timeout_seconds = 1.0;
+        c.idle_timeout_seconds = 3.0;
+    })
+    .await;
+    let addr = server.base.trim_start_matches("http://").to_string();
+    // 40 clients that never finish their headers.
+    let partial: Vec<std::net::TcpStream> = (0..40)
+        .map(|_| {
+            let mut s = std::net::TcpStream::connect(&addr).unwrap();
+            s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x").unwrap();
+            s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+            s
+        })
+        .collect();
+    let started = Instant::now();
+    let closed = tokio::task::spawn_blocking(move || {
+        partial
+            .into_iter()
+            .map(|mut s| {
+                let mut buf = [0u8; 256];
+                // EOF, an answer or a reset: closed by the server, not our read timeout.
+                match s.read(&mut buf) {
+                    Ok(_) => true,
+                    Err(e) => matches!(
+                        e.kind(),
+                        std::io::ErrorKind::ConnectionReset | std::io::ErrorKind::ConnectionAborted
+                    ),
+                }
+            })
+            .filter(|&c| c)
+            .count()
+    })
+    .await
+    .unwrap();
+    assert_eq!(closed, 40, "every partial connection was closed by the server");
+    assert!(started.elapsed() < Duration::from_secs(5), "{:?}", started.elapsed());
+    let (code, _) = server.get_json("/healthz").await;
+    assert_eq!(code, 200);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn new_records_are_bounded_and_a_storage_error_fails_the_job() {
+    let server = start(|c| c.max_new_per_hour = 3).await;
+    // The same physics under new names: each a record, each counted.
+    for i in 0..3 {
+        let case = with(&[("name", json!(format!("copy {i}")))]);
+        let (status, body) = server.post_json("/api/v1/cases", &case).await;
+        assert_eq!(status, 202, "{body}");
+    }
+    let (status, body) = server
+        .post_json("/api/v1/cases", &with(&[("name", json!("copy 4"))]))
+        .await;
+    assert_eq!(status, 429, "{body}");
+    assert_eq!(server.case_total(None).await, 3);
+    server.stop().await;
+
+    // A store that refuses results: the job fails with the storage error, once.
+    let server = start(|_| {}).await;
+    let url = format!("sqlite://{}", server.database.display());
+    let db = sqlx::SqlitePool::connect(&url).await.unwrap();
+    sqlx::query(
+        "CREATE TRIGGER refuse_results BEFORE INSERT ON results
+         BEGIN SELECT RAISE(ABORT, 'no room for results (test)'); END",
+    )
+    .execute(&db)
+    .await
+    .unwrap();
+    let id = server
+        .submit(&with(&[("control.braking_length", json!(0.81))]))
+        .await;
+    let done = server.wait_finished(&id, Duration::from_secs(60)).await;
+    assert_eq!(done["status"], "failed", "{done}");
+    let error = done["error"].as_str().unwrap_or("");
+    assert!(error.contains("no room for results (test)"), "{error}");
+    let attempts: i64 = sqlx::query_scalar("SELECT attempts FROM cases WHERE id = ?1")
+        .bind(&id)
+        .fetch_one(&db)
+        .await
+        .unwrap();
+    assert_eq!(attempts, 1, "run once, not again and again");
+    db.close().await;
+    server.stop().await;
+}
+
+fn sweep_study(samples: usize, case: Value) -> Value {
+    json!({
+        "name": "verdicts",
+        "case": case,
+        "variables": [{"path": "control.braking_length", "lower": 0.5, "upper": 1.5}],
+        "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
+        "method": "sweep", "samples": samples, "max_evaluations": samples
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn study_verdicts_do_not_lie() {
+    // Every evaluation over its step budget: the study fails, naming the reason.
+    let server = start(|c| c.max_steps = 40).await;
+    let (status, body) = server
+        .post_json("/api/v1/studies", &sweep_study(5, reference()))
+        .await;
+    assert_eq!(status, 202, "{body}");
+    let path = format!("/api/v1/studies/{}", body["id"].as_str().unwrap());
+    let done = server
+        .wait_for(
+            &path,
+            |s| matches!(s, "succeeded" | "failed" | "cancelled"),
+            Duration::from_secs(60),
+        )
+        .await;
+    assert_eq!(done["status"], "failed", "{done}");
+    let error = done["error"].as_str().unwrap_or("");
+    assert!(error.contains("every evaluation failed"), "{error}");
+    assert!(error.contains("max_steps"), "{error}");
+    server.stop().await;
+
+    // A cancelled study adds no evaluations after the cancel.
+    let server = start(|_| {}).await;
+    let mut slow = reference();
+    slow["solver"]["t_end"] = json!(2.0);
+    let (_, body) = server
+        .post_json("/api/v1/studies", &sweep_study(400, slow))
+        .await;
+    let path = format!("/api/v1/studies/{}", body["id"].as_str().unwrap());
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let (_, s) = server.get_json(&path).await;
+        if s["evaluations"].as_i64().unwrap_or(0) >= 4 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "no evaluations: {s}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let (code, cancelled) = server.post_json(&format!("{path}/cancel"), &json!({})).await;
+    assert_eq!(code, 200, "{cancelled}");
+    let at_cancel = cancelled["evaluations"].as_i64().unwrap();
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let (_, later) = server.get_json(&path).await;
+    assert_eq!(later["status"], "cancelled");
+    assert_eq!(later["evaluations"].as_i64().unwrap(), at_cancel, "{later}");
+    server.stop().await;
+}
+
+/// Frames are stored one by one and streamed; `?every=` thins them; a selection past
+/// the byte cap is refused with the `every` that fits.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn frames_are_streamed_in_pieces_under_a_byte_cap() {
+    let server = start(|c| c.max_response_bytes = 40_000).await;
+    let case = with(&[
+        ("solver.fidelity", json!("axisymmetric")),
+        ("solver.t_end", json!(0.02)),
+        ("solver.cells_radial", json!(4)),
+        ("solver.cell_size", json!(0.05)),
+        ("solver.frames", json!(9)),
+    ]);
+    let id = server.submit(&case).await;
+    let done = server.wait_finished(&id, Duration::from_secs(120)).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let frames = |q: &'static str| {
+        let url = server.url(&format!("/api/v1/cases/{id}/frames{q}"));
+        let client = server.client.clone();
+        async move {
+            let r = client.get(url).send().await.unwrap();
+            let status = r.status().as_u16();
+            (status, r.json::<Value>().await.unwrap_or(Value::Null))
+        }
+    };
+    let (status, all) = frames("?every=1").await;
+    if status == 400 {
+        // Over the cap: the answer names the `every` that fits.
+        assert!(all["detail"].as_str().unwrap().contains("every="), "{all}");
+    }
+    let (status, thin) = frames("?every=4").await;
+    assert_eq!(status, 200, "{thin}");
+    let list = thin["frames"].as_array().unwrap();
+    // 10 frames stored (t = 0 and 9 more): indices 0, 4, 8 and the last, 9.
+    assert_eq!(list.len(), 4, "{}", list.len());
+    assert_eq!(thin["bore_radius"], 0.16);
+    let times: Vec<f64> = list.iter().map(|f| f["t"].as_f64().unwrap()).collect();
+    assert!(times.windows(2).all(|w| w[0] < w[1]), "{times:?}");
+    assert!((times[3] - 0.02).abs() < 1e-9, "{times:?}");
+    // Without the cap, the whole document streams and parses.
+    server.stop().await;
+    let server = start(|_| {}).await;
+    let id = server.submit(&case).await;
+    server.wait_finished(&id, Duration::from_secs(120)).await;
+    let (status, all) = server
+        .get_json(&format!("/api/v1/cases/{id}/frames"))
+        .await;
+    assert_eq!(status, 200, "{all}");
+    assert_eq!(all["frames"].as_array().unwrap().len(), 10);
+    assert_eq!(all["frames"][4], list[1]);
+    server.stop().await;
+}
+
+/// The crash loop: a real `catapult serve` whose run aborts the process. The job is
+/// run once more (alone), then ends failed with a reason; the job beside it, running
+/// when the process died, keeps its attempts and succeeds.
+#[test]
+fn a_job_that_kills_its_process_is_retried_once_then_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("crash.db");
+    let port = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().port()
+    };
+    let base = format!("http://127.0.0.1:{port}");
+    let spawn = || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_catapult"))
+            .args(["serve", "--bind", &format!("127.0.0.1:{port}")])
+            .arg("--database")
+            .arg(&db)
+            .args(["--workers", "2"])
+            .env("CATAPULT_TEST_ABORT_ON", "boom")
+            .env("RUST_LOG", "catapult=warn")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let client = reqwest::Client::new();
+    let get = |path: String| {
+        let client = client.clone();
+        let url = format!("{base}{path}");
+        runtime.block_on(async move {
+            match client.get(url).send().await {
+                Ok(r) => Some(r.json::<Value>().await.unwrap_or(Value::Null)),
+                Err(_) => None,
+            }
+        })
+    };
+    let healthy = |child: &mut std::process::Child| {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while Instant::now() < deadline {
+            if get("/healthz".into()).is_some() {
+                return true;
+            }
+            if child.try_wait().unwrap().is_some() {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        false
+    };
+    let post = |case: Value| {
+        let client = client.clone();
+        let url = format!("{base}/api/v1/cases");
+        runtime.block_on(async move {
+            let r = client.post(url).json(&case).send().await.unwrap();
+            assert_eq!(r.status(), 202);
+            r.json::<Value>().await.unwrap()["id"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+    };
+    let wait_exit = |child: &mut std::process::Child| {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while Instant::now() < deadline {
+            if let Some(status) = child.try_wait().unwrap() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    };
+
+    // First life: a slow neighbour starts, then the case that aborts the process.
+    let mut child = spawn();
+    assert!(healthy(&mut child), "server did not start");
+    let mut slow = with(&[("control.braking_length", json!(0.79))]);
+    slow["solver"]["t_end"] = json!(10.0);
+    slow["name"] = json!("neighbour");
+    let neighbour = post(slow);
+    std::thread::sleep(Duration::from_millis(300));
+    let mut boom = with(&[("control.braking_length", json!(0.83))]);
+    boom["name"] = json!("boom");
+    let boom = post(boom);
+    let died = wait_exit(&mut child).expect("the process aborted");
+    assert!(!died.success());
+
+    // Second life: the two suspects run one at a time; `boom` aborts again.
+    let mut child = spawn();
+    let died = wait_exit(&mut child).expect("the process aborted a second time");
+    assert!(!died.success());
+
+    // Third life: `boom` is not claimed again; the neighbour finishes.
+    let mut child = spawn();
+    assert!(healthy(&mut child), "server did not stay up");
+    let deadline = Instant::now() + Duration::from_secs(90);
+    let (b, n) = loop {
+        let b = get(format!("/api/v1/cases/{boom}")).unwrap();
+        let n = get(format!("/api/v1/cases/{neighbour}")).unwrap();
+        let fin = |v: &Value| matches!(v["status"].as_str(), Some("succeeded" | "failed"));
+        if fin(&b) && fin(&n) {
+            break (b, n);
+        }
+        assert!(Instant::now() < deadline, "{b}\n{n}");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_eq!(b["status"], "failed", "{b}");
+    assert!(b["error"].as_str().unwrap().contains("ended its process"), "{b}");
+    assert_eq!(n["status"], "succeeded", "{n}");
+    let _ = child.kill();
+    let _ = child.wait();
+    let (boom_attempts, neighbour_attempts) = runtime.block_on(async {
+        let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", db.display()))
+            .await
+            .unwrap();
+        let attempts = |id: String| {
+            let pool = pool.clone();
+            async move {
+                sqlx::query_scalar::<_, i64>("SELECT attempts FROM cases WHERE id = ?1")
+                    .bind(id)
+                    .fetch_one(&pool)
+                    .await
+                    .unwrap()
+            }
+        };
+        (attempts(boom.clone()).await, attempts(neighbour.clone()).await)
+    });
+    // Claims that ended in a crash are not counted as attempts: the neighbour's one
+    // finished run is its only attempt.
+    assert_eq!(neighbour_attempts, 1);
+    assert_eq!(boom_attempts, 0);
+}
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A budget small enough that every run of the property ends fast.
+    fn budget() -> Budget {
+        Budget {
+            run: RunBudget {
+                max_steps: 200_000,
+                max_wall_seconds: 2.0,
+                ..RunBudget::default()
+            },
+            ..Budget::default()
+        }
+    }
+
+    /// A value near `centre` over many decades, sometimes negative or zero: inside and
+    /// around the validation ranges.
+    fn around(centre: f64) -> impl Strategy<Value = f64> {
+        prop_oneof![
+            8 => (-3.0f64..3.0).prop_map(move |e| centre * 10f64.powf(e)),
+            1 => (-3.0f64..3.0).prop_map(move |e| -centre * 10f64.powf(e)),
+            1 => Just(0.0),
+        ]
+    }
+
+    const FIELDS: [(&str, f64); 16] = [
+        ("gas.gamma", 1.4),
+        ("cylinder.bore", 0.32),
+        ("cylinder.stroke", 1.39),
+        ("cylinder.dead_volume_drive", 0.0015),
+        ("receiver.pressure", 1e6),
+        ("receiver.volume", 0.4),
+        ("mechanics.piston_mass", 25.0),
+        ("mechanics.uav_mass", 45.0),
+        ("mechanics.friction_velocity", 0.01),
+        ("mechanics.end_stop.stiffness", 2e8),
+        ("valves.supply.diameter", 0.05),
+        ("valves.rv1.diameter", 0.03),
+        ("valves.rv2.delay", 0.015),
+        ("control.braking_length", 0.72),
+        ("solver.t_end", 0.8),
+        ("solver.rtol", 1e-8),
+    ];
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 40, failure_persistence: None, ..ProptestConfig::default() })]
+
+        #[test]
+        fn every_document_is_refused_or_finishes_within_its_budget(
+            picks in proptest::collection::vec(0..FIELDS.len(), 1..4),
+            values in proptest::collection::vec(around(1.0), 3),
+        ) {
+            let mut doc = reference();
+            for (i, scale) in picks.iter().zip(&values) {
+                let (path, centre) = FIELDS[*i];
+                set(&mut doc, path, json!(centre * scale));
+            }
+            let budget = budget();
+            match Case::from_value(doc.clone(), &budget) {
+                Err(CaseError::Invalid(errors)) => {
+                    prop_assert!(!errors.0.is_empty());
+                    prop_assert!(errors.0.iter().all(|e| !e.message.is_empty()));
+                }
+                Err(CaseError::Syntax(s)) => prop_assert!(false, "syntax error on a value: {s}"),
+                Ok(case) => {
+                    let started = Instant::now();
+                    let hooks = RunHooks { budget: Some(&budget.run), ..Default::default() };
+                    // A panic here fails the property.
+                    let outcome = solver::run(&case, &hooks);
+                    let took = started.elapsed();
+                    prop_assert!(
+                        took < Duration::from_secs_f64(budget.run.max_wall_seconds + 10.0),
+                        "{took:?} for {doc}"
+                    );
+                    if let Err(e) = outcome {
+                        prop_assert!(!matches!(e, SolverError::Cancelled { .. }), "{e}");
+                    }
+                }
+            }
+        }
+    }
+}

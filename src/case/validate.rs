@@ -277,16 +277,17 @@ impl Case {
                 format!("must be in [1e-12, 1e-2], got {}", s.rtol),
             );
         }
+        // Sampled rows: at most half the budget's rows (the events' rows get the rest).
         let rows = s.t_end / s.series_interval;
-        let max_rows = budget.run.max_series_samples;
+        let max_rows = budget.run.max_series_samples / 2;
         if c.finite("solver.series_interval", s.series_interval)
-            && !(s.series_interval > 0.0 && rows.is_finite() && rows < max_rows as f64)
+            && !(s.series_interval > 0.0 && rows.is_finite() && rows <= max_rows as f64)
         {
             c.fail(
                 "solver.series_interval",
                 format!(
-                    "must be > 0 and give fewer than max_series_samples = {max_rows} rows \
-                     over t_end, got {rows:.3e}"
+                    "must be > 0 and give at most max_series_samples / 2 = {max_rows} sampled \
+                     rows over t_end, got {rows:.3e}"
                 ),
             );
         }

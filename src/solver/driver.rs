@@ -232,6 +232,7 @@ impl<'a> Run<'a> {
         t: f64,
         y: &[f64; N],
     ) -> Result<(), SolverError> {
+        let logged_before = self.control.events.len();
         if let Some(trig) = first {
             self.control.fire(trig, &mut self.launcher, t, y);
         }
@@ -252,7 +253,16 @@ impl<'a> Run<'a> {
         let s = self.launcher.snapshot(t, y);
         let n = self.launcher.mechanics.tackle_ratio;
         self.meter.event(self.control.events.len(), t)?;
-        if self.series.t.last().is_none_or(|&last| last < t) {
+        // A logged event gets its row; an unlogged one (a contact at rest, a reversal:
+        // they chatter once the piston rests) only a series interval after the last row.
+        let logged = self.control.events.len() > logged_before;
+        let interval = self.case.solver.series_interval;
+        if self
+            .series
+            .t
+            .last()
+            .is_none_or(|&last| last < t && (logged || t - last >= interval))
+        {
             self.meter.series_row(self.series.len(), t)?;
             self.series.push(&sample(&s, t, n));
         }

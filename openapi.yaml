@@ -29,6 +29,7 @@ paths:
       operationId: health
       summary: Liveness and queue depth
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: The service is up.
           content:
@@ -40,6 +41,7 @@ paths:
       operationId: example
       summary: The reference case document
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: The paper-like reference case.
           content:
@@ -62,6 +64,8 @@ paths:
           application/json:
             schema: { $ref: "#/components/schemas/Case" }
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "202":
           description: Accepted.
           headers:
@@ -91,6 +95,7 @@ paths:
         - $ref: "#/components/parameters/Limit"
         - $ref: "#/components/parameters/Offset"
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: A page of cases.
           content:
@@ -104,6 +109,7 @@ paths:
       summary: A case with its document and result
       parameters: [{ $ref: "#/components/parameters/Id" }]
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: The case.
           content:
@@ -120,6 +126,8 @@ paths:
         - bearer: []
       parameters: [{ $ref: "#/components/parameters/Id" }]
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "200":
           description: Cancelled.
           content:
@@ -141,6 +149,7 @@ paths:
           description: "`csv` for CSV (as does `Accept: text/csv`); default JSON."
           schema: { type: string, enum: [json, csv] }
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: The series.
           content:
@@ -162,9 +171,13 @@ paths:
         - name: every
           in: query
           required: false
-          description: "Keep every N-th frame and the last one (default 1: all)."
+          description: >-
+            Keep every N-th frame and the last one (default 1: all). The frames stream
+            one by one; a selection larger than the service's `max_response_bytes` gets
+            400 naming the `every` that fits.
           schema: { type: integer, minimum: 1, default: 1 }
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: The frames.
           content:
@@ -186,6 +199,8 @@ paths:
           application/json:
             schema: { $ref: "#/components/schemas/Study" }
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "202":
           description: Accepted.
           headers:
@@ -214,6 +229,7 @@ paths:
         - $ref: "#/components/parameters/Limit"
         - $ref: "#/components/parameters/Offset"
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: A page of studies.
           content:
@@ -227,6 +243,7 @@ paths:
       summary: A study with its document and result
       parameters: [{ $ref: "#/components/parameters/Id" }]
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: The study; while running, `best` is the best feasible design so far.
           content:
@@ -246,6 +263,7 @@ paths:
           description: Only evaluations with index > after.
           schema: { type: integer, format: int64 }
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: The evaluations.
           content:
@@ -263,6 +281,8 @@ paths:
         - bearer: []
       parameters: [{ $ref: "#/components/parameters/Id" }]
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "200":
           description: Cancelled.
           content:
@@ -284,6 +304,7 @@ paths:
         `evaluation` `{"study_id", …Evaluation}` as each study evaluation finishes.
         A keep-alive comment every 15 s.
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: An endless event stream.
           content:
@@ -295,6 +316,7 @@ paths:
       operationId: dashboard
       summary: The browser dashboard
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: The dashboard page.
           content:
@@ -311,6 +333,7 @@ paths:
           required: true
           schema: { type: string }
       responses:
+        "403": { $ref: "#/components/responses/Forbidden" }
         "200":
           description: The asset (JavaScript, CSS, …).
           content:
@@ -385,10 +408,24 @@ components:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }
     QueueFull:
-      description: The queue is full; retry later.
+      description: >-
+        The queue is full, or the last hour recorded the service's most new records
+        (`max_new_per_hour`, cached cases included); retry later.
       headers:
         Retry-After:
           schema: { type: integer }
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    Forbidden:
+      description: >-
+        The `Host` is not one this service answers for (DNS rebinding), or a mutating
+        request came from a foreign `Origin` (cross-site submission).
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    UnsupportedMediaType:
+      description: A request body that is not `application/json`.
       content:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }

@@ -30,3 +30,5 @@ else
 fi
 # The contract test serves the binary the test run just built (no extra release build).
 bash tests/contract/run.sh "${CARGO_TARGET_DIR:-target}/debug/catapult"
+# The probe suite of issue 18 against the real server (bounded work, output, connections).
+bash tests/probe/run.sh "${CARGO_TARGET_DIR:-target}/debug/catapult"

@@ -119,7 +119,10 @@ async fn over_budget_and_inconsistent_documents_get_422_naming_the_field() {
         ),
         (
             "a series past max_series_samples",
-            with(&[("solver.t_end", json!(9.0)), ("solver.series_interval", json!(3e-5))]),
+            with(&[
+                ("solver.t_end", json!(9.0)),
+                ("solver.series_interval", json!(3e-5)),
+            ]),
             "solver.series_interval",
         ),
         (
@@ -131,7 +134,10 @@ async fn over_budget_and_inconsistent_documents_get_422_naming_the_field() {
     for (what, case, field) in cases {
         let (status, body, paths) = post(&server, "/api/v1/cases", &case).await;
         assert_eq!(status, 422, "{what}: {body}");
-        assert!(paths.iter().any(|p| p == field), "{what}: {field} not in {paths:?}");
+        assert!(
+            paths.iter().any(|p| p == field),
+            "{what}: {field} not in {paths:?}"
+        );
     }
 
     // Studies: the verification grid and the variables' whole range pass the same checks.
@@ -207,7 +213,12 @@ async fn runs_past_their_budget_fail_in_bounded_time_and_the_neighbour_succeeds(
         (
             "friction velocity",
             with(&[("mechanics.friction_velocity", json!(3e-14))]),
-            &["max_series_samples", "max_events", "max_steps", "max_wall_seconds"],
+            &[
+                "max_series_samples",
+                "max_events",
+                "max_steps",
+                "max_wall_seconds",
+            ],
         ),
         // A stiff gas: millions of steps.
         (
@@ -244,7 +255,9 @@ async fn runs_past_their_budget_fail_in_bounded_time_and_the_neighbour_succeeds(
         "took {:?}",
         started.elapsed()
     );
-    let done = server.wait_finished(&neighbour, Duration::from_secs(60)).await;
+    let done = server
+        .wait_finished(&neighbour, Duration::from_secs(60))
+        .await;
     assert_eq!(done["status"], "succeeded", "{done}");
     let (code, _) = server.get_json("/healthz").await;
     assert_eq!(code, 200);
@@ -347,8 +360,10 @@ async fn requests_from_elsewhere_are_refused() {
     let answer = tokio::task::spawn_blocking(move || {
         raw_http(
             &base,
-            format!("GET /api/v1/cases/%FF%FE HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n")
-                .as_bytes(),
+            format!(
+                "GET /api/v1/cases/%FF%FE HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+            )
+            .as_bytes(),
         )
     })
     .await
@@ -396,8 +411,15 @@ async fn connections_are_bounded_and_partial_headers_time_out() {
     })
     .await
     .unwrap();
-    assert_eq!(closed, 40, "every partial connection was closed by the server");
-    assert!(started.elapsed() < Duration::from_secs(5), "{:?}", started.elapsed());
+    assert_eq!(
+        closed, 40,
+        "every partial connection was closed by the server"
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(5),
+        "{:?}",
+        started.elapsed()
+    );
     let (code, _) = server.get_json("/healthz").await;
     assert_eq!(code, 200);
     server.stop().await;
@@ -496,7 +518,9 @@ async fn study_verdicts_do_not_lie() {
         assert!(Instant::now() < deadline, "no evaluations: {s}");
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    let (code, cancelled) = server.post_json(&format!("{path}/cancel"), &json!({})).await;
+    let (code, cancelled) = server
+        .post_json(&format!("{path}/cancel"), &json!({}))
+        .await;
     assert_eq!(code, 200, "{cancelled}");
     let at_cancel = cancelled["evaluations"].as_i64().unwrap();
     tokio::time::sleep(Duration::from_secs(2)).await;
@@ -549,9 +573,7 @@ async fn frames_are_streamed_in_pieces_under_a_byte_cap() {
     let server = start(|_| {}).await;
     let id = server.submit(&case).await;
     server.wait_finished(&id, Duration::from_secs(120)).await;
-    let (status, all) = server
-        .get_json(&format!("/api/v1/cases/{id}/frames"))
-        .await;
+    let (status, all) = server.get_json(&format!("/api/v1/cases/{id}/frames")).await;
     assert_eq!(status, 200, "{all}");
     assert_eq!(all["frames"].as_array().unwrap().len(), 10);
     assert_eq!(all["frames"][4], list[1]);
@@ -665,7 +687,10 @@ fn a_job_that_kills_its_process_is_retried_once_then_fails() {
         std::thread::sleep(Duration::from_millis(100));
     };
     assert_eq!(b["status"], "failed", "{b}");
-    assert!(b["error"].as_str().unwrap().contains("ended its process"), "{b}");
+    assert!(
+        b["error"].as_str().unwrap().contains("ended its process"),
+        "{b}"
+    );
     assert_eq!(n["status"], "succeeded", "{n}");
     let _ = child.kill();
     let _ = child.wait();
@@ -683,7 +708,10 @@ fn a_job_that_kills_its_process_is_retried_once_then_fails() {
                     .unwrap()
             }
         };
-        (attempts(boom.clone()).await, attempts(neighbour.clone()).await)
+        (
+            attempts(boom.clone()).await,
+            attempts(neighbour.clone()).await,
+        )
     });
     // Claims that ended in a crash are not counted as attempts: the neighbour's one
     // finished run is its only attempt.

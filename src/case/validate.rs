@@ -452,14 +452,7 @@ const ISO_T0: f64 = 293.15;
 
 /// A valve's port must fit on its cover: its orifice area (ISO 6358 data: the nozzle area
 /// with the same choked flow) at most the cover's annulus π(outer² − inner²).
-fn validate_valve_size(
-    c: &mut Checker,
-    path: &str,
-    v: &Valve,
-    gas: &Gas,
-    inner: f64,
-    outer: f64,
-) {
+fn validate_valve_size(c: &mut Checker, path: &str, v: &Valve, gas: &Gas, inner: f64, outer: f64) {
     let cover = std::f64::consts::PI * (outer * outer - inner * inner);
     if !(cover.is_finite() && cover > 0.0) {
         return;
@@ -475,7 +468,10 @@ fn validate_valve_size(
             if !(choked.is_finite() && choked > 0.0) {
                 return;
             }
-            ("sonic_conductance", cond * ISO_RHO0 * ISO_T0.sqrt() / choked)
+            (
+                "sonic_conductance",
+                cond * ISO_RHO0 * ISO_T0.sqrt() / choked,
+            )
         }
         _ => return,
     };

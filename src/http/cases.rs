@@ -3,7 +3,9 @@
 use super::{accepted, json_body, query, stored_json, time, ApiError, AppState, ListQuery};
 use crate::case::{Case, CaseError};
 use crate::solver::{FieldFrames, Series};
-use crate::store::{CancelOutcome, CaseRow, Insert, JobKind, JobStatus, NewCase, ResultPart, Store};
+use crate::store::{
+    CancelOutcome, CaseRow, Insert, JobKind, JobStatus, NewCase, ResultPart, Store,
+};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::{BytesRejection, QueryRejection};
 use axum::extract::{Path, Query, State};
@@ -87,7 +89,10 @@ pub(super) fn recorded(state: &AppState, insert: Insert) -> Result<JobStatus, Ap
         Insert::Recorded(status) => Ok(status),
         Insert::QueueFull => Err(ApiError::QueueFull(state.config.max_queue)),
         Insert::HourFull => {
-            tracing::warn!(limit = state.config.max_new_per_hour, "new records per hour: cap hit");
+            tracing::warn!(
+                limit = state.config.max_new_per_hour,
+                "new records per hour: cap hit"
+            );
             Err(ApiError::HourFull(state.config.max_new_per_hour))
         }
     }

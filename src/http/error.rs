@@ -72,7 +72,11 @@ impl ApiError {
                 "Unsupported media type",
             ),
             UriTooLong(_) => (StatusCode::URI_TOO_LONG, "uri-too-long", "URI too long"),
-            HourFull(_) => (StatusCode::TOO_MANY_REQUESTS, "rate-limited", "Too many new records"),
+            HourFull(_) => (
+                StatusCode::TOO_MANY_REQUESTS,
+                "rate-limited",
+                "Too many new records",
+            ),
             Other(status, _) => (
                 *status,
                 "http",

@@ -136,7 +136,8 @@ fn verdict(state: &AppState, request: &Request<Body>) -> Result<(), ApiError> {
         return Err(ApiError::UriTooLong(max));
     }
     let headers = request.headers();
-    let host = header_str(headers, header::HOST).or_else(|| request.uri().authority().map(|a| a.as_str()));
+    let host =
+        header_str(headers, header::HOST).or_else(|| request.uri().authority().map(|a| a.as_str()));
     let guard = &state.guard;
     if !guard.host_ok(host) {
         return Err(ApiError::Forbidden(format!(

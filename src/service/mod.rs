@@ -2,8 +2,8 @@
 //! and studies from the store's queue (with leases), and start-up / shutdown.
 
 pub mod config;
-pub mod events;
 mod connections;
+pub mod events;
 mod jobs;
 pub mod pool;
 pub mod study;

@@ -106,8 +106,12 @@ pub(super) fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
 /// trigger for the crash-recovery tests only.
 fn abort_trigger() -> Option<&'static str> {
     static NAME: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
-    NAME.get_or_init(|| std::env::var("CATAPULT_TEST_ABORT_ON").ok().filter(|n| !n.is_empty()))
-        .as_deref()
+    NAME.get_or_init(|| {
+        std::env::var("CATAPULT_TEST_ABORT_ON")
+            .ok()
+            .filter(|n| !n.is_empty())
+    })
+    .as_deref()
 }
 
 /// Run one case on this thread under `budget`, a panic becoming a failure with its

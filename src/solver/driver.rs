@@ -6,6 +6,7 @@
 //! over the step (events may shorten it) and hands the model the piston motion and the
 //! ports' deliveries.
 
+use super::budget::{Meter, RunBudget};
 use super::chambers::{Delivery, FieldChambers, PistonMotion, PortDeliveries};
 use super::control::{Controller, Trigger};
 use super::integrate::{locate_root, Dense, Integrator, StepError, Tolerances};
@@ -14,7 +15,6 @@ use super::metrics::{Phase, Recorder};
 use super::output::{
     Constraints, FieldFrames, Metrics, RunOutput, RunResult, Sample, Series, Stats, Verdict,
 };
-use super::budget::{Meter, RunBudget};
 use super::{RunHooks, SolverError};
 use crate::case::{Case, DriveSide};
 use std::time::Instant;

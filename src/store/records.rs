@@ -203,7 +203,8 @@ impl Store {
         .bind(HOUR_MS)
         .fetch_optional(self.pool())
         .await?;
-        self.insert_outcome("cases", status, now, max_per_hour).await
+        self.insert_outcome("cases", status, now, max_per_hour)
+            .await
     }
 
     /// Why an insert into `table` returned `status` (None = refused).
@@ -291,12 +292,14 @@ impl Store {
         .await?;
         if inserted.rows_affected() == 1 {
             for (idx, frame) in out.frame_parts.iter().enumerate() {
-                sqlx::query("INSERT INTO result_frames (case_hash, idx, frame) VALUES (?1, ?2, ?3)")
-                    .bind(case_hash)
-                    .bind(idx as i64)
-                    .bind(frame)
-                    .execute(&mut *tx)
-                    .await?;
+                sqlx::query(
+                    "INSERT INTO result_frames (case_hash, idx, frame) VALUES (?1, ?2, ?3)",
+                )
+                .bind(case_hash)
+                .bind(idx as i64)
+                .bind(frame)
+                .execute(&mut *tx)
+                .await?;
             }
         }
         tx.commit().await?;
@@ -404,7 +407,8 @@ impl Store {
         .bind(HOUR_MS)
         .fetch_optional(self.pool())
         .await?;
-        self.insert_outcome("studies", status, now, max_per_hour).await
+        self.insert_outcome("studies", status, now, max_per_hour)
+            .await
     }
 
     /// One study with its document and result.

@@ -470,13 +470,7 @@ async fn new_records_are_bounded_and_a_storage_error_fails_the_job() {
 }
 
 fn sweep_study(samples: usize, case: Value) -> Value {
-    json!({
-        "name": "verdicts",
-        "case": case,
-        "variables": [{"path": "control.braking_length", "lower": 0.5, "upper": 1.5}],
-        "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
-        "method": "sweep", "samples": samples, "max_evaluations": samples
-    })
+    service_support::sweep_study("verdicts", case, samples)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

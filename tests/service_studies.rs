@@ -13,13 +13,7 @@ const RUN: Duration = Duration::from_secs(120);
 fn sweep(samples: usize, t_end: f64) -> Value {
     let mut case = reference();
     case["solver"]["t_end"] = t_end.into();
-    json!({
-        "name": "braking sweep",
-        "case": case,
-        "variables": [{"path": "control.braking_length", "lower": 0.5, "upper": 1.5}],
-        "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
-        "method": "sweep", "samples": samples, "max_evaluations": samples
-    })
+    service_support::sweep_study("braking sweep", case, samples)
 }
 
 fn finished(s: &str) -> bool {

@@ -248,16 +248,17 @@ impl Study {
             ]
         };
         for corner in corners {
-            let design =
-                match self.design_case_with(&corner, budget) {
-                    Ok(design) => design,
-                    Err(e) => return Some((
+            let design = match self.design_case_with(&corner, budget) {
+                Ok(design) => design,
+                Err(e) => {
+                    return Some((
                         "variables".into(),
                         format!(
                             "the design at the corner {corner:?} of the variables' ranges is {e}"
                         ),
-                    )),
-                };
+                    ))
+                }
+            };
             if let Some(fidelity) = self.verify_fidelity {
                 let mut check = design;
                 check.solver.fidelity = fidelity;

@@ -166,3 +166,14 @@ pub fn slow_case(braking_length: f64) -> Value {
     case["solver"]["t_end"] = 10.0.into();
     case
 }
+
+/// A sweep study named `name` over the reed-switch position of `case`, `samples` designs.
+pub fn sweep_study(name: &str, case: Value, samples: usize) -> Value {
+    serde_json::json!({
+        "name": name,
+        "case": case,
+        "variables": [{"path": "control.braking_length", "lower": 0.5, "upper": 1.5}],
+        "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
+        "method": "sweep", "samples": samples, "max_evaluations": samples
+    })
+}

@@ -51,7 +51,7 @@ enum Command {
     /// Print the reference case (the paper's arrangement) on stdout.
     Example,
     /// Serve the REST API and the dashboard (default http://127.0.0.1:8080).
-    Serve(catapult::service::ServiceConfig),
+    Serve(Box<catapult::service::ServiceConfig>),
 }
 
 fn read_input(path: &PathBuf) -> anyhow::Result<String> {
@@ -272,7 +272,7 @@ fn main() -> anyhow::Result<ExitCode> {
             series,
             frames,
         } => run_case(&case, fidelity, series, frames),
-        Command::Serve(config) => serve(config),
+        Command::Serve(config) => serve(*config),
         Command::Optimise {
             study,
             max_evaluations,

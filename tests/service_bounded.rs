@@ -399,7 +399,7 @@ async fn connections_are_bounded_and_partial_headers_time_out() {
                 let mut buf = [0u8; 256];
                 // EOF, an answer or a reset: closed by the server, not our read timeout.
                 match s.read(&mut buf) {
-                    Ok(_) => true,
+                    Ok(n) => n < buf.len(),
                     Err(e) => matches!(
                         e.kind(),
                         std::io::ErrorKind::ConnectionReset | std::io::ErrorKind::ConnectionAborted

@@ -66,7 +66,7 @@ impl RequestGuard {
             (Some(_), None) => false,
             (Some(list), Some(host)) => {
                 let host = host.trim().to_ascii_lowercase();
-                list.iter().any(|h| *h == host)
+                list.contains(&host)
             }
         }
     }
@@ -79,11 +79,11 @@ impl RequestGuard {
             let h = h.trim().to_ascii_lowercase();
             origin == format!("http://{h}") || origin == format!("https://{h}")
         });
-        same || self.origins.iter().any(|o| *o == origin)
+        same || self.origins.contains(&origin)
     }
 }
 
-fn header_str<'a>(headers: &'a HeaderMap, name: header::HeaderName) -> Option<&'a str> {
+fn header_str(headers: &HeaderMap, name: header::HeaderName) -> Option<&str> {
     headers.get(name).and_then(|v| v.to_str().ok())
 }
 

@@ -117,7 +117,7 @@ enum Command {
     /// Print the reference case (the paper's arrangement) on stdout.
     Example,
     /// Serve the REST API and the dashboard (default http://127.0.0.1:8080).
-    Serve(catapult::service::ServiceConfig),
+    Serve(Box<catapult::service::ServiceConfig>),
 }
 
 pub(crate) fn read_input(path: &PathBuf) -> anyhow::Result<String> {
@@ -391,7 +391,7 @@ fn main() -> anyhow::Result<ExitCode> {
             only,
             threads,
         }),
-        Command::Serve(config) => serve(config),
+        Command::Serve(config) => serve(*config),
         Command::Optimise {
             study,
             max_evaluations,

@@ -8,6 +8,7 @@
 
 pub mod axisym;
 pub mod batch;
+pub mod budget;
 pub mod chambers;
 pub mod control;
 pub mod driver;
@@ -19,6 +20,7 @@ pub mod metrics;
 pub mod output;
 pub mod valves;
 
+pub use budget::RunBudget;
 pub use output::{
     ChamberField, Constraints, Event, EventKind, FieldFrame, FieldFrames, Metrics, RunOutput,
     RunResult, Sample, Series, Stats, Verdict,
@@ -46,6 +48,9 @@ pub enum SolverError {
     /// The case asks for something this build cannot do.
     #[error("unsupported: {0}")]
     Unsupported(String),
+    /// The run went past a limit of its [`RunBudget`] (named by `limit`).
+    #[error("over budget: {limit}: {detail}")]
+    OverBudget { limit: &'static str, detail: String },
 }
 
 /// Callbacks a caller passes into a run.
@@ -59,6 +64,8 @@ pub struct RunHooks<'a> {
     /// For a single run on an otherwise idle machine (the CLI); the service and studies
     /// run cases side by side instead and leave it off. The results do not depend on it.
     pub parallel: bool,
+    /// What the run may spend; `None` = [`RunBudget::default`].
+    pub budget: Option<&'a RunBudget>,
 }
 
 impl RunHooks<'_> {

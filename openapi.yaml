@@ -172,6 +172,41 @@ paths:
               schema: { $ref: "#/components/schemas/FieldFrames" }
         "400": { $ref: "#/components/responses/BadRequest" }
         "404": { $ref: "#/components/responses/NotFound" }
+  /api/v1/preview:
+    post:
+      tags: [cases]
+      operationId: preview
+      summary: Run a lumped case at once, for the live bench (nothing queued or stored)
+      description: |
+        Validates the case as `POST /api/v1/cases` does, runs it with the lumped model on
+        a blocking thread and answers its metrics, verdicts, events and a series thinned
+        to at most `rows` (≤ 1000) rows in single precision (the rows at events kept).
+        The metrics are those `catapult run` gives for the same case.
+
+        Limits: `solver.fidelity` must be `lumped`; `solver.t_end` ≤ 2 s (or the
+        service's `max_t_end`, if lower); at most `--max-previews` previews are computed
+        at once (429 beyond it, at once, with `Retry-After`); a preview that runs past
+        10 s is stopped and answered 422.
+      security:
+        - {}
+        - bearer: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/PreviewRequest" }
+      responses:
+        "200":
+          description: The nominal run.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Preview" }
+        "400": { $ref: "#/components/responses/MalformedJson" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "413": { $ref: "#/components/responses/PayloadTooLarge" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/Busy" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/studies:
     post:
       tags: [studies]
@@ -386,6 +421,14 @@ components:
           schema: { $ref: "#/components/schemas/Problem" }
     QueueFull:
       description: The queue is full; retry later.
+      headers:
+        Retry-After:
+          schema: { type: integer }
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    Busy:
+      description: As many previews as the service computes at once are running; retry shortly.
       headers:
         Retry-After:
           schema: { type: integer }
@@ -776,25 +819,11 @@ components:
         case_hash: { type: string }
         fidelity: { $ref: "#/components/schemas/Fidelity" }
         metrics: { $ref: "#/components/schemas/Metrics" }
-        constraints:
-          type: object
-          required: [impact_speed, bounce_back]
-          properties:
-            impact_speed: { $ref: "#/components/schemas/Verdict" }
-            bounce_back: { $ref: "#/components/schemas/Verdict" }
-            max_pressure: { $ref: "#/components/schemas/Verdict" }
+        constraints: { $ref: "#/components/schemas/Constraints" }
         feasible: { type: boolean }
         events:
           type: array
-          items:
-            type: object
-            required: [t, kind]
-            properties:
-              t: { type: number, description: s }
-              kind: { type: string, description: "unlock, release, switch, valve, stop, reopen, contact, …" }
-              detail: { type: string }
-              x: { type: [number, "null"], description: m }
-              v: { type: [number, "null"], description: m/s }
+          items: { $ref: "#/components/schemas/Event" }
         stats:
           type: object
           required: [steps, cell_updates, wall_time_s]
@@ -802,6 +831,51 @@ components:
             steps: { type: integer }
             cell_updates: { type: integer }
             wall_time_s: { type: number }
+    Constraints:
+      type: object
+      required: [impact_speed, bounce_back]
+      properties:
+        impact_speed: { $ref: "#/components/schemas/Verdict" }
+        bounce_back: { $ref: "#/components/schemas/Verdict" }
+        max_pressure: { $ref: "#/components/schemas/Verdict" }
+    Event:
+      type: object
+      required: [t, kind]
+      properties:
+        t: { type: number, description: s }
+        kind: { type: string, description: "unlock, release, switch, valve, stop, reopen, contact, …" }
+        detail: { type: string }
+        x: { type: [number, "null"], description: m }
+        v: { type: [number, "null"], description: m/s }
+    # ---- the preview (live bench) ----
+    PreviewRequest:
+      type: object
+      additionalProperties: false
+      required: [case]
+      properties:
+        case: { $ref: "#/components/schemas/Case" }
+        rows: { type: integer, minimum: 2, maximum: 1000, default: 1000, description: "Most rows of each series." }
+    PreviewRun:
+      type: object
+      required: [metrics, constraints, feasible, events, series, steps, wall_time_s]
+      properties:
+        metrics: { $ref: "#/components/schemas/Metrics" }
+        constraints: { $ref: "#/components/schemas/Constraints" }
+        feasible: { type: boolean }
+        events:
+          type: array
+          items: { $ref: "#/components/schemas/Event" }
+        series: { $ref: "#/components/schemas/Series" }
+        steps: { type: integer, minimum: 0, description: Accepted time steps. }
+        wall_time_s: { type: number, minimum: 0, description: Wall time of the solve (s). }
+    Preview:
+      description: The nominal run (the case as sent), and its canonical hash.
+      allOf:
+        - { $ref: "#/components/schemas/PreviewRun" }
+        - type: object
+          required: [case_hash]
+          properties:
+            case_hash: { type: string }
     Series:
       type: object
       description: Column arrays of equal length, keyed by column name (SI).

@@ -32,6 +32,9 @@ pub enum ApiError {
     Invalid(ValidationErrors),
     #[error("the queue is full ({0} queued); try again later")]
     QueueFull(i64),
+    /// A bounded resource (the previews computed at once) is in use; retry shortly.
+    #[error("{0}")]
+    Busy(String),
     #[error("the service is shutting down")]
     Unavailable,
     /// Anything else: logged, never shown.
@@ -70,6 +73,7 @@ impl ApiError {
                 "Invalid document",
             ),
             QueueFull(_) => (StatusCode::TOO_MANY_REQUESTS, "queue-full", "Queue full"),
+            Busy(_) => (StatusCode::TOO_MANY_REQUESTS, "busy", "Busy"),
             Unavailable => (
                 StatusCode::SERVICE_UNAVAILABLE,
                 "unavailable",
@@ -111,6 +115,9 @@ impl IntoResponse for ApiError {
             }
             ApiError::QueueFull(_) | ApiError::Unavailable => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from_static("5"));
+            }
+            ApiError::Busy(_) => {
+                headers.insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
             }
             _ => {}
         }

@@ -4,6 +4,7 @@
 mod cases;
 mod error;
 mod events;
+mod preview;
 mod studies;
 mod system;
 
@@ -86,6 +87,7 @@ fn api_routes() -> Vec<Route> {
         route(Post, "/api/v1/cases/{id}/cancel", cases::cancel),
         route(Get, "/api/v1/cases/{id}/series", cases::series),
         route(Get, "/api/v1/cases/{id}/frames", cases::frames),
+        route(Post, "/api/v1/preview", preview::preview),
         route(Post, "/api/v1/studies", studies::submit),
         route(Get, "/api/v1/studies", studies::list),
         route(Get, "/api/v1/studies/{id}", studies::get_one),

@@ -83,6 +83,10 @@ pub struct ServiceConfig {
     /// Most evaluations one study may ask for.
     #[arg(long, env = "CATAPULT_MAX_STUDY_EVALUATIONS", default_value_t = 5000)]
     pub max_study_evaluations: usize,
+    /// Previews (`POST /api/v1/preview`, the dashboard's live bench) computed at once;
+    /// more get 429.
+    #[arg(long, env = "CATAPULT_MAX_PREVIEWS", default_value_t = 2)]
+    pub max_previews: usize,
     /// Open the dashboard in a browser (xdg-open) once listening.
     #[arg(long)]
     pub open: bool,

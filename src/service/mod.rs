@@ -82,6 +82,8 @@ pub struct ServiceState {
     /// Queued and running jobs as last counted (refreshed every 200 ms), so `/healthz`
     /// answers without waiting on the database while the queue is busy.
     pub queue_counts: QueueCounts,
+    /// Permits of the previews computed at once (`config.max_previews`).
+    pub previews: Arc<tokio::sync::Semaphore>,
     shutdown: watch::Receiver<bool>,
 }
 
@@ -154,6 +156,7 @@ impl Service {
             owner: format!("catapult-{}", uuid::Uuid::new_v4()),
             pool,
             queue_counts: QueueCounts::default(),
+            previews: Arc::new(tokio::sync::Semaphore::new(config.max_previews.max(1))),
             shutdown,
             config,
         });

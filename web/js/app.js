@@ -1,15 +1,18 @@
-// The dashboard's shell: hash routing (#/cases, #/cases/ID, #/studies, #/studies/ID),
+// The dashboard's shell: hash routing (#/cases, #/cases/ID, #/studies, #/studies/ID,
+// #/bench?design),
 // the header's live indicators, and a small page context that tidies up on navigation.
 
 import { api, onConnection, setToken, token } from './api.js';
 import { h, replace } from './dom.js';
 import { renderCases } from './cases.js';
+import { renderBench } from './bench.js';
 import { renderCase } from './case.js';
 import { renderStudies } from './studies.js';
 import { renderStudy } from './study.js';
 import { on } from './api.js';
 
 const routes = [
+  [/^#\/bench(?:\?.*)?$/, renderBench, 'bench'],
   [/^#\/cases\/([^/]+)$/, renderCase, 'cases'],
   [/^#\/studies\/([^/]+)$/, renderStudy, 'studies'],
   [/^#\/studies\/?$/, renderStudies, 'studies'],

@@ -3,7 +3,7 @@
 // field at the cursor's time with play and scrub.
 
 import { api, problemText } from './api.js';
-import { timeChart } from './charts.js';
+import { launchChartSpecs, timeChart } from './charts.js';
 import { badge, fmt, h, num, progressBar, replace, setProgress, when } from './dom.js';
 import { fieldView, nearestFrame, QUANTITIES } from './field.js';
 
@@ -163,7 +163,7 @@ function bench(body, series, events, frames, ctx) {
     if (field && !steering) field.follow(series.t[idx]);
   };
   const width = Math.max(400, chartBox.clientWidth - 8);
-  const specs = chartSpecs(series);
+  const specs = launchChartSpecs(series);
   let charts = [];
   const onZoom = (source) => { // one time axis: a zoom on one chart zooms them all
     const { min, max } = source.scales.x;
@@ -192,26 +192,6 @@ function bench(body, series, events, frames, ctx) {
   window.addEventListener('resize', onResize);
   ctx.onLeave(() => window.removeEventListener('resize', onResize));
   ctx.onLeave(() => { for (const c of charts) c.destroy(); });
-}
-
-function chartSpecs(s) {
-  const bar = (col) => s[col].map((p) => p * 1e-5);
-  return [
-    { title: 'Cart overload', axes: [{ scale: 'g', label: 'overload (g)' }], series: [{ label: 'cart overload (g)', values: s.a_cart_g }] },
-    {
-      title: 'Piston speed and position',
-      axes: [{ scale: 'speed', label: 'speed (m/s)' }, { scale: 'position', label: 'position (mm)' }],
-      series: [{ label: 'speed (m/s)', values: s.v, scale: 'speed' }, { label: 'position (mm)', values: s.x.map((x) => x * 1e3), scale: 'position' }],
-    },
-    {
-      title: 'Pressures (absolute)', axes: [{ scale: 'bar', label: 'pressure (bar)' }],
-      series: [{ label: 'drive (bar)', values: bar('p_drive') }, { label: 'cushion (bar)', values: bar('p_cushion') }, { label: 'receiver (bar)', values: bar('p_receiver') }],
-    },
-    {
-      title: 'Valve open fractions', height: 160, axes: [{ scale: 'f', label: 'open (–)' }],
-      series: [{ label: 'supply', values: s.f_supply }, { label: 'RV1', values: s.f_rv1 }, { label: 'RV2', values: s.f_rv2 }],
-    },
-  ];
 }
 
 function readoutPanel() {

@@ -30,6 +30,21 @@ export function defaultStudy(example) {
   };
 }
 
+const DRAFT_KEY = 'catapult.studyDraft';
+
+/** Open the study form pre-filled with `study` (the bench's "Optimise from here"). */
+export function openStudyDraft(study) {
+  sessionStorage.setItem(DRAFT_KEY, JSON.stringify(study));
+  location.hash = '#/studies';
+}
+
+/** The study handed over by `openStudyDraft`, once. */
+function takeStudyDraft() {
+  const text = sessionStorage.getItem(DRAFT_KEY);
+  sessionStorage.removeItem(DRAFT_KEY);
+  return text;
+}
+
 export function renderStudies(root, _param, ctx) {
   replace(root, h('div', { class: 'columns' },
     h('section', { class: 'panel form-panel' }, studyForm()),
@@ -54,6 +69,11 @@ function studyForm() {
   const preset = (label, change) => h('button', { type: 'button', class: 'chip', onclick: () => edit(change) }, label);
 
   async function load() {
+    const draft = takeStudyDraft();
+    if (draft) {
+      editor.value = JSON.stringify(JSON.parse(draft), null, 2);
+      return;
+    }
     const res = await api('/api/v1/example');
     if (!res.ok) {
       message.className = 'message error';

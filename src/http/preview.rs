@@ -1,0 +1,349 @@
+//! `POST /api/v1/preview`: one lumped case run at once, for the dashboard's live bench.
+//! No queue and nothing stored: the case is validated as a submitted one is, run on a
+//! blocking thread (never an async worker), and answered with its metrics, verdicts,
+//! events and a series thinned to at most [`MAX_ROWS`] rows.
+//!
+//! Limits: lumped fidelity only, `solver.t_end` at most [`MAX_T_END`] (or the service's
+//! budget, if lower), at most `--max-previews` previews at once (429 beyond it, without
+//! waiting), and a wall-clock limit of [`WALL_LIMIT`] per preview.
+
+use super::{json_body, ApiError, AppState};
+use crate::case::{deserialize_document, Budget, Case, CaseError, FieldError, ValidationErrors};
+use crate::solver::{self, Constraints, Event, Metrics, RunHooks, Series, SolverError};
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::State;
+use axum::Json;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Most rows of a preview's series (and the default).
+pub const MAX_ROWS: usize = 1000;
+/// Longest simulated time of a preview (s): the reference launch takes 0.8 s.
+pub const MAX_T_END: f64 = 2.0;
+/// Wall-clock limit of one preview; past it the run is stopped and answered 422.
+pub const WALL_LIMIT: Duration = Duration::from_secs(10);
+
+/// The request: a case (and the rows wanted).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PreviewRequest {
+    pub case: Case,
+    /// Most rows of the series, 2..=1000 (default 1000).
+    #[serde(default)]
+    pub rows: Option<usize>,
+}
+
+/// A series thinned for drawing: the contract's columns, single precision.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[allow(non_snake_case)]
+pub struct PreviewSeries {
+    pub t: Vec<f32>,
+    pub x: Vec<f32>,
+    pub v: Vec<f32>,
+    pub a_cart_g: Vec<f32>,
+    pub p_drive: Vec<f32>,
+    pub p_cushion: Vec<f32>,
+    pub p_receiver: Vec<f32>,
+    pub f_supply: Vec<f32>,
+    pub f_rv1: Vec<f32>,
+    pub f_rv2: Vec<f32>,
+    pub T_drive: Vec<f32>,
+    pub T_cushion: Vec<f32>,
+}
+
+/// What one run of a preview gives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PreviewRun {
+    pub metrics: Metrics,
+    pub constraints: Constraints,
+    pub feasible: bool,
+    pub events: Vec<Event>,
+    pub series: PreviewSeries,
+    /// Accepted time steps and the solve's wall time (s).
+    pub steps: u64,
+    pub wall_time_s: f64,
+}
+
+/// The answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Preview {
+    pub case_hash: String,
+    #[serde(flatten)]
+    pub nominal: PreviewRun,
+}
+
+/// Indices of the rows of `series` to keep: at most `max_rows`, evenly strided, always
+/// the first and the last, and the rows at events (where the curves have their corners)
+/// while they fit.
+pub fn thin_rows(series: &Series, events: &[Event], max_rows: usize) -> Vec<usize> {
+    let n = series.len();
+    let max_rows = max_rows.max(2);
+    if n <= max_rows {
+        return (0..n).collect();
+    }
+    let event_times: std::collections::HashSet<u64> =
+        events.iter().map(|e| e.t.to_bits()).collect();
+    let event_rows: Vec<usize> = (0..n)
+        .filter(|&i| event_times.contains(&series.t[i].to_bits()))
+        .collect();
+    // Keep the event rows only when they leave room for the strided ones.
+    let event_rows = if event_rows.len() * 2 <= max_rows {
+        event_rows
+    } else {
+        Vec::new()
+    };
+    let room = max_rows - event_rows.len() - 1; // the last row is added below
+    let stride = n.div_ceil(room);
+    let mut keep: Vec<usize> = (0..n).step_by(stride).collect();
+    keep.extend(event_rows);
+    keep.push(n - 1);
+    keep.sort_unstable();
+    keep.dedup();
+    keep
+}
+
+fn thin(series: &Series, rows: &[usize]) -> PreviewSeries {
+    let pick = |col: &[f64]| rows.iter().map(|&i| col[i] as f32).collect();
+    PreviewSeries {
+        t: pick(&series.t),
+        x: pick(&series.x),
+        v: pick(&series.v),
+        a_cart_g: pick(&series.a_cart_g),
+        p_drive: pick(&series.p_drive),
+        p_cushion: pick(&series.p_cushion),
+        p_receiver: pick(&series.p_receiver),
+        f_supply: pick(&series.f_supply),
+        f_rv1: pick(&series.f_rv1),
+        f_rv2: pick(&series.f_rv2),
+        T_drive: pick(&series.T_drive),
+        T_cushion: pick(&series.T_cushion),
+    }
+}
+
+/// Why a preview gave no answer.
+#[derive(Debug, thiserror::Error)]
+pub enum PreviewError {
+    /// The run failed, or was stopped past the wall-clock limit.
+    #[error("{0}")]
+    Failed(String),
+}
+
+fn field(path: &str, message: impl Into<String>) -> ValidationErrors {
+    ValidationErrors(vec![FieldError {
+        path: path.to_string(),
+        message: message.into(),
+    }])
+}
+
+fn prefixed(errors: ValidationErrors, prefix: &str) -> ValidationErrors {
+    ValidationErrors(
+        errors
+            .0
+            .into_iter()
+            .map(|e| FieldError {
+                path: if e.path.is_empty() {
+                    prefix.to_string()
+                } else {
+                    format!("{prefix}.{}", e.path)
+                },
+                message: e.message,
+            })
+            .collect(),
+    )
+}
+
+/// A checked preview request: the case (defaults filled) and the rows wanted.
+#[derive(Debug, Clone)]
+pub struct PreviewPlan {
+    pub case: Case,
+    pub rows: usize,
+}
+
+impl PreviewPlan {
+    /// Read and check a request document against the service's budget: every offending
+    /// field named by its path (`case.valves.rv1.diameter`, `rows`).
+    pub fn from_value(
+        value: serde_json::Value,
+        budget: &Budget,
+    ) -> Result<PreviewPlan, ValidationErrors> {
+        let request: PreviewRequest = deserialize_document(value).map_err(|e| match e {
+            CaseError::Invalid(errors) => errors,
+            CaseError::Syntax(message) => field("", message),
+        })?;
+        let mut case = request.case;
+        case.fill_defaults();
+        let budget = Budget {
+            max_t_end: budget.max_t_end.min(MAX_T_END),
+            ..budget.clone()
+        };
+        let mut errors = match case.validate(&budget) {
+            Ok(()) => Vec::new(),
+            Err(errors) => prefixed(errors, "case").0,
+        };
+        if case.solver.fidelity != crate::case::Fidelity::Lumped {
+            errors.push(FieldError {
+                path: "case.solver.fidelity".into(),
+                message: format!(
+                    "the preview runs the lumped model only, got `{}`: submit the case to \
+                     /api/v1/cases for an axisymmetric run",
+                    case.solver.fidelity.as_str()
+                ),
+            });
+        }
+        let rows = request.rows.unwrap_or(MAX_ROWS);
+        if !(2..=MAX_ROWS).contains(&rows) {
+            errors.push(FieldError {
+                path: "rows".into(),
+                message: format!("must be in 2..={MAX_ROWS}, got {rows}"),
+            });
+        }
+        if errors.is_empty() {
+            Ok(PreviewPlan { case, rows })
+        } else {
+            Err(ValidationErrors(errors))
+        }
+    }
+}
+
+/// Run one case for the preview (on the calling thread).
+pub fn run_one(case: &Case, rows: usize, cancel: &AtomicBool) -> Result<PreviewRun, SolverError> {
+    let hooks = RunHooks {
+        cancel: Some(cancel),
+        ..Default::default()
+    };
+    let output = solver::run(case, &hooks)?;
+    let keep = thin_rows(&output.series, &output.result.events, rows);
+    let result = output.result;
+    Ok(PreviewRun {
+        series: thin(&output.series, &keep),
+        metrics: result.metrics,
+        constraints: result.constraints,
+        feasible: result.feasible,
+        events: result.events,
+        steps: result.stats.steps,
+        wall_time_s: result.stats.wall_time_s,
+    })
+}
+
+/// Compute a checked preview (on the calling thread).
+pub fn compute(plan: &PreviewPlan, cancel: &AtomicBool) -> Result<Preview, PreviewError> {
+    let started = Instant::now();
+    let failed = |e: SolverError| match e {
+        SolverError::Cancelled { .. } => PreviewError::Failed(format!(
+            "the preview was stopped after {:.1} s (its limit is {} s): submit the case to \
+             /api/v1/cases instead",
+            started.elapsed().as_secs_f64(),
+            WALL_LIMIT.as_secs()
+        )),
+        other => PreviewError::Failed(format!("the run failed: {other}")),
+    };
+    let nominal = run_one(&plan.case, plan.rows, cancel).map_err(failed)?;
+    Ok(Preview {
+        case_hash: plan.case.canonical_hash(),
+        nominal,
+    })
+}
+
+/// Raises the cancel flag when dropped: a preview whose request is gone (timed out, or
+/// the client hung up) stops computing.
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+/// `POST /api/v1/preview`.
+pub(super) async fn preview(
+    State(state): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Json<Preview>, ApiError> {
+    if state.shutting_down() {
+        return Err(ApiError::Unavailable);
+    }
+    let value = json_body(&state, body)?;
+    let plan = PreviewPlan::from_value(value, &state.config.budget()).map_err(ApiError::Invalid)?;
+    let permit = state.previews.clone().try_acquire_owned().map_err(|_| {
+        ApiError::Busy(format!(
+            "{} previews are running, the most this service computes at once; retry shortly",
+            state.config.max_previews.max(1)
+        ))
+    })?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    let _guard = CancelOnDrop(cancel.clone());
+    let task = tokio::task::spawn_blocking(move || {
+        let _permit = permit; // held until the computation really ends
+        compute(&plan, &cancel)
+    });
+    let outcome = match tokio::time::timeout(WALL_LIMIT, task).await {
+        Ok(joined) => joined.map_err(|e| ApiError::Internal(format!("preview task: {e}")))?,
+        Err(_) => Err(PreviewError::Failed(format!(
+            "the preview took longer than its limit of {} s: submit the case to \
+             /api/v1/cases instead",
+            WALL_LIMIT.as_secs()
+        ))),
+    };
+    match outcome {
+        Ok(preview) => Ok(Json(preview)),
+        Err(PreviewError::Failed(message)) => Err(ApiError::Invalid(field("case", message))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn series(n: usize) -> Series {
+        let mut s = Series::default();
+        for i in 0..n {
+            s.push(&solver::Sample {
+                t: i as f64 * 1e-3,
+                x: i as f64,
+                ..Default::default()
+            });
+        }
+        s
+    }
+
+    fn event(t: f64) -> Event {
+        Event {
+            t,
+            kind: solver::EventKind::Switch,
+            detail: String::new(),
+            x: 0.0,
+            v: 0.0,
+        }
+    }
+
+    #[test]
+    fn short_series_are_kept_whole() {
+        assert_eq!(thin_rows(&series(7), &[], 1000), (0..7).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn thinning_keeps_the_ends_and_the_event_rows_within_the_limit() {
+        let s = series(4321);
+        let events = [event(1.234), event(3.999), event(7.0)]; // the last is no row
+        for max in [2, 3, 10, 999, 1000] {
+            let rows = thin_rows(&s, &events, max);
+            assert!(rows.len() <= max, "{} rows > {max}", rows.len());
+            assert_eq!(rows[0], 0);
+            assert_eq!(*rows.last().unwrap(), 4320);
+            assert!(rows.windows(2).all(|w| w[0] < w[1]), "sorted, no repeats");
+            if max >= 10 {
+                assert!(
+                    rows.contains(&1234) && rows.contains(&3999),
+                    "event rows kept"
+                );
+                // evenly spread: no gap wider than two strides
+                let stride = 4321usize.div_ceil(max - 3);
+                assert!(rows.windows(2).all(|w| w[1] - w[0] <= stride));
+                assert!(rows.len() * 2 > max, "uses the room it has: {}", rows.len());
+            }
+        }
+    }
+}

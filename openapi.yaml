@@ -855,6 +855,41 @@ components:
       properties:
         case: { $ref: "#/components/schemas/Case" }
         rows: { type: integer, minimum: 2, maximum: 1000, default: 1000, description: "Most rows of each series." }
+        robustness:
+          description: "Tolerances: every scenario is run too (at most 33 scenarios)."
+          oneOf:
+            - { $ref: "#/components/schemas/Robustness" }
+            - { type: "null" }
+    Robustness:
+      type: object
+      additionalProperties: false
+      required: [parameters]
+      description: >-
+        Uncertain case fields and how scenarios are drawn from their box: "corners" (the
+        nominal point and all 2^k corners) or {"lhs": N, "seed": S} (the nominal point,
+        the corners while k ≤ 4, and N Latin-hypercube points).
+      properties:
+        parameters:
+          type: array
+          minItems: 1
+          items:
+            type: object
+            additionalProperties: false
+            required: [path, lower, upper]
+            properties:
+              path: { type: string, description: "Dot path of a numeric case field." }
+              lower: { type: number }
+              upper: { type: number }
+        scenarios:
+          oneOf:
+            - { const: corners }
+            - type: object
+              additionalProperties: false
+              required: [lhs]
+              properties:
+                lhs: { type: integer, minimum: 1 }
+                seed: { type: integer, minimum: 0 }
+        objective: { type: string, enum: [nominal, worst] }
     PreviewRun:
       type: object
       required: [metrics, constraints, feasible, events, series, steps, wall_time_s]
@@ -869,13 +904,39 @@ components:
         steps: { type: integer, minimum: 0, description: Accepted time steps. }
         wall_time_s: { type: number, minimum: 0, description: Wall time of the solve (s). }
     Preview:
-      description: The nominal run (the case as sent), and its canonical hash.
+      description: >-
+        The nominal run (the case as sent) and its canonical hash; with a robustness
+        block, every scenario's run and the worst case over them.
       allOf:
         - { $ref: "#/components/schemas/PreviewRun" }
         - type: object
-          required: [case_hash]
+          required: [case_hash, robust]
           properties:
             case_hash: { type: string }
+            robust:
+              oneOf:
+                - { $ref: "#/components/schemas/RobustPreview" }
+                - { type: "null" }
+    RobustPreview:
+      type: object
+      required: [feasible, constraints, worst_scenario, scenarios]
+      properties:
+        feasible: { type: boolean, description: Every scenario is feasible. }
+        constraints:
+          allOf: [{ $ref: "#/components/schemas/Constraints" }]
+          description: Each constraint at its largest value over the scenarios; ok when it holds in every one.
+        worst_scenario: { type: integer, minimum: 0, description: "Index of the scenario furthest past (or nearest to) a limit." }
+        scenarios:
+          type: array
+          description: Nominal first.
+          items:
+            allOf:
+              - { $ref: "#/components/schemas/PreviewRun" }
+              - type: object
+                required: [kind, values]
+                properties:
+                  kind: { type: string, enum: [nominal, corner, lhs] }
+                  values: { type: array, items: { type: number }, description: "The parameters' values, in the block's order." }
     Series:
       type: object
       description: Column arrays of equal length, keyed by column name (SI).

@@ -3,17 +3,25 @@
 //! blocking thread (never an async worker), and answered with its metrics, verdicts,
 //! events and a series thinned to at most [`MAX_ROWS`] rows.
 //!
+//! With a robustness block (the studies' format: uncertain parameters and how scenarios
+//! are drawn from their box) every scenario is run and answered the same way, and the
+//! robust verdict is the worst scenario's: feasible only if every scenario is, each
+//! constraint at its largest value over the scenarios.
+//!
 //! Limits: lumped fidelity only, `solver.t_end` at most [`MAX_T_END`] (or the service's
-//! budget, if lower), at most `--max-previews` previews at once (429 beyond it, without
-//! waiting), and a wall-clock limit of [`WALL_LIMIT`] per preview.
+//! budget, if lower), at most [`MAX_SCENARIOS`] scenarios, at most `--max-previews`
+//! previews at once (429 beyond it, without waiting), and a wall-clock limit of
+//! [`WALL_LIMIT`] per preview.
 
 use super::{json_body, ApiError, AppState};
 use crate::case::{deserialize_document, Budget, Case, CaseError, FieldError, ValidationErrors};
-use crate::solver::{self, Constraints, Event, Metrics, RunHooks, Series, SolverError};
+use crate::optimise::robust::{Robustness, ScenarioKind};
+use crate::solver::{self, Constraints, Event, Metrics, RunHooks, Series, SolverError, Verdict};
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::State;
 use axum::Json;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -25,6 +33,9 @@ pub const MAX_ROWS: usize = 1000;
 pub const MAX_T_END: f64 = 2.0;
 /// Wall-clock limit of one preview; past it the run is stopped and answered 422.
 pub const WALL_LIMIT: Duration = Duration::from_secs(10);
+/// Most scenarios of a preview's robustness block (the nominal point and the corners of
+/// five parameters).
+pub const MAX_SCENARIOS: usize = 33;
 
 /// The request: a case (and the rows wanted).
 #[derive(Debug, Deserialize)]
@@ -34,6 +45,9 @@ pub struct PreviewRequest {
     /// Most rows of the series, 2..=1000 (default 1000).
     #[serde(default)]
     pub rows: Option<usize>,
+    /// Tolerances: run every scenario of this block too.
+    #[serde(default)]
+    pub robustness: Option<Robustness>,
 }
 
 /// A series thinned for drawing: the contract's columns, single precision.
@@ -67,12 +81,88 @@ pub struct PreviewRun {
     pub wall_time_s: f64,
 }
 
+/// One scenario of a robustness block and its run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioPreview {
+    pub kind: ScenarioKind,
+    /// The uncertain parameters' values, in the block's order.
+    pub values: Vec<f64>,
+    #[serde(flatten)]
+    pub run: PreviewRun,
+}
+
+/// The runs of every scenario, and the worst case over them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustPreview {
+    /// Every scenario is feasible.
+    pub feasible: bool,
+    /// Each constraint at its largest value over the scenarios; ok when it holds in all.
+    pub constraints: Constraints,
+    /// Index of the worst scenario: the one furthest past (or nearest to) a limit.
+    pub worst_scenario: usize,
+    /// Nominal first.
+    pub scenarios: Vec<ScenarioPreview>,
+}
+
 /// The answer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Preview {
     pub case_hash: String,
     #[serde(flatten)]
     pub nominal: PreviewRun,
+    /// Present with a robustness block.
+    pub robust: Option<RobustPreview>,
+}
+
+/// The worst of each verdict over the scenarios' constraints.
+fn worst_verdict<'a>(verdicts: impl Iterator<Item = &'a Verdict>) -> Option<Verdict> {
+    verdicts.fold(None, |worst: Option<Verdict>, v| {
+        Some(match worst {
+            None => v.clone(),
+            Some(w) => Verdict {
+                value: w.value.max(v.value),
+                limit: w.limit,
+                ok: w.ok && v.ok,
+            },
+        })
+    })
+}
+
+/// How far a run is past its tightest limit (normalised, < 0 when within all).
+fn excess(c: &Constraints) -> f64 {
+    let over = |v: &Verdict| (v.value - v.limit) / v.limit.abs().max(f64::MIN_POSITIVE);
+    [
+        Some(&c.impact_speed),
+        Some(&c.bounce_back),
+        c.max_pressure.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    .map(over)
+    .fold(f64::NEG_INFINITY, f64::max)
+}
+
+impl RobustPreview {
+    fn of(scenarios: Vec<ScenarioPreview>) -> Option<RobustPreview> {
+        let runs = || scenarios.iter().map(|s| &s.run.constraints);
+        let constraints = Constraints {
+            impact_speed: worst_verdict(runs().map(|c| &c.impact_speed))?,
+            bounce_back: worst_verdict(runs().map(|c| &c.bounce_back))?,
+            max_pressure: worst_verdict(runs().filter_map(|c| c.max_pressure.as_ref())),
+        };
+        let worst_scenario = (0..scenarios.len())
+            .max_by(|&a, &b| {
+                excess(&scenarios[a].run.constraints)
+                    .total_cmp(&excess(&scenarios[b].run.constraints))
+            })
+            .unwrap_or(0);
+        Some(RobustPreview {
+            feasible: scenarios.iter().all(|s| s.run.feasible),
+            constraints,
+            worst_scenario,
+            scenarios,
+        })
+    }
 }
 
 /// Indices of the rows of `series` to keep: at most `max_rows`, evenly strided, always
@@ -155,11 +245,14 @@ fn prefixed(errors: ValidationErrors, prefix: &str) -> ValidationErrors {
     )
 }
 
-/// A checked preview request: the case (defaults filled) and the rows wanted.
+/// A checked preview request: the case (defaults filled), the rows wanted and the
+/// scenario cases of the robustness block, if any.
 #[derive(Debug, Clone)]
 pub struct PreviewPlan {
     pub case: Case,
     pub rows: usize,
+    /// (kind, values, case) of each scenario, nominal first.
+    pub scenarios: Vec<(ScenarioKind, Vec<f64>, Case)>,
 }
 
 impl PreviewPlan {
@@ -200,8 +293,38 @@ impl PreviewPlan {
                 message: format!("must be in 2..={MAX_ROWS}, got {rows}"),
             });
         }
+        let mut scenarios = Vec::new();
+        if let (Some(robustness), true) = (&request.robustness, errors.is_empty()) {
+            let found = robustness.validate("robustness", &case, &[], &budget);
+            if !found.is_empty() {
+                return Err(ValidationErrors(found));
+            }
+            let count = robustness.scenario_count();
+            if count > MAX_SCENARIOS {
+                return Err(field(
+                    "robustness.scenarios",
+                    format!(
+                        "a preview runs at most {MAX_SCENARIOS} scenarios, this block asks \
+                         for {count}: submit a study for more"
+                    ),
+                ));
+            }
+            let nominal = robustness
+                .nominal(&case)
+                .map_err(|e| field("robustness.parameters", e))?;
+            for scenario in robustness.scenarios(&nominal) {
+                let scenario_case = robustness
+                    .apply(&case, &scenario, &budget)
+                    .map_err(|e| field("robustness.parameters", e))?;
+                scenarios.push((scenario.kind, scenario.values, scenario_case));
+            }
+        }
         if errors.is_empty() {
-            Ok(PreviewPlan { case, rows })
+            Ok(PreviewPlan {
+                case,
+                rows,
+                scenarios,
+            })
         } else {
             Err(ValidationErrors(errors))
         }
@@ -240,10 +363,37 @@ pub fn compute(plan: &PreviewPlan, cancel: &AtomicBool) -> Result<Preview, Previ
         )),
         other => PreviewError::Failed(format!("the run failed: {other}")),
     };
-    let nominal = run_one(&plan.case, plan.rows, cancel).map_err(failed)?;
+    if plan.scenarios.is_empty() {
+        return Ok(Preview {
+            case_hash: plan.case.canonical_hash(),
+            nominal: run_one(&plan.case, plan.rows, cancel).map_err(failed)?,
+            robust: None,
+        });
+    }
+    // The scenarios side by side; the first is the nominal one (the case itself).
+    let scenarios = plan
+        .scenarios
+        .par_iter()
+        .enumerate()
+        .map(|(i, (kind, values, case))| {
+            let run = run_one(case, plan.rows, cancel).map_err(|e| match e {
+                SolverError::Cancelled { .. } => failed(e),
+                other => PreviewError::Failed(format!(
+                    "scenario {i} {values:?}: the run failed: {other}"
+                )),
+            })?;
+            Ok(ScenarioPreview {
+                kind: *kind,
+                values: values.clone(),
+                run,
+            })
+        })
+        .collect::<Result<Vec<_>, PreviewError>>()?;
+    let nominal = scenarios[0].run.clone();
     Ok(Preview {
         case_hash: plan.case.canonical_hash(),
         nominal,
+        robust: RobustPreview::of(scenarios),
     })
 }
 

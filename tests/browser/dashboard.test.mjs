@@ -8,35 +8,11 @@
 // a 20-sample sweep study shows its evaluations as they arrive. Screenshots go to
 // tests/browser/screenshots/.
 
-import { chromium } from 'playwright-core';
 import assert from 'node:assert/strict';
-import fs from 'node:fs';
-import os from 'node:os';
-import path from 'node:path';
-import { fileURLToPath } from 'node:url';
-
-const BASE = process.env.CATAPULT_URL;
-if (!BASE) {
-  console.error('CATAPULT_URL is not set (cargo test --test browser sets it)');
-  process.exit(2);
-}
-const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
-const HERE = path.dirname(fileURLToPath(import.meta.url));
-const SHOTS = path.join(HERE, 'screenshots');
-fs.mkdirSync(SHOTS, { recursive: true });
+import { BASE, drawnPixels, runInChromium, shot, step } from './support.mjs';
 
 const CASE_TIMEOUT = 180_000;
 const STUDY_TIMEOUT = 300_000;
-
-function step(text) {
-  console.log(`· ${text}`);
-}
-
-async function shot(page, name) {
-  const file = path.join(SHOTS, `${name}.png`);
-  await page.screenshot({ path: file, fullPage: true });
-  step(`screenshot ${path.relative(process.cwd(), file)}`);
-}
 
 /** Opens the dashboard at a hash route and waits for the case form's JSON. */
 async function openCasesPage(page) {
@@ -65,18 +41,6 @@ async function submitAndWait(page) {
   }, null, { timeout: CASE_TIMEOUT, polling: 250 });
   const status = await page.locator('#case-title + .badge').getAttribute('data-status');
   return { id, status };
-}
-
-/** Number of pixels of a canvas that are drawn (not transparent, not white). */
-function drawnPixels(page, selector) {
-  return page.$$eval(selector, (canvases) => canvases.map((c) => {
-    const data = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-    let n = 0;
-    for (let i = 0; i < data.length; i += 4) {
-      if (data[i + 3] > 0 && !(data[i] > 245 && data[i + 1] > 245 && data[i + 2] > 245)) n += 1;
-    }
-    return n;
-  }));
 }
 
 /** Moves the mouse to a fraction of the width of chart `index` (0-based). */
@@ -248,37 +212,5 @@ async function testStudy(page) {
   await shot(page, 'study');
 }
 
-async function main() {
-  const userDataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'catapult-chromium-'));
-  const context = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: CHROMIUM,
-    headless: true,
-    viewport: { width: 1440, height: 1000 },
-    args: ['--no-sandbox', '--headless', '--disable-gpu', '--disable-quic', '--no-first-run',
-      '--disable-background-networking', '--disable-component-update', '--disable-sync'],
-  });
-  const page = context.pages()[0] || (await context.newPage());
-  const pageErrors = [];
-  page.on('pageerror', (err) => pageErrors.push(String(err)));
-  page.on('console', (msg) => { if (msg.type() === 'error') console.log(`  [browser] ${msg.text()}`); });
-  try {
-    for (const [name, test] of [['validation', testValidation], ['lumped case', testLumpedCase],
-      ['axisymmetric case', testAxisymmetricCase], ['study', testStudy]]) {
-      step(`— ${name}`);
-      await test(page);
-      assert.deepEqual(pageErrors, [], 'no script errors in the page');
-    }
-    console.log('dashboard browser test: ok');
-  } catch (err) {
-    await shot(page, 'failure').catch(() => {});
-    throw err;
-  } finally {
-    await context.close();
-    fs.rmSync(userDataDir, { recursive: true, force: true });
-  }
-}
-
-main().catch((err) => {
-  console.error(err);
-  process.exit(1);
-});
+runInChromium('dashboard browser test', [['validation', testValidation], ['lumped case', testLumpedCase],
+  ['axisymmetric case', testAxisymmetricCase], ['study', testStudy]]);

@@ -411,6 +411,7 @@ function benchView() {
     for (const [name, , unit] of METRICS) {
       const { value, spread } = metricCells.get(name);
       value.textContent = fmt(preview.metrics[name], unit);
+      value.dataset.value = String(preview.metrics[name]);
       if (robust) {
         const values = robust.scenarios.map((s) => s.metrics[name]).filter(Number.isFinite);
         spread.textContent = values.length ? `${fmt(Math.min(...values), unit)} … ${fmt(Math.max(...values), unit)}` : '';

@@ -855,6 +855,7 @@ components:
       properties:
         case: { $ref: "#/components/schemas/Case" }
         rows: { type: integer, minimum: 2, maximum: 1000, default: 1000, description: "Most rows of each series." }
+        scenario_rows: { type: integer, minimum: 2, maximum: 1000, description: "Most rows of each scenario's series (default `rows`)." }
         robustness:
           description: "Tolerances: every scenario is run too (at most 33 scenarios)."
           oneOf:

@@ -1,7 +1,9 @@
 //! The dashboard in a real browser against the real server: starts the `catapult serve`
-//! binary on a free loopback port with a temporary database, then runs the Node test
-//! `tests/browser/dashboard.test.mjs` (playwright-core driving Debian's headless
-//! Chromium) with the server's URL in `CATAPULT_URL`, and fails if it fails.
+//! binary on a free loopback port with a temporary database, then runs a Node test
+//! (playwright-core driving Debian's headless Chromium) with the server's URL in
+//! `CATAPULT_URL`, and fails if it fails: `tests/browser/dashboard.test.mjs` (cases,
+//! charts, field, studies) and `tests/browser/bench.test.mjs` (the live bench; it prints
+//! the p50 and p95 input-to-redraw times: `cargo test --test browser bench -- --nocapture`).
 //!
 //! Needs `node`/`npm` and `/usr/bin/chromium` (or `CHROMIUM=/path`); `.ci/run` installs
 //! them (`apt-get install -y nodejs npm chromium`). npm dependencies are installed with
@@ -133,23 +135,33 @@ fn start_server() -> Server {
     server
 }
 
-#[test]
-fn dashboard_in_headless_chromium() {
+/// Run `tests/browser/<script>` against a fresh server.
+fn run_browser_test(script: &str) {
     require_tools();
     let dir = browser_dir();
     install_npm_deps(&dir);
     let server = start_server();
     let status = Command::new("node")
-        .arg("dashboard.test.mjs")
+        .arg(script)
         .current_dir(&dir)
         .env("CATAPULT_URL", &server.url)
         .env("CHROMIUM", chromium_path())
         .status()
-        .expect("running node tests/browser/dashboard.test.mjs");
+        .unwrap_or_else(|e| panic!("running node tests/browser/{script}: {e}"));
     assert!(
         status.success(),
-        "the browser test failed ({status}); screenshots in tests/browser/screenshots/. \
+        "the browser test {script} failed ({status}); screenshots in tests/browser/screenshots/. \
          Server log tail:\n{}",
         server.log_tail()
     );
+}
+
+#[test]
+fn dashboard_in_headless_chromium() {
+    run_browser_test("dashboard.test.mjs");
+}
+
+#[test]
+fn bench_in_headless_chromium() {
+    run_browser_test("bench.test.mjs");
 }

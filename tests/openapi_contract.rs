@@ -242,6 +242,47 @@ async fn responses_of_the_real_server_validate_against_the_spec() {
     )
     .await;
     assert_eq!(example, reference());
+    // The live bench's preview: a plain one, one with a robustness block, 422 and 400.
+    let preview = check(
+        &spec,
+        "post",
+        "/api/v1/preview",
+        post("/api/v1/preview", json!({"case": reference(), "rows": 200}))
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert!(preview["robust"].is_null());
+    let robust = json!({"case": reference(), "scenario_rows": 50, "robustness": {
+        "parameters": [{"path": "valves.rv2.delay", "lower": 0.012, "upper": 0.018}],
+        "scenarios": "corners"}});
+    let preview = check(
+        &spec,
+        "post",
+        "/api/v1/preview",
+        post("/api/v1/preview", robust).await.unwrap(),
+    )
+    .await;
+    assert_eq!(preview["robust"]["scenarios"].as_array().unwrap().len(), 3);
+    let mut axisym = reference();
+    axisym["solver"]["fidelity"] = json!("axisymmetric");
+    let problem = check(
+        &spec,
+        "post",
+        "/api/v1/preview",
+        post("/api/v1/preview", json!({"case": axisym}))
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(problem["errors"][0]["path"], "case.solver.fidelity");
+    let malformed = c
+        .post(server.url("/api/v1/preview"))
+        .body("{")
+        .send()
+        .await
+        .unwrap();
+    check(&spec, "post", "/api/v1/preview", malformed).await;
     let accepted = check(
         &spec,
         "post",

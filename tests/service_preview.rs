@@ -144,6 +144,10 @@ async fn bad_input_gets_422_naming_the_field() {
         (json!({"case": typo}), "case.valves.rv2.diamter"),
         (json!({"case": reference(), "rows": 1}), "rows"),
         (json!({"case": reference(), "rows": 5000}), "rows"),
+        (
+            json!({"case": reference(), "scenario_rows": 0}),
+            "scenario_rows",
+        ),
         (json!({"case": reference(), "colour": "red"}), "colour"),
         (json!({"rows": 10}), ""),
         (
@@ -248,7 +252,8 @@ async fn previews_past_the_limit_get_429_and_the_api_stays_responsive() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_robustness_block_runs_every_scenario_and_the_worst_decides() {
     let server = start(|_| {}).await;
-    let body = slow_preview();
+    let mut body = slow_preview();
+    body["scenario_rows"] = json!(100);
     let (status, preview) = server.post_json("/api/v1/preview", &body).await;
     assert_eq!(status, 200, "{preview}");
     let robust = &preview["robust"];
@@ -256,6 +261,15 @@ async fn a_robustness_block_runs_every_scenario_and_the_worst_decides() {
     assert_eq!(scenarios.len(), 17, "the nominal point and 2^4 corners");
     // The nominal scenario is the case itself.
     assert_eq!(scenarios[0]["metrics"], preview["metrics"]);
+    let rows = |v: &Value| v["series"]["t"].as_array().map_or(0, Vec::len);
+    assert!(
+        rows(&preview) > 500,
+        "the nominal series keeps `rows` (1000) rows"
+    );
+    assert!(
+        scenarios.iter().all(|s| (50..=100).contains(&rows(s))),
+        "scenario_rows"
+    );
     // Each scenario is the CLI's run of the case with its values set.
     let params = body["robustness"]["parameters"].as_array().unwrap();
     for index in [0usize, 5, 16] {

@@ -16,7 +16,9 @@
 use super::{json_body, ApiError, AppState};
 use crate::case::{deserialize_document, Budget, Case, CaseError, FieldError, ValidationErrors};
 use crate::optimise::robust::{Robustness, ScenarioKind};
-use crate::solver::{self, Constraints, Event, Metrics, RunHooks, Series, SolverError, Verdict};
+use crate::solver::{
+    self, Constraints, Event, Metrics, RunHooks, RunOutput, Series, SolverError, Verdict,
+};
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::State;
@@ -48,6 +50,9 @@ pub struct PreviewRequest {
     /// Tolerances: run every scenario of this block too.
     #[serde(default)]
     pub robustness: Option<Robustness>,
+    /// Most rows of each scenario's series, 2..=1000 (default `rows`).
+    #[serde(default)]
+    pub scenario_rows: Option<usize>,
 }
 
 /// A series thinned for drawing: the contract's columns, single precision.
@@ -251,6 +256,7 @@ fn prefixed(errors: ValidationErrors, prefix: &str) -> ValidationErrors {
 pub struct PreviewPlan {
     pub case: Case,
     pub rows: usize,
+    pub scenario_rows: usize,
     /// (kind, values, case) of each scenario, nominal first.
     pub scenarios: Vec<(ScenarioKind, Vec<f64>, Case)>,
 }
@@ -287,11 +293,14 @@ impl PreviewPlan {
             });
         }
         let rows = request.rows.unwrap_or(MAX_ROWS);
-        if !(2..=MAX_ROWS).contains(&rows) {
-            errors.push(FieldError {
-                path: "rows".into(),
-                message: format!("must be in 2..={MAX_ROWS}, got {rows}"),
-            });
+        let scenario_rows = request.scenario_rows.unwrap_or(rows);
+        for (path, n) in [("rows", rows), ("scenario_rows", scenario_rows)] {
+            if !(2..=MAX_ROWS).contains(&n) {
+                errors.push(FieldError {
+                    path: path.into(),
+                    message: format!("must be in 2..={MAX_ROWS}, got {n}"),
+                });
+            }
         }
         let mut scenarios = Vec::new();
         if let (Some(robustness), true) = (&request.robustness, errors.is_empty()) {
@@ -323,6 +332,7 @@ impl PreviewPlan {
             Ok(PreviewPlan {
                 case,
                 rows,
+                scenario_rows,
                 scenarios,
             })
         } else {
@@ -331,27 +341,33 @@ impl PreviewPlan {
     }
 }
 
-/// Run one case for the preview (on the calling thread).
-pub fn run_one(case: &Case, rows: usize, cancel: &AtomicBool) -> Result<PreviewRun, SolverError> {
+/// Run one case (on the calling thread).
+fn run_case(case: &Case, cancel: &AtomicBool) -> Result<RunOutput, SolverError> {
     let hooks = RunHooks {
         cancel: Some(cancel),
         ..Default::default()
     };
-    let output = solver::run(case, &hooks)?;
-    let keep = thin_rows(&output.series, &output.result.events, rows);
-    let result = output.result;
-    Ok(PreviewRun {
-        series: thin(&output.series, &keep),
-        metrics: result.metrics,
-        constraints: result.constraints,
-        feasible: result.feasible,
-        events: result.events,
-        steps: result.stats.steps,
-        wall_time_s: result.stats.wall_time_s,
-    })
+    solver::run(case, &hooks)
 }
 
-/// Compute a checked preview (on the calling thread).
+impl PreviewRun {
+    /// A run's answer with its series thinned to `rows`.
+    fn of(output: &RunOutput, rows: usize) -> PreviewRun {
+        let keep = thin_rows(&output.series, &output.result.events, rows);
+        let result = &output.result;
+        PreviewRun {
+            series: thin(&output.series, &keep),
+            metrics: result.metrics.clone(),
+            constraints: result.constraints.clone(),
+            feasible: result.feasible,
+            events: result.events.clone(),
+            steps: result.stats.steps,
+            wall_time_s: result.stats.wall_time_s,
+        }
+    }
+}
+
+/// Compute a checked preview (on the calling thread; the scenarios on rayon's pool).
 pub fn compute(plan: &PreviewPlan, cancel: &AtomicBool) -> Result<Preview, PreviewError> {
     let started = Instant::now();
     let failed = |e: SolverError| match e {
@@ -363,35 +379,46 @@ pub fn compute(plan: &PreviewPlan, cancel: &AtomicBool) -> Result<Preview, Previ
         )),
         other => PreviewError::Failed(format!("the run failed: {other}")),
     };
+    let case_hash = plan.case.canonical_hash();
     if plan.scenarios.is_empty() {
+        let output = run_case(&plan.case, cancel).map_err(failed)?;
         return Ok(Preview {
-            case_hash: plan.case.canonical_hash(),
-            nominal: run_one(&plan.case, plan.rows, cancel).map_err(failed)?,
+            case_hash,
+            nominal: PreviewRun::of(&output, plan.rows),
             robust: None,
         });
     }
-    // The scenarios side by side; the first is the nominal one (the case itself).
-    let scenarios = plan
+    // The scenarios side by side; the first is the nominal one (the case itself), whose
+    // run is also the answer's nominal run.
+    let runs = plan
         .scenarios
         .par_iter()
         .enumerate()
         .map(|(i, (kind, values, case))| {
-            let run = run_one(case, plan.rows, cancel).map_err(|e| match e {
+            let output = run_case(case, cancel).map_err(|e| match e {
                 SolverError::Cancelled { .. } => failed(e),
                 other => PreviewError::Failed(format!(
                     "scenario {i} {values:?}: the run failed: {other}"
                 )),
             })?;
-            Ok(ScenarioPreview {
+            let nominal = (i == 0).then(|| PreviewRun::of(&output, plan.rows));
+            let scenario = ScenarioPreview {
                 kind: *kind,
                 values: values.clone(),
-                run,
-            })
+                run: PreviewRun::of(&output, plan.scenario_rows),
+            };
+            Ok((nominal, scenario))
         })
         .collect::<Result<Vec<_>, PreviewError>>()?;
-    let nominal = scenarios[0].run.clone();
+    let mut nominal = None;
+    let mut scenarios = Vec::with_capacity(runs.len());
+    for (n, scenario) in runs {
+        nominal = nominal.or(n);
+        scenarios.push(scenario);
+    }
+    let nominal = nominal.ok_or_else(|| PreviewError::Failed("no nominal scenario".into()))?;
     Ok(Preview {
-        case_hash: plan.case.canonical_hash(),
+        case_hash,
         nominal,
         robust: RobustPreview::of(scenarios),
     })

@@ -54,6 +54,9 @@ const TOLERANCES = [
   { key: 'tol.receiver', label: 'receiver pressure ±', paths: ['receiver.pressure'], percent: 2 },
 ];
 
+/** Rows of each scenario's series: enough for a band, a fraction of the bytes. */
+const BAND_ROWS = 250;
+
 /** The metrics shown: name, label, display unit. */
 const METRICS = [
   ['uav_exit_speed', 'UAV exit speed', 'mps'], ['impact_speed', 'Impact speed', 'mps'],
@@ -188,7 +191,7 @@ export function renderBench(root, _param, ctx) {
     stats.requests += 1;
     const body = { case: job.design };
     const robustness = job.band.on ? robustnessOf(job.design, job.band) : null;
-    if (robustness) body.robustness = robustness;
+    if (robustness) Object.assign(body, { robustness, scenario_rows: BAND_ROWS });
     const sent = performance.now();
     const res = await api('/api/v1/preview', { method: 'POST', body });
     const answered = performance.now();
@@ -348,7 +351,7 @@ function benchView() {
   });
   bandBox.append(
     h('label', { class: 'bench-band-toggle' }, bandToggle, ' Tolerance band (every corner of the box)'),
-    tolInputs.map(([t, input]) => h('label', { class: 'bench-tolerance' }, t.label, input, '%')));
+    ...tolInputs.map(([t, input]) => h('label', { class: 'bench-tolerance' }, t.label, input, '%')));
 
   const element = h('div', { class: 'bench-page' },
     h('section', { class: 'panel' },

@@ -179,8 +179,9 @@ paths:
       summary: Run a lumped case at once, for the live bench (nothing queued or stored)
       description: |
         Validates the case as `POST /api/v1/cases` does, runs it with the lumped model on
-        a blocking thread and answers its metrics, verdicts, events and a series thinned
-        to at most `rows` (≤ 1000) rows in single precision (the rows at events kept).
+        a blocking thread and answers its metrics, verdicts, events and a series of at
+        most `rows` (≤ 1000) rows in single precision (sampled at `series_interval`,
+        coarser than the case's when needed, and thinned with the rows at events kept).
         The metrics are those `catapult run` gives for the same case.
 
         Limits: `solver.fidelity` must be `lumped`; `solver.t_end` ≤ 2 s (or the
@@ -893,7 +894,7 @@ components:
         objective: { type: string, enum: [nominal, worst] }
     PreviewRun:
       type: object
-      required: [metrics, constraints, feasible, events, series, steps, wall_time_s]
+      required: [metrics, constraints, feasible, events, series, steps, wall_time_s, series_interval]
       properties:
         metrics: { $ref: "#/components/schemas/Metrics" }
         constraints: { $ref: "#/components/schemas/Constraints" }
@@ -904,6 +905,7 @@ components:
         series: { $ref: "#/components/schemas/Series" }
         steps: { type: integer, minimum: 0, description: Accepted time steps. }
         wall_time_s: { type: number, minimum: 0, description: Wall time of the solve (s). }
+        series_interval: { type: number, exclusiveMinimum: 0, description: "Sampling interval of the series (s): the case's, or coarser so that about `rows` samples cover t_end (samples come from the dense output: no metric changes)." }
     Preview:
       description: >-
         The nominal run (the case as sent) and its canonical hash; with a robustness

@@ -81,18 +81,27 @@ async fn preview_metrics_are_catapult_runs_and_nothing_is_stored() {
         assert_eq!(preview["feasible"], json!(feasible), "at {braking_length}");
         assert_eq!(preview["case_hash"], cli["case_hash"]);
 
-        // The series: at most 1000 rows, each one of the CLI's rows (single precision),
-        // the first and the last kept, and the rows at events.
+        // The series: at most 1000 rows, each one of the CLI's rows (single precision)
+        // at the preview's sampling interval, the first and the last kept, and the rows
+        // at events. The interval changes no metric.
+        let interval = preview["series_interval"]
+            .as_f64()
+            .expect("series_interval");
+        assert!(interval >= 2e-4, "never finer than the case's: {interval}");
+        let mut sampled = case.clone();
+        sampled["solver"]["series_interval"] = json!(interval);
+        let (cli_sampled, rows) = cli_run(&sampled);
+        assert_eq!(cli_sampled["metrics"], cli["metrics"]);
         let series = &preview["series"];
         let t: Vec<f64> = serde_json::from_value(series["t"].clone()).expect("t");
         let x: Vec<f64> = serde_json::from_value(series["x"].clone()).expect("x");
         let p: Vec<f64> = serde_json::from_value(series["p_cushion"].clone()).expect("p");
-        assert!(
-            rows.len() > 1000,
-            "the CLI's series has {} rows",
-            rows.len()
+        assert!(t.len() <= 1000 && t.len() > 800, "{} rows", t.len());
+        assert_eq!(
+            t.len(),
+            rows.len(),
+            "fits in 1000 rows: nothing thinned away"
         );
-        assert!(t.len() <= 1000 && t.len() > 500, "{} rows", t.len());
         assert_eq!(t[0], rows[0][0]);
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs().max(1e-3);
         assert!(close(*t.last().unwrap(), rows.last().unwrap()[0]));

@@ -84,6 +84,10 @@ pub struct PreviewRun {
     /// Accepted time steps and the solve's wall time (s).
     pub steps: u64,
     pub wall_time_s: f64,
+    /// Sampling interval of the series (s): the case's, or coarser so that about `rows`
+    /// samples cover `t_end` (the samples come from the integrator's dense output, so
+    /// the interval changes no step and no metric).
+    pub series_interval: f64,
 }
 
 /// One scenario of a robustness block and its run.
@@ -341,22 +345,42 @@ impl PreviewPlan {
     }
 }
 
-/// Run one case (on the calling thread).
-fn run_case(case: &Case, cancel: &AtomicBool) -> Result<RunOutput, SolverError> {
+/// Rows left for the event rows (switch, release, valve commands, contacts, …) when the
+/// sampling interval is chosen for a series of `rows` rows.
+const EVENT_ROOM: usize = 100;
+
+/// The sampling interval of a preview's series: the case's, or coarser so that about
+/// `rows` samples cover `t_end` (fewer rows recorded than thinned away).
+pub fn sampling_interval(case: &Case, rows: usize) -> f64 {
+    let samples = rows.saturating_sub(EVENT_ROOM).max(rows / 2).max(1);
+    case.solver
+        .series_interval
+        .max(case.solver.t_end / samples as f64)
+}
+
+/// Run one case (on the calling thread), sampled for `rows` rows.
+fn run_case(case: &Case, rows: usize, cancel: &AtomicBool) -> Result<RunOutput, SolverError> {
     let hooks = RunHooks {
         cancel: Some(cancel),
         ..Default::default()
     };
-    solver::run(case, &hooks)
+    let interval = sampling_interval(case, rows);
+    if interval == case.solver.series_interval {
+        return solver::run(case, &hooks);
+    }
+    let mut sampled = case.clone();
+    sampled.solver.series_interval = interval;
+    solver::run(&sampled, &hooks)
 }
 
 impl PreviewRun {
-    /// A run's answer with its series thinned to `rows`.
-    fn of(output: &RunOutput, rows: usize) -> PreviewRun {
+    /// A run's answer with its series (sampled every `series_interval`) thinned to `rows`.
+    fn of(output: &RunOutput, rows: usize, series_interval: f64) -> PreviewRun {
         let keep = thin_rows(&output.series, &output.result.events, rows);
         let result = &output.result;
         PreviewRun {
             series: thin(&output.series, &keep),
+            series_interval,
             metrics: result.metrics.clone(),
             constraints: result.constraints.clone(),
             feasible: result.feasible,
@@ -381,10 +405,12 @@ pub fn compute(plan: &PreviewPlan, cancel: &AtomicBool) -> Result<Preview, Previ
     };
     let case_hash = plan.case.canonical_hash();
     if plan.scenarios.is_empty() {
-        let output = run_case(&plan.case, cancel).map_err(failed)?;
+        let output = run_case(&plan.case, plan.rows, cancel).map_err(failed)?;
+        let interval = sampling_interval(&plan.case, plan.rows);
+        let nominal = PreviewRun::of(&output, plan.rows, interval);
         return Ok(Preview {
             case_hash,
-            nominal: PreviewRun::of(&output, plan.rows),
+            nominal,
             robust: None,
         });
     }
@@ -395,17 +421,23 @@ pub fn compute(plan: &PreviewPlan, cancel: &AtomicBool) -> Result<Preview, Previ
         .par_iter()
         .enumerate()
         .map(|(i, (kind, values, case))| {
-            let output = run_case(case, cancel).map_err(|e| match e {
+            let rows = if i == 0 {
+                plan.rows
+            } else {
+                plan.scenario_rows
+            };
+            let output = run_case(case, rows, cancel).map_err(|e| match e {
                 SolverError::Cancelled { .. } => failed(e),
                 other => PreviewError::Failed(format!(
                     "scenario {i} {values:?}: the run failed: {other}"
                 )),
             })?;
-            let nominal = (i == 0).then(|| PreviewRun::of(&output, plan.rows));
+            let interval = sampling_interval(case, rows);
+            let nominal = (i == 0).then(|| PreviewRun::of(&output, plan.rows, interval));
             let scenario = ScenarioPreview {
                 kind: *kind,
                 values: values.clone(),
-                run: PreviewRun::of(&output, plan.scenario_rows),
+                run: PreviewRun::of(&output, plan.scenario_rows, interval),
             };
             Ok((nominal, scenario))
         })

@@ -107,6 +107,9 @@ async function testSliderMoves(page) {
   const p50 = quantile(times, 0.5);
   const p95 = quantile(times, 0.95);
   console.log(`bench input-to-redraw over 30 slider moves: p50 ${p50.toFixed(1)} ms, p95 ${p95.toFixed(1)} ms, max ${Math.max(...times).toFixed(1)} ms (target p95 <= 100 ms)`);
+  const parts = await page.evaluate(() => ({ answers: window.__bench.answers.slice(-30), solves: window.__bench.solves.slice(-30) }));
+  console.log(`  of which: request to answer p50 ${quantile(parts.answers, 0.5).toFixed(1)} ms (p95 ${quantile(parts.answers, 0.95).toFixed(1)}), `
+    + `the solve on the server p50 ${quantile(parts.solves, 0.5).toFixed(1)} ms (p95 ${quantile(parts.solves, 0.95).toFixed(1)})`);
   assert.ok(p95 <= P95_LIMIT_MS, `p95 ${p95.toFixed(1)} ms > ${P95_LIMIT_MS} ms`);
   const pixels = await drawnPixels(page, '#bench-charts .uplot canvas');
   for (const n of pixels) assert.ok(n > 500, `every chart is drawn (${pixels})`);

@@ -174,7 +174,9 @@ export function renderBench(root, _param, ctx) {
   let shownSeq = 0;
   let inFlight = false;
   let pending = null;
-  const stats = { requests: 0, shown: 0, stale: 0, timings: [] };
+  // counts and times (ms) for the status line and the browser test: input to redraw,
+  // request to answer, and the solve on the server
+  const stats = { requests: 0, shown: 0, stale: 0, timings: [], answers: [], solves: [] };
   window.__bench = stats;
 
   function recompute() {
@@ -207,6 +209,8 @@ export function renderBench(root, _param, ctx) {
       if (res.ok) {
         view.show(res.body);
         stats.shown += 1;
+        stats.answers.push(answered - sent);
+        stats.solves.push(res.body.wall_time_s * 1e3);
         requestAnimationFrame(() => {
           const ms = performance.now() - job.at;
           stats.timings.push(ms);

@@ -71,7 +71,7 @@ async fn preview_metrics_are_catapult_runs_and_nothing_is_stored() {
             .post_json("/api/v1/preview", &json!({"case": case}))
             .await;
         assert_eq!(status, 200, "{preview}");
-        let (cli, rows) = cli_run(&case);
+        let (cli, _) = cli_run(&case);
         assert_eq!(
             preview["metrics"], cli["metrics"],
             "metrics at {braking_length}"

@@ -199,6 +199,10 @@ async function testBand(page) {
   const banded = await drawnPixels(page, '#bench-charts .uplot canvas');
   step(`drawn pixels without → with the band: ${plain.join(', ')} → ${banded.join(', ')}`);
   assert.ok(banded.some((n, i) => n > plain[i] * 1.05), 'the band shades the charts');
+  // input to redraw with the band (17 runs a move): measured, not asserted
+  const bandTimes = [];
+  for (let k = 1; k <= 10; k += 1) bandTimes.push(await moveAndTime(page, FEASIBLE_MM + 10 * (k % 2 ? 1 : 0)));
+  console.log(`bench input-to-redraw with the band (17 scenarios) over 10 moves: p50 ${quantile(bandTimes, 0.5).toFixed(1)} ms, p95 ${quantile(bandTimes, 0.95).toFixed(1)} ms`);
   const file = await shot(page, 'bench-band');
   if (process.env.CATAPULT_BENCH_SCREENSHOT) fs.copyFileSync(file, process.env.CATAPULT_BENCH_SCREENSHOT);
 }

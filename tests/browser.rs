@@ -135,8 +135,15 @@ fn start_server() -> Server {
     server
 }
 
+/// One browser test at a time: the bench test measures latencies, which a second
+/// Chromium and server beside it would distort.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Run `tests/browser/<script>` against a fresh server.
 fn run_browser_test(script: &str) {
+    let _turn = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     require_tools();
     let dir = browser_dir();
     install_npm_deps(&dir);

@@ -170,6 +170,18 @@ async fn bad_input_gets_422_naming_the_field() {
                 {"path": "valves.rv9.delay", "lower": 0.01, "upper": 0.02}]}}),
             "robustness.parameters[0].path",
         ),
+        (
+            // six parameters' corners: 65 scenarios, past the preview's 33
+            json!({"case": reference(), "robustness": {"parameters": [
+                {"path": "valves.supply.delay", "lower": 0.014, "upper": 0.016},
+                {"path": "valves.rv1.delay", "lower": 0.014, "upper": 0.016},
+                {"path": "valves.rv2.delay", "lower": 0.014, "upper": 0.016},
+                {"path": "receiver.pressure", "lower": 0.99e6, "upper": 1.01e6},
+                {"path": "mechanics.uav_mass", "lower": 44.0, "upper": 46.0},
+                {"path": "valves.rv2.diameter", "lower": 0.059, "upper": 0.061}],
+                "scenarios": "corners"}}),
+            "robustness.scenarios",
+        ),
     ] {
         let (status, problem) = server.post_json("/api/v1/preview", &body).await;
         assert_eq!(status, 422, "{body} → {problem}");

@@ -69,8 +69,8 @@ export async function runInChromium(title, tests) {
     failed = err;
     await shot(page, 'failure').catch(() => {});
   } finally {
-    await context.close();
-    fs.rmSync(userDataDir, { recursive: true, force: true });
+    await context.close().catch(() => {});
+    fs.rmSync(userDataDir, { recursive: true, force: true, maxRetries: 5, retryDelay: 200 });
   }
   if (failed) {
     console.error(failed);

@@ -239,7 +239,10 @@ fn a_restarted_study_recomputes_nothing_and_repeats_itself() {
         solved,
         "the restart recomputed designs"
     );
-    assert_eq!(first, second);
+    assert_eq!(first.solver_runs, Some(60));
+    assert_eq!(second.solver_runs, Some(0));
+    assert_eq!(first.evaluations, second.evaluations);
+    assert_eq!(first.best, second.best);
 }
 
 #[test]
@@ -256,6 +259,9 @@ fn cancel_ends_the_study_with_the_count_done() {
     };
     let mut study = example("nelder-mead");
     study.method = Method::NelderMead;
+    // The local method alone: its batches are a simplex (the global search's first batch
+    // is its whole space-filling start, and a cancel acts between batches).
+    study.nelder_mead.global = false;
     match run_study(&study, &evaluator(), &hooks) {
         Err(StudyError::Cancelled { evaluations }) => assert!((5..=8).contains(&evaluations)),
         other => panic!("expected a cancel, got {other:?}"),
@@ -343,4 +349,275 @@ fn nelder_mead_finds_a_feasible_design_when_rv2_reopens_after_a_delay() {
         best.case.control.rv2_reopen, study.case.control.rv2_reopen,
         "the case reproduces the study's control"
     );
+}
+
+// ---------------------------------------------------------------------------------------
+// Robust studies.
+
+/// Answers every case with closed-form metrics (on a template result of a real run):
+/// exit speed `x − 100 (y − 0.03)²` (× 45/m with `scaled_exit`), impact speed
+/// `x · m / 45`, bounce-back 0; x = braking length, y = RV1 diameter, m = UAV mass.
+struct ClosedForm {
+    template: RunResult,
+    scaled_exit: bool,
+    asked: AtomicUsize,
+}
+
+impl ClosedForm {
+    fn new(scaled_exit: bool) -> ClosedForm {
+        let template = solver::run(&Case::reference(), &Default::default())
+            .unwrap()
+            .result;
+        ClosedForm {
+            template,
+            scaled_exit,
+            asked: AtomicUsize::new(0),
+        }
+    }
+}
+
+impl Evaluator for ClosedForm {
+    fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
+        self.asked.fetch_add(cases.len(), Ordering::Relaxed);
+        cases
+            .iter()
+            .map(|c| {
+                let x = c.control.braking_length;
+                let y = c.valves.rv1.diameter.unwrap_or(f64::NAN);
+                let m = c.mechanics.uav_mass;
+                let mut r = self.template.clone();
+                let exit = x - 100.0 * (y - 0.03).powi(2);
+                r.metrics.uav_exit_speed = Some(if self.scaled_exit {
+                    exit * 45.0 / m
+                } else {
+                    exit
+                });
+                r.metrics.impact_speed = x * m / 45.0;
+                r.metrics.bounce_back = 0.0;
+                r.case_hash = c.canonical_hash();
+                Ok(r)
+            })
+            .collect()
+    }
+}
+
+fn closed_form_study(method: &str, objective: &str) -> Study {
+    let value = serde_json::json!({
+        "name": "closed-form",
+        "case": serde_json::to_value(Case::reference()).unwrap(),
+        "variables": [
+            {"path": "control.braking_length", "lower": 0.3, "upper": 4.0},
+            {"path": "valves.rv1.diameter", "lower": 0.01, "upper": 0.08}
+        ],
+        "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
+        "constraints": [{"metric": "impact_speed", "max": 1.1}, {"metric": "bounce_back", "max": 0.005}],
+        "method": method,
+        "max_evaluations": 600,
+        "robustness": {
+            "parameters": [{"path": "mechanics.uav_mass", "lower": 40.0, "upper": 50.0}],
+            "scenarios": "corners",
+            "objective": objective
+        }
+    });
+    Study::from_value(value, &Budget::default()).expect("valid study")
+}
+
+// maximise x − 100 (y − 0.03)² subject to x·m/45 ≤ 1.1 for every m in [40, 50]: the worst
+// scenario is m = 50, so the robust optimum is x = 1.1·45/50 = 0.99, y = 0.03 (exit 0.99);
+// the nominal optimum (m = 45 only) is x = 1.1. With the worst objective (exit × 45/m,
+// worst at m = 50) the robust optimum is the same design with exit 0.99·0.9 = 0.891.
+#[test]
+fn a_robust_quadratic_reaches_its_closed_form_optimum() {
+    for method in ["nelder-mead", "gradient"] {
+        for (objective, scaled, exit) in [("nominal", false, 0.99), ("worst", true, 0.891)] {
+            let study = closed_form_study(method, objective);
+            let evaluator = ClosedForm::new(scaled);
+            let result = run_study(&study, &evaluator, &StudyHooks::default()).unwrap();
+            let best = result.best.expect("a feasible design");
+            let e = &best.evaluation;
+            let what = format!(
+                "{method}/{objective}: {:?} → {:?} at {} of {}",
+                e.variables,
+                e.objective,
+                e.index,
+                result.evaluations.len()
+            );
+            assert!((e.variables[0] - 0.99).abs() < 2e-3, "{what}");
+            assert!((e.variables[1] - 0.03).abs() < 3e-3, "{what}");
+            assert!((e.objective.unwrap() - exit).abs() < 2e-3, "{what}");
+            // Three scenarios per design (nominal, m = 40, m = 50), all kept.
+            assert_eq!(e.scenarios.len(), 3);
+            assert_eq!(
+                evaluator.asked.load(Ordering::Relaxed),
+                3 * result.evaluations.len()
+            );
+            let masses: Vec<f64> = e.scenarios.iter().map(|s| s.values[0]).collect();
+            assert_eq!(masses, vec![45.0, 40.0, 50.0]);
+            // The impact binds at m = 50 (scenario 2) with a margin ≥ 0 and near 0.
+            let margins = best.worst_case.expect("worst case of the best design");
+            let impact = margins.iter().find(|m| m.metric == "impact_speed").unwrap();
+            assert_eq!(impact.scenario, 2, "{what}");
+            assert_eq!(impact.values, vec![50.0]);
+            assert!(
+                impact.margin >= 0.0 && impact.margin < 2e-3,
+                "{what}: {impact:?}"
+            );
+            assert!((impact.worst.unwrap() - e.variables[0] * 50.0 / 45.0).abs() < 1e-12);
+            let spread = e.spread.as_ref().unwrap();
+            let range = &spread.0["impact_speed"];
+            assert!((range.max / range.min - 50.0 / 40.0).abs() < 1e-9);
+            // Every evaluation is judged by its worst scenario.
+            for ev in &result.evaluations {
+                let worst = ev.variables[0] * 50.0 / 45.0;
+                assert_eq!(ev.feasible, worst <= 1.1, "{ev:?}");
+            }
+        }
+    }
+    // Without the robustness block the nominal optimum is x = 1.1.
+    let mut nominal = closed_form_study("nelder-mead", "nominal");
+    nominal.robustness = None;
+    let result = run_study(&nominal, &ClosedForm::new(false), &StudyHooks::default()).unwrap();
+    let x = result.best.unwrap().evaluation.variables[0];
+    assert!((x - 1.1).abs() < 2e-3, "nominal optimum {x}");
+}
+
+#[test]
+fn robustness_errors_name_their_fields() {
+    let mut case = serde_json::to_value(Case::reference()).unwrap();
+    case["receiver"]["pressure"] = 1.1e6.into();
+    let study = |robustness: serde_json::Value| {
+        serde_json::json!({
+            "case": case.clone(),
+            "variables": [{"path": "control.braking_length", "lower": 0.3, "upper": 4.0}],
+            "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
+            "method": "nelder-mead",
+            "robustness": robustness
+        })
+    };
+    let paths = field_errors(study(serde_json::json!({
+        "parameters": [
+            {"path": "valves.rv2.delay", "lower": 0.0135, "upper": 0.0165},
+            {"path": "receiver.pressure", "lower": 1.122e6, "upper": 1.078e6},
+            {"path": "valves.rv7.delay", "lower": 0.0, "upper": 0.1},
+            {"path": "cylinder.drive_side", "lower": 0.0, "upper": 1.0},
+            {"path": "control.braking_length", "lower": 0.5, "upper": 0.9},
+            {"path": "valves.rv1.diameter", "lower": -0.02, "upper": 0.05}
+        ]
+    })));
+    assert_eq!(
+        paths,
+        vec![
+            "robustness.parameters[1].upper",
+            "robustness.parameters[2].path",
+            "robustness.parameters[3].path",
+            "robustness.parameters[4].path",
+            "robustness.parameters[5].lower",
+        ]
+    );
+    let nine: Vec<serde_json::Value> = ["supply", "rv1", "rv2"]
+        .iter()
+        .flat_map(|v| {
+            [
+                serde_json::json!({"path": format!("valves.{v}.delay"), "lower": 0.01, "upper": 0.02}),
+                serde_json::json!({"path": format!("valves.{v}.stroke_time"), "lower": 0.001, "upper": 0.01}),
+                serde_json::json!({"path": format!("valves.{v}.discharge_coefficient"), "lower": 0.7, "upper": 0.9}),
+            ]
+        })
+        .collect();
+    assert_eq!(
+        field_errors(study(serde_json::json!({"parameters": nine}))),
+        vec!["robustness.scenarios"]
+    );
+    assert_eq!(
+        field_errors(study(serde_json::json!({
+            "parameters": [{"path": "valves.rv2.delay", "lower": 0.01, "upper": 0.02}],
+            "scenarios": {"lhs": 0}
+        }))),
+        vec!["robustness.scenarios.lhs"]
+    );
+    assert_eq!(
+        field_errors(study(serde_json::json!({
+            "parameters": [{"path": "valves.rv2.delay", "lower": 0.01, "upper": 0.02}],
+            "scenarios": "edges"
+        }))),
+        vec!["robustness.scenarios"]
+    );
+    assert_eq!(
+        field_errors(study(serde_json::json!({
+            "parameters": [{"path": "valves.rv2.delay", "lower": 0.01, "upper": 0.02}],
+            "objective": "median"
+        }))),
+        vec!["robustness.objective"]
+    );
+}
+
+/// The reference problem (four variables) with RV2's delay ±10% and the receiver
+/// ±2%, every corner: 5 scenarios per design.
+fn robust_reference(max_evaluations: usize) -> Study {
+    let path = format!("{}/examples/study-robust.json", env!("CARGO_MANIFEST_DIR"));
+    let mut study =
+        Study::from_json(&std::fs::read_to_string(path).unwrap(), &Budget::default()).unwrap();
+    study.max_evaluations = max_evaluations;
+    study
+}
+
+#[test]
+fn a_robust_study_keeps_every_scenario_and_a_restart_recomputes_nothing() {
+    let study = robust_reference(40);
+    // A study stopped after 12 evaluations, then run again on the same cache.
+    let cache = evaluator();
+    let cancel = AtomicBool::new(false);
+    let stop = |e: &Evaluation| {
+        if e.index == 11 {
+            cancel.store(true, Ordering::Relaxed);
+        }
+    };
+    let hooks = StudyHooks {
+        on_evaluation: Some(&stop),
+        cancel: Some(&cancel),
+    };
+    assert!(matches!(
+        run_study(&study, &cache, &hooks),
+        Err(StudyError::Cancelled { .. })
+    ));
+    let before = cache.solver_runs();
+    assert!(before >= 12 * 5, "{before}");
+    let resumed = run_study(&study, &cache, &StudyHooks::default()).unwrap();
+    // The same study on a fresh cache, uninterrupted.
+    let fresh = evaluator();
+    let whole = run_study(&study, &fresh, &StudyHooks::default()).unwrap();
+    assert_eq!(resumed.evaluations, whole.evaluations);
+    assert_eq!(
+        before + resumed.solver_runs.unwrap(),
+        whole.solver_runs.unwrap(),
+        "the resumed study recomputed scenario runs"
+    );
+    assert_eq!(whole.solver_runs, Some(fresh.solver_runs()));
+    let again = run_study(&study, &cache, &StudyHooks::default()).unwrap();
+    assert_eq!(again.solver_runs, Some(0));
+
+    for e in &whole.evaluations {
+        assert_eq!(e.scenarios.len(), 5, "evaluation {}", e.index);
+        assert_eq!(e.scenarios[0].case_hash, e.case_hash);
+        assert_eq!(e.metrics, e.scenarios[0].metrics);
+        let worst_impact = e
+            .scenarios
+            .iter()
+            .filter_map(|s| s.metrics.as_ref().map(|m| m.impact_speed))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let worst_bounce = e
+            .scenarios
+            .iter()
+            .filter_map(|s| s.metrics.as_ref().map(|m| m.bounce_back))
+            .fold(f64::NEG_INFINITY, f64::max);
+        if e.error.is_none() {
+            assert_eq!(
+                e.feasible,
+                worst_impact <= 1.1 && worst_bounce <= 0.005,
+                "{e:?}"
+            );
+            let spread = &e.spread.as_ref().unwrap().0;
+            assert_eq!(spread["impact_speed"].max, worst_impact);
+        }
+    }
 }

@@ -10,7 +10,10 @@
 //! 3. A local run ends when its method converges, or when it stalls: `stall` fresh
 //!    evaluations without a significant gain (objective by 10⁻⁴ relative, violation by
 //!    1%), or `room` fresh evaluations in all. The search goes back to 2 until the budget
-//!    is used up; when no candidate is far enough, the radius halves.
+//!    is used up but for a quarter; when no candidate is far enough, the radius halves.
+//! 4. The polish: a last local run from the best design found, to its own convergence
+//!    or the end of the budget (no stall window: an augmented-Lagrangian run approaches
+//!    the constraint from outside, which Deb's rules do not count as progress).
 //!
 //! Each run's share and stall window are small against the budget, so a budget of a few
 //! hundred designs tries several basins; the first run starts from the best sample, so a
@@ -33,6 +36,8 @@ pub struct Plan {
     pub room: usize,
     /// Least distance (unit coordinates) of a new start from earlier starts and ends.
     pub radius: f64,
+    /// Evaluations kept for the final polish from the best design.
+    pub polish: usize,
 }
 
 impl Plan {
@@ -54,6 +59,7 @@ impl Plan {
             stall,
             room: (budget / 3).max(stall),
             radius: 0.1,
+            polish: budget / 4,
         }
     }
 }
@@ -103,21 +109,29 @@ pub fn run(
         return Ok(());
     }
     let mut taken: Vec<Vec<f64>> = Vec::new();
-    while !session.finished() {
+    let explore_until = session.max_evaluations().saturating_sub(plan.polish);
+    while !session.finished() && session.evaluations() < explore_until {
         let Some(start) = next_start(session, &taken, plan.radius) else {
             break;
         };
         taken.push(start.clone());
-        let before = session.evaluations();
-        session.begin_local(start, plan.stall, plan.room);
+        let room = plan.room.min(explore_until - session.evaluations());
+        session.begin_local(start, plan.stall, room);
         let outcome = local(session);
         if let Some(end) = session.end_local() {
             taken.push(end);
         }
         outcome?;
-        if session.evaluations() == before && next_start(session, &taken, plan.radius).is_none() {
-            break;
-        }
+    }
+    // The polish: a run from the best design found to its convergence or the budget.
+    if let (false, Some((best, _))) = (session.finished(), session.best_unit()) {
+        let room = session
+            .max_evaluations()
+            .saturating_sub(session.evaluations());
+        session.begin_local(best, usize::MAX, room);
+        let outcome = local(session);
+        session.end_local();
+        outcome?;
     }
     Ok(())
 }

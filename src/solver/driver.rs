@@ -210,15 +210,19 @@ impl<'a> Run<'a> {
     }
 
     /// The earliest state event inside the step, if any: (time, trigger). Each event
-    /// function is sampled at the step's ends and midpoint, so a crossing that goes and
-    /// comes back within the second half of a step is still seen.
-    fn earliest_event(&mut self, dense: &Dense<N>, y0: &[f64; N]) -> Option<(f64, Trigger)> {
+    /// function is sampled at the step's ends and midpoint (`ym`, `y1`: the states
+    /// there), so a crossing that goes and comes back within the second half of a step
+    /// is still seen.
+    fn earliest_event(
+        &mut self,
+        dense: &Dense<N>,
+        y0: &[f64; N],
+        ym: &[f64; N],
+        y1: &[f64; N],
+    ) -> Option<(f64, Trigger)> {
         self.control.active(&self.launcher, &mut self.triggers);
         let (t0, t1) = (dense.t0, dense.t1());
         let tm = 0.5 * (t0 + t1);
-        let (mut ym, mut y1) = ([0.0; N], [0.0; N]);
-        dense.at(tm, &mut ym);
-        dense.at(t1, &mut y1);
         let mut best: Option<(f64, Trigger)> = None;
         for &trig in &self.triggers {
             let g = |t: f64, y: &[f64; N]| self.control.g(trig, &self.launcher, t, y);
@@ -226,11 +230,11 @@ impl<'a> Run<'a> {
             if g0 > 0.0 {
                 continue;
             }
-            let gm = g(tm, &ym);
+            let gm = g(tm, ym);
             let bracket = if gm > 0.0 {
                 (t0, tm, g0, gm)
             } else {
-                let g1 = g(t1, &y1);
+                let g1 = g(t1, y1);
                 if g1 <= 0.0 {
                     continue;
                 }
@@ -310,15 +314,25 @@ impl<'a> Run<'a> {
                             .into(),
                 },
             })?;
-            let event = self.earliest_event(&dense, &y0);
-            let end = event.map_or(dense.t1(), |(te, _)| te);
+            // The states at the step's midpoint and end serve the event search, and the
+            // metrics too when no event cuts the step short.
+            let (t0, t1) = (dense.t0, dense.t1());
+            let (mut ym, mut y) = ([0.0; N], [0.0; N]);
+            dense.at(0.5 * (t0 + t1), &mut ym);
+            dense.at(t1, &mut y);
+            let event = self.earliest_event(&dense, &y0, &ym, &y);
+            let end = event.map_or(t1, |(te, _)| te);
+            if end != t1 {
+                dense.at(0.5 * (t0 + end), &mut ym);
+                dense.at(end, &mut y);
+            }
             let phase = self.phase();
-            self.recorder.step(&self.launcher, &dense, end, &phase);
+            let (mid, last) = (self.launcher.piston(&ym), self.launcher.piston(&y));
+            self.recorder
+                .step(&self.launcher, &dense, end, &phase, &mid, &last);
             self.emit_samples(&dense, end);
-            let mut y = [0.0; N];
-            dense.at(end, &mut y);
             let receiver = self.launcher.receiver_state(y[ix::RECEIVER_MASS]);
-            self.check_physical(end, &self.launcher.piston(&y), receiver)?;
+            self.check_physical(end, &last, receiver)?;
             if let Some((te, trig)) = event {
                 self.fire_events(Some(trig), te, &y);
                 it.restart(&self.launcher, te, y);

@@ -86,16 +86,25 @@ impl Recorder {
         }
     }
 
-    /// Record one accepted step, over [dense.t0, end], with its continuous extension.
-    pub fn step(&mut self, launcher: &Launcher, dense: &Dense<N>, end: f64, phase: &Phase) {
+    /// Record one accepted step, over [dense.t0, end], with its continuous extension;
+    /// `mid` and `last` are the piston's states at the middle and the end of that span.
+    pub fn step(
+        &mut self,
+        launcher: &Launcher,
+        dense: &Dense<N>,
+        end: f64,
+        phase: &Phase,
+        mid: &Piston,
+        last: &Piston,
+    ) {
         let eval = |t: f64| {
             let mut y = [0.0; N];
             dense.at(t, &mut y);
             values(&launcher.piston(&y), phase, self.tackle_ratio)
         };
         let (t0, t1) = (dense.t0, end);
-        let mid = eval(0.5 * (t0 + t1));
-        let end = eval(t1);
+        let mid = values(mid, phase, self.tackle_ratio);
+        let end = values(last, phase, self.tackle_ratio);
         for q in ALL {
             let k = q as usize;
             let (a, m, b) = (self.last[k], mid[k], end[k]);

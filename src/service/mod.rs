@@ -91,6 +91,8 @@ pub struct ServiceState {
     pub guard: crate::http::RequestGuard,
     /// Reads of large stored output (series, frames) at once; more wait.
     pub big_reads: tokio::sync::Semaphore,
+    /// Permits of the previews computed at once (`config.max_previews`).
+    pub previews: Arc<tokio::sync::Semaphore>,
     shutdown: watch::Receiver<bool>,
 }
 
@@ -176,6 +178,7 @@ impl Service {
             claims: jobs::Claims::default(),
             guard,
             big_reads: tokio::sync::Semaphore::new(BIG_READS),
+            previews: Arc::new(tokio::sync::Semaphore::new(config.max_previews.max(1))),
             shutdown,
             config,
         });

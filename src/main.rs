@@ -48,6 +48,26 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         threads: usize,
     },
+    /// Grid-convergence study of a case at the axisymmetric fidelity: runs it on grids
+    /// refined by 2 in both directions, prints per metric the values, the observed order,
+    /// the Richardson value and each grid's GCI (Fs = 1.25), and writes them as JSON.
+    Converge {
+        /// Case document (JSON); `-` reads stdin.
+        case: PathBuf,
+        /// Number of grids (at least 3).
+        #[arg(long, default_value_t = 3)]
+        grids: usize,
+        /// How many times the finest grid refines the case's own grid by 2 (the default
+        /// 1 makes the case's grid the middle one of three).
+        #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
+        finest: i32,
+        /// Metrics to analyse (physics.md names), comma-separated.
+        #[arg(long, value_delimiter = ',', default_values_t = catapult::converge::DEFAULT_METRICS.map(String::from))]
+        metrics: Vec<String>,
+        /// Write the study as JSON to this file.
+        #[arg(long, default_value = "converge.json")]
+        json: PathBuf,
+    },
     /// Print the reference case (the paper's arrangement) on stdout.
     Example,
     /// Serve the REST API and the dashboard (default http://127.0.0.1:8080).
@@ -121,6 +141,68 @@ fn run_case(
             .with_context(|| format!("writing {}", path.display()))?;
     }
     println!("{}", serde_json::to_string_pretty(&output.result)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `catapult converge`: the grids one after another (each on 2 threads), a line per
+/// finished run on stderr, the table on stdout, the JSON to `json`.
+fn converge(
+    case_path: &PathBuf,
+    count: usize,
+    finest: i32,
+    metrics: &[String],
+    json: &PathBuf,
+) -> anyhow::Result<ExitCode> {
+    use catapult::converge;
+    let case = match load_case(case_path, Some(Fidelity::Axisymmetric))? {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("invalid case {}:\n{e}", case_path.display());
+            return Ok(ExitCode::from(2));
+        }
+    };
+    if let Some(bad) = metrics
+        .iter()
+        .find(|m| !catapult::solver::Metrics::NAMES.contains(&m.as_str()))
+    {
+        eprintln!(
+            "--metrics: unknown metric `{bad}`; known: {}",
+            catapult::solver::Metrics::NAMES.join(", ")
+        );
+        return Ok(ExitCode::from(2));
+    }
+    let grids = match converge::grids(&case, count, finest) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("{e}");
+            return Ok(ExitCode::from(2));
+        }
+    };
+    let hooks = catapult::solver::RunHooks {
+        parallel: true,
+        ..Default::default()
+    };
+    let names: Vec<&str> = metrics.iter().map(String::as_str).collect();
+    let mut on_run = |r: &converge::GridRun| {
+        eprintln!(
+            "grid {} × {:.3} mm: {} steps, {:.3e} cell updates, {:.1} s",
+            r.grid.cells_radial,
+            r.grid.cell_size * 1e3,
+            r.steps,
+            r.cell_updates as f64,
+            r.wall_time_s
+        );
+    };
+    let study = match converge::run_study(&case, &grids, &names, &hooks, &mut on_run) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("convergence study failed: {e}");
+            return Ok(ExitCode::from(1));
+        }
+    };
+    print!("{}", study.table());
+    std::fs::write(json, serde_json::to_vec_pretty(&study)?)
+        .with_context(|| format!("writing {}", json.display()))?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -278,6 +360,13 @@ fn main() -> anyhow::Result<ExitCode> {
             max_evaluations,
             threads,
         } => optimise_study(&study, max_evaluations, threads),
+        Command::Converge {
+            case,
+            grids,
+            finest,
+            metrics,
+            json,
+        } => converge(&case, grids, finest, &metrics, &json),
         Command::Example => {
             print!("{REFERENCE_CASE_JSON}");
             Ok(ExitCode::SUCCESS)

@@ -472,22 +472,6 @@ impl Chamber {
         (pa / area, pa / (self.gas.gas_constant * ra))
     }
 
-    /// The cell rows next to the cover that a port's source fills: those within one
-    /// `cell_size` of the cover (at least one), so a chamber squeezed into short cells
-    /// still spreads a port's flow over the same gas depth.
-    pub fn cover_rows(&self) -> std::ops::Range<usize> {
-        self.cover_rows_at(self.dz())
-    }
-
-    /// [`Chamber::cover_rows`] when the cells are `dz` (m) long.
-    pub fn cover_rows_at(&self, dz: f64) -> std::ops::Range<usize> {
-        let rows = ((self.scheme.cell_size / dz).round() as usize).clamp(1, self.nz);
-        match self.piston_end {
-            PistonEnd::High => 0..rows,
-            PistonEnd::Low => self.nz - rows..self.nz,
-        }
-    }
-
     /// Move the piston to `piston_z1` over `dt` (s) and update every cell by the
     /// finite-volume balance (no ports). `piston_speed0` (m/s) is the piston's speed at
     /// the step's start: the piston-face wall problem uses it with the start state, so

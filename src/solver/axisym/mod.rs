@@ -34,6 +34,9 @@ pub struct AxisymChambers {
     rv2: PortFootprint,
     /// Courant number (–).
     cfl: f64,
+    /// Atmospheric pressure (Pa): where RV1 and RV2 vent (for their ports' side of
+    /// the orifice law, [`Chamber::port_state`]).
+    atmosphere: f64,
     /// The two threads the chambers share (see [`AxisymChambers::set_parallel`]).
     team: Option<std::sync::Arc<team::Team>>,
 }
@@ -131,6 +134,7 @@ impl AxisymChambers {
             drive,
             cushion,
             cfl: s.cfl,
+            atmosphere: env.pressure,
             team: None,
         })
     }
@@ -218,9 +222,9 @@ impl FieldChambers for AxisymChambers {
         ChambersView {
             drive_face: self.drive.piston_face_pressure(),
             cushion_face: self.cushion.piston_face_pressure(),
-            supply_port: self.drive.port_state(&self.supply),
-            rv1_port: self.drive.port_state(&self.rv1),
-            rv2_port: self.cushion.port_state(&self.rv2),
+            supply_port: self.drive.port_state(&self.supply, f64::INFINITY),
+            rv1_port: self.drive.port_state(&self.rv1, self.atmosphere),
+            rv2_port: self.cushion.port_state(&self.rv2, self.atmosphere),
             drive_mean: mean(&self.drive),
             cushion_mean: mean(&self.cushion),
             cushion_peak: self.cushion.peak_pressure(),

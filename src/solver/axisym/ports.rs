@@ -10,7 +10,7 @@
 //! kinetic energy of the jet is part of the delivered total enthalpy. Outflow takes
 //! the same fraction of each footprint cell's mass, each cell giving its own enthalpy.
 
-use super::euler::{Conserved, AXIAL, RADIAL};
+use super::euler::{Conserved, IdealGas, Primitive, AXIAL, RADIAL};
 use super::grid::Chamber;
 use crate::case::Valve;
 use crate::solver::chambers::{Delivery, GasState};
@@ -27,6 +27,11 @@ pub struct PortFootprint {
     rings: Vec<(usize, f64)>,
     /// Flow area of the port (m²), for the inflow jet speed.
     flow_area: f64,
+    /// Cover area of the footprint (m²).
+    area: f64,
+    /// Depth of the port's approach region from the cover (m): half the opening's
+    /// diameter.
+    depth: f64,
 }
 
 impl PortFootprint {
@@ -46,12 +51,13 @@ impl PortFootprint {
             })
             .collect();
         if rings.is_empty() {
+            // Covered whole.
             let r = port_radius.clamp(inner, outer);
             let j = r_faces[1..]
                 .iter()
                 .position(|&f| r <= f)
                 .unwrap_or(r_faces.len() - 2);
-            rings.push((j, 1.0));
+            rings.push((j, r_faces[j + 1].powi(2) - r_faces[j].powi(2)));
         }
         let total: f64 = rings.iter().map(|(_, w)| w).sum();
         for (_, w) in &mut rings {
@@ -60,7 +66,19 @@ impl PortFootprint {
         PortFootprint {
             rings,
             flow_area: flow_area.max(f64::MIN_POSITIVE),
+            area: PI * total,
+            depth: 0.5 * diameter,
         }
+    }
+
+    /// Depth of the approach region (m).
+    pub fn depth(&self) -> f64 {
+        self.depth
+    }
+
+    /// Cover area of the footprint (m²).
+    pub fn area(&self) -> f64 {
+        self.area
     }
 
     /// The footprint of a case valve on a chamber.
@@ -87,27 +105,91 @@ pub fn valve_flow_area(valve: &Valve, gamma: f64, gas_constant: f64) -> f64 {
     c * ISO_RHO0 * (gas_constant * ISO_T0 / gamma).sqrt() / choke
 }
 
+/// The stagnation state of a cell's gas: what an orifice fed by it sees upstream.
+/// T₀ = T + |u|²/(2 c_p); p₀ isentropic, `p (T₀/T)^(γ/(γ−1))`, for subsonic gas, and
+/// for supersonic gas the pitot pressure behind a normal shock (Rayleigh's formula),
+/// since gas that reaches a port faster than sound is brought to rest through a shock.
+pub fn stagnation(gas: &IdealGas, w: &Primitive) -> GasState {
+    let g = gas.gamma;
+    let t = gas.temperature(w);
+    let mach2 = (w.u_z * w.u_z + w.u_r * w.u_r) / (g * w.p / w.rho);
+    let t0 = t * (1.0 + 0.5 * (g - 1.0) * mach2);
+    let p0 = if mach2 <= 1.0 {
+        w.p * (t0 / t).powf(g / (g - 1.0))
+    } else {
+        let a = (0.5 * (g + 1.0) * mach2).powf(g / (g - 1.0));
+        let b = ((g + 1.0) / (2.0 * g * mach2 - (g - 1.0))).powf(1.0 / (g - 1.0));
+        w.p * a * b
+    };
+    GasState { p: p0, t: t0 }
+}
+
 impl Chamber {
-    /// Volume-weighted pressure and temperature of the cells next to the port.
-    pub fn port_state(&self, port: &PortFootprint) -> GasState {
-        let rows = self.cover_rows();
-        let per_row = 1.0 / rows.len() as f64;
-        let (mut p, mut t) = (0.0, 0.0);
-        for iz in rows {
-            for &(ir, share) in &port.rings {
-                let w = self.primitive(iz, ir);
-                p += per_row * share * w.p;
-                t += per_row * share * self.gas().temperature(&w);
+    /// The cells of a port's approach region when the cells are `dz` (m) long, as
+    /// (row, ring, share of the region's volume); shares sum to 1. The region is the
+    /// footprint's rings and a fixed depth of gas from the cover ([`PortFootprint::depth`],
+    /// at most the chamber's length): rows that straddle its end count by the part
+    /// inside, so the region is the same body of gas on every grid.
+    pub fn approach_cells(&self, port: &PortFootprint, dz: f64) -> Vec<(usize, usize, f64)> {
+        let nz = self.cells_axial();
+        let depth = port.depth.min(nz as f64 * dz).max(f64::MIN_POSITIVE);
+        let rows = ((depth / dz).ceil() as usize).clamp(1, nz);
+        let mut cells = Vec::with_capacity(rows * port.rings.len());
+        for k in 0..rows {
+            let inside = ((depth - k as f64 * dz).min(dz) / depth).max(0.0);
+            if inside == 0.0 {
+                continue;
             }
+            let iz = match self.inward_from_cover() > 0.0 {
+                true => k,
+                false => nz - 1 - k,
+            };
+            cells.extend(
+                port.rings
+                    .iter()
+                    .map(|&(ir, share)| (iz, ir, share * inside)),
+            );
         }
-        GasState { p, t }
+        cells
+    }
+
+    /// The static and the stagnation state of the gas in a port's approach region
+    /// ([`Chamber::approach_cells`]), volume means.
+    pub fn port_states(&self, port: &PortFootprint) -> (GasState, GasState) {
+        let (mut fixed, mut total) = (GasState::default(), GasState::default());
+        for (iz, ir, weight) in self.approach_cells(port, self.dz()) {
+            let w = self.primitive(iz, ir);
+            let s0 = stagnation(self.gas(), &w);
+            fixed.p += weight * w.p;
+            fixed.t += weight * self.gas().temperature(&w);
+            total.p += weight * s0.p;
+            total.t += weight * s0.t;
+        }
+        (fixed, total)
+    }
+
+    /// The chamber-side state a port's orifice law sees, for an orifice to a space at
+    /// `outside` (Pa): an orifice law relates the *upstream stagnation* state to the
+    /// downstream pressure, so when the gas over the footprint leaves (its stagnation
+    /// pressure above `outside`) the port sees that stagnation state; gas that has
+    /// already sped up toward the sink in the cells next to the port has not lost the
+    /// pressure it will leave with. Otherwise (inflow, the chamber downstream) it sees
+    /// the static state the jet discharges into. The supply (check valve: inflow
+    /// only) passes `f64::INFINITY`.
+    pub fn port_state(&self, port: &PortFootprint, outside: f64) -> GasState {
+        let (fixed, total) = self.port_states(port);
+        if total.p > outside {
+            total
+        } else {
+            fixed
+        }
     }
 
     /// What a port delivered over a step of `dt` (s), cell by cell, appended to `out`
     /// as (flat cell index, conserved × volume: kg, kg·m/s, kg·m/s, J), from the cells'
-    /// states now, into the rows next to the cover for cells `dz` (m) long (see
-    /// [`Chamber::cover_rows`]). Inflow is shared by cover area; outflow takes the same fraction of
-    /// every footprint cell's mass, each with its own enthalpy (scaled so the total is
+    /// states now, into the port's approach region for cells `dz` (m) long (see
+    /// [`Chamber::approach_cells`]). Inflow is shared by volume; outflow takes the same
+    /// fraction of every cell's mass, each with its own enthalpy (scaled so the total is
     /// the delivered energy exactly), so a cold cell is never drained of more energy
     /// than it holds. The sweep that follows adds them (`Then`).
     pub fn port_deposits(
@@ -121,15 +203,8 @@ impl Chamber {
         if delivery.mass == 0.0 && delivery.energy == 0.0 {
             return;
         }
-        let rows = self.cover_rows_at(dz);
-        let per_row = 1.0 / rows.len() as f64;
-        let cells = || {
-            rows.clone().flat_map(|iz| {
-                port.rings
-                    .iter()
-                    .map(move |&(ir, share)| (iz, ir, share * per_row))
-            })
-        };
+        let region = self.approach_cells(port, dz);
+        let cells = || region.iter().copied();
         let inflow = delivery.mass > 0.0;
         // Mass weights: cover area for inflow, cell mass for outflow.
         let weight = |iz: usize, ir: usize, share: f64| {
@@ -140,8 +215,11 @@ impl Chamber {
             }
         };
         let total_weight: f64 = cells().map(|(iz, ir, s)| weight(iz, ir, s)).sum();
+        // Outflow: each cell gives its own total enthalpy c_p T₀ (its kinetic energy leaves
+        // with the momentum it gives).
+        let t0 = |iz: usize, ir: usize| stagnation(self.gas(), &self.primitive(iz, ir)).t;
         let enthalpy: f64 = cells()
-            .map(|(iz, ir, s)| weight(iz, ir, s) * self.gas().temperature(&self.primitive(iz, ir)))
+            .map(|(iz, ir, s)| weight(iz, ir, s) * t0(iz, ir))
             .sum();
         let inward = self.inward_from_cover();
         let nr = self.cells_radial();
@@ -158,8 +236,7 @@ impl Chamber {
             } else {
                 delta[AXIAL] = mass * w.u_z;
                 delta[RADIAL] = mass * w.u_r;
-                delta[3] =
-                    delivery.energy * weight(iz, ir, s) * self.gas().temperature(&w) / enthalpy;
+                delta[3] = delivery.energy * weight(iz, ir, s) * t0(iz, ir) / enthalpy;
             }
             (iz * nr + ir, delta)
         }));

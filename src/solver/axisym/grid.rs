@@ -37,8 +37,14 @@ pub enum PistonEnd {
 /// Fewest cells for which a chamber with a team splits its rows across two threads.
 pub const PARALLEL_MIN_CELLS: usize = 1024;
 
-/// Fewest axial cells a chamber keeps, however short it gets.
+/// Fewest axial cells a chamber keeps, however short it gets, for every
+/// [`BORE_CELLS_PER_MIN`] radial cells across the bore radius (at least 2): a squeezed
+/// cushion refines with the grid in both directions (4 rows at the paper's 20 radial
+/// cells, 2 at 10, 8 at 40), as a grid-convergence study needs.
 pub const MIN_AXIAL_CELLS: usize = 4;
+
+/// Radial cells across the bore radius that keep [`MIN_AXIAL_CELLS`]: the paper's 20.
+pub const BORE_CELLS_PER_MIN: usize = 20;
 
 /// The band of axial cell lengths, in units of `cell_size`, outside which a chamber is
 /// remapped onto `length / cell_size` cells. A shrinking chamber is remapped at 0.75
@@ -115,6 +121,8 @@ pub struct Chamber {
     face_speed: Vec<f64>,
     nr: usize,
     nz: usize,
+    /// Fewest axial cells (see [`MIN_AXIAL_CELLS`]).
+    min_axial: usize,
     cover_z: f64,
     piston_z: f64,
     /// Piston speed at the last step's end (m/s).
@@ -202,6 +210,9 @@ impl Chamber {
             face_speed: Vec::new(),
             nr,
             nz: 0,
+            min_axial: (MIN_AXIAL_CELLS * (nr as f64 * ro / (ro - ri)).round() as usize)
+                .div_ceil(BORE_CELLS_PER_MIN)
+                .max(2),
             cover_z: geometry.cover_z,
             piston_z,
             piston_speed: 0.0,
@@ -250,7 +261,7 @@ impl Chamber {
     }
 
     fn target_cells(&self, length: f64) -> usize {
-        ((length / self.scheme.cell_size).round() as usize).max(MIN_AXIAL_CELLS)
+        ((length / self.scheme.cell_size).round() as usize).max(self.min_axial)
     }
 
     fn resize(&mut self, nz: usize) {

@@ -246,6 +246,7 @@ impl Chamber {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::solver::axisym::grid::{ChamberGeometry, PistonEnd, Scheme};
 
     #[test]
     fn footprint_shares_are_cover_area_overlaps() {
@@ -254,9 +255,97 @@ mod tests {
         let fp = PortFootprint::new(&faces, 0.0, 0.03, 1e-3);
         assert_eq!(fp.rings().len(), 2);
         assert!((fp.rings()[0].1 - 1.0 / 2.25).abs() < 1e-12);
-        // A port inside a rod falls back to the innermost ring.
+        assert!((fp.area() - PI * 0.015f64.powi(2)).abs() < 1e-15);
+        assert!((fp.depth() - 0.015).abs() < 1e-15);
+        // A port inside a rod falls back to the innermost ring, covered whole.
         let rod = [0.05, 0.06, 0.07];
         let fp = PortFootprint::new(&rod, 0.0, 0.02, 1e-3);
         assert_eq!(fp.rings(), &[(0, 1.0)]);
+        assert!((fp.area() - PI * (0.06f64.powi(2) - 0.05f64.powi(2))).abs() < 1e-15);
+    }
+
+    /// Textbook values for γ = 1.4 (NACA 1135 tables): p₀/p = 1.18621 and
+    /// T₀/T = 1.05 at M = 0.5; behind a normal shock at M = 2 the pitot pressure is
+    /// p₀₂/p₁ = 5.6404 (Rayleigh), at M = 1 both forms give 1.89293.
+    #[test]
+    fn stagnation_state_matches_the_tables() {
+        let gas = IdealGas {
+            gamma: 1.4,
+            gas_constant: 287.05,
+        };
+        let at = |mach: f64| {
+            let w = Primitive {
+                rho: 1.2,
+                u_z: 0.6 * mach * (1.4f64 * 1e5 / 1.2).sqrt(),
+                u_r: 0.8 * mach * (1.4f64 * 1e5 / 1.2).sqrt(),
+                p: 1e5,
+            };
+            (stagnation(&gas, &w), gas.temperature(&w))
+        };
+        let (s, t) = at(0.5);
+        assert!((s.p / 1e5 - 1.18621).abs() < 1e-5, "{}", s.p);
+        assert!((s.t / t - 1.05).abs() < 1e-12);
+        let (s, _) = at(2.0);
+        assert!((s.p / 1e5 - 5.6404).abs() < 1e-4, "{}", s.p);
+        let (below, _) = at(1.0 - 1e-9);
+        let (above, _) = at(1.0 + 1e-9);
+        assert!((below.p / 1e5 - 1.89293).abs() < 1e-5);
+        assert!((above.p - below.p).abs() < 1e-3);
+    }
+
+    /// The approach region is the same body of gas on every grid: half the port's
+    /// diameter deep, rows straddling its end counted by the part inside, shares
+    /// summing to 1, at the cover of either chamber.
+    #[test]
+    fn approach_region_has_a_fixed_depth() {
+        let gas = IdealGas {
+            gamma: 1.4,
+            gas_constant: 287.05,
+        };
+        let rest = Primitive {
+            rho: 1.2,
+            u_z: 0.0,
+            u_r: 0.0,
+            p: 1e5,
+        };
+        for (end, cover_z) in [(PistonEnd::High, 0.0), (PistonEnd::Low, 0.5)] {
+            for cell_size in [0.04, 0.02, 0.01, 0.005] {
+                let geometry = ChamberGeometry {
+                    name: "test",
+                    inner_radius: 0.0,
+                    outer_radius: 0.16,
+                    cells_radial: 8,
+                    cover_z,
+                    piston_end: end,
+                };
+                let piston = if end == PistonEnd::High { 0.4 } else { 0.1 };
+                let scheme = Scheme {
+                    order: 1,
+                    cell_size,
+                };
+                let chamber = Chamber::new(gas, scheme, &geometry, piston, rest).expect("chamber");
+                let fp = PortFootprint::new(chamber.r_faces(), 0.0, 0.06, 1e-3);
+                let dz = chamber.dz();
+                let cells = chamber.approach_cells(&fp, dz);
+                let total: f64 = cells.iter().map(|c| c.2).sum();
+                assert!((total - 1.0).abs() < 1e-12);
+                // Depth: Σ share × (distance of the row's middle part from the cover)
+                // integrates to depth/2 for a uniform slab.
+                let cover = chamber.cover_row() as f64;
+                let mean_depth: f64 = cells
+                    .iter()
+                    .map(|&(iz, ir, w)| {
+                        let k = (iz as f64 - cover).abs();
+                        let share: f64 = fp.rings().iter().find(|r| r.0 == ir).map_or(0.0, |r| r.1);
+                        let inside = (w / share) * 0.03 / dz; // part of the row inside, 0..1
+                        w * (k + 0.5 * inside) * dz
+                    })
+                    .sum();
+                assert!(
+                    (mean_depth - 0.015).abs() < 1e-12,
+                    "{cell_size}: {mean_depth}"
+                );
+            }
+        }
     }
 }

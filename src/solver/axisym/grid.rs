@@ -37,10 +37,11 @@ pub enum PistonEnd {
 /// Fewest cells for which a chamber with a team splits its rows across two threads.
 pub const PARALLEL_MIN_CELLS: usize = 1024;
 
-/// Fewest axial cells a chamber keeps, however short it gets, for every
-/// [`BORE_CELLS_PER_MIN`] radial cells across the bore radius (at least 2): a squeezed
-/// cushion refines with the grid in both directions (4 rows at the paper's 20 radial
-/// cells, 2 at 10, 8 at 40), as a grid-convergence study needs.
+/// Fewest axial cells a chamber keeps, however short it gets: this many for every
+/// [`BORE_CELLS_PER_MIN`] radial cells across the bore radius, and never fewer, so a
+/// squeezed cushion refines with finer grids in both directions (4 rows at the paper's
+/// 20 radial cells and below, 8 at 40), as a grid-convergence study needs. (2 rows at
+/// 10 radial cells drove the reference case's 3 mm cushion non-physical.)
 pub const MIN_AXIAL_CELLS: usize = 4;
 
 /// Radial cells across the bore radius that keep [`MIN_AXIAL_CELLS`]: the paper's 20.
@@ -212,7 +213,7 @@ impl Chamber {
             nz: 0,
             min_axial: (MIN_AXIAL_CELLS * (nr as f64 * ro / (ro - ri)).round() as usize)
                 .div_ceil(BORE_CELLS_PER_MIN)
-                .max(2),
+                .max(MIN_AXIAL_CELLS),
             cover_z: geometry.cover_z,
             piston_z,
             piston_speed: 0.0,

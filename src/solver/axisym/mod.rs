@@ -80,9 +80,11 @@ impl AxisymChambers {
         let area = |inner: f64| std::f64::consts::PI * (bore_radius.powi(2) - inner.powi(2));
         // `cells_radial` spans the bore radius, as in the paper's single grid with the rod
         // a wall inside it: the rod's chamber keeps the cells outside the rod, so both
-        // chambers have the same radial cell size.
+        // chambers have about the same radial cell size. Rounded down, so grids that
+        // double `cells_radial` double the rod chamber's count too (the reference
+        // cylinder: 7, 14, 28 rings for 10, 20, 40; rounding to nearest gave 29 at 40).
         let radial_cells = |inner: f64| {
-            ((s.cells_radial as f64 * (bore_radius - inner) / bore_radius).round() as usize).max(1)
+            ((s.cells_radial as f64 * (bore_radius - inner) / bore_radius).floor() as usize).max(1)
         };
         let env = &case.environment;
         let init = &case.initial;

@@ -154,17 +154,24 @@ impl Chamber {
     }
 
     /// The static and the stagnation state of the gas in a port's approach region
-    /// ([`Chamber::approach_cells`]), volume means.
+    /// ([`Chamber::approach_cells`]): the static state a volume mean (the pressure a
+    /// jet discharges into), the stagnation state a mass mean (what leaves: outflow
+    /// takes the same fraction of each cell's mass, each with its own total enthalpy
+    /// `c_p T₀`, so the delivered energy `ṁ c_p T₀` is exactly what the cells give).
     pub fn port_states(&self, port: &PortFootprint) -> (GasState, GasState) {
-        let (mut fixed, mut total) = (GasState::default(), GasState::default());
+        let (mut fixed, mut total, mut mass) = (GasState::default(), GasState::default(), 0.0);
         for (iz, ir, weight) in self.approach_cells(port, self.dz()) {
             let w = self.primitive(iz, ir);
             let s0 = stagnation(self.gas(), &w);
             fixed.p += weight * w.p;
             fixed.t += weight * self.gas().temperature(&w);
-            total.p += weight * s0.p;
-            total.t += weight * s0.t;
+            let m = weight * w.rho;
+            total.p += m * s0.p;
+            total.t += m * s0.t;
+            mass += m;
         }
+        total.p /= mass;
+        total.t /= mass;
         (fixed, total)
     }
 

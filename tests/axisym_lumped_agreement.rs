@@ -158,3 +158,77 @@ fn reference_cushion_peak_is_a_sonic_squeeze_film() {
     };
     assert!(peak(frame) > 3.0 * lumped.peak_cushion_pressure);
 }
+
+/// Issue 14's grid dependence, on a cheap coarse sequence: the damper of
+/// `examples/damper-early-switch.json` (switch at 2.0 m of cart travel, 6 ms valves,
+/// RV2 shut for good) on 5 × 40 mm, 10 × 20 mm and 20 × 10 mm grids through
+/// `converge::run_study`. With the orifice read at the static state of the cover row,
+/// issue 14's damper lost 8% of its peak cushion pressure from 10 to 20 radial cells
+/// (48.4 → 44.3 bar) and 0.7% of its exit speed, away from the lumped model. With the
+/// ports' approach region, from 10 to 20 cells the peak must move less than 1% and less
+/// than from 5 to 10 (the 5-ring grid puts RV2's 30 mm opening inside one 32 mm ring),
+/// the exit speed less than 0.5%, and every grid agree with the lumped model within 1%
+/// (exit) and 3% (peak). Measured: peak 44.38 / 43.09 / 43.30 bar against the lumped
+/// 43.37. Sources: issue 14's table, the lumped model. The full study on 10 / 20 / 40
+/// cells is `catapult converge` (docs/validation-axisymmetric.md).
+#[test]
+fn coarse_grid_sequence_converges_on_the_lumped_damper() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/damper-early-switch.json"
+    ))
+    .expect("example case");
+    let mut case = Case::from_value(
+        serde_json::from_str(&text).expect("json"),
+        &Default::default(),
+    )
+    .expect("valid case");
+    case.solver.t_end = 0.45;
+    let grids = catapult::converge::grids(&case, 3, 0).expect("grids");
+    assert_eq!(
+        grids.iter().map(|g| g.cells_radial).collect::<Vec<_>>(),
+        [5, 10, 20]
+    );
+    let study = catapult::converge::run_study(
+        &case,
+        &grids,
+        &["uav_exit_speed", "peak_cushion_pressure"],
+        &RunHooks::default(),
+        &mut |_| {},
+    )
+    .expect("study");
+    println!("{}", study.table());
+    let mut lumped = case.clone();
+    lumped.solver.fidelity = Fidelity::Lumped;
+    let l = run(&lumped, &RunHooks::default())
+        .expect("lumped")
+        .result
+        .metrics;
+    let values = |k: usize| -> Vec<f64> {
+        study.metrics[k]
+            .values
+            .iter()
+            .map(|v| v.expect("value"))
+            .collect()
+    };
+    let change = |v: &[f64], k: usize| (v[k + 1] / v[k] - 1.0).abs();
+    let exit = values(0);
+    assert!(change(&exit, 1) < 0.005, "exit speed {exit:?}");
+    let peak = values(1);
+    assert!(change(&peak, 1) < 0.01, "peak {peak:?}");
+    assert!(change(&peak, 1) < change(&peak, 0), "peak {peak:?}");
+    let lumped_exit = l.uav_exit_speed.expect("lumped releases");
+    for x in &exit {
+        assert!(
+            (x / lumped_exit - 1.0).abs() < 0.01,
+            "exit {x} vs {lumped_exit}"
+        );
+    }
+    for x in &peak {
+        let lumped_peak = l.peak_cushion_pressure;
+        assert!(
+            (x / lumped_peak - 1.0).abs() < 0.03,
+            "peak {x} vs {lumped_peak}"
+        );
+    }
+}

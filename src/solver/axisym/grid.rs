@@ -37,8 +37,15 @@ pub enum PistonEnd {
 /// Fewest cells for which a chamber with a team splits its rows across two threads.
 pub const PARALLEL_MIN_CELLS: usize = 1024;
 
-/// Fewest axial cells a chamber keeps, however short it gets.
+/// Fewest axial cells a chamber keeps, however short it gets: this many for every
+/// [`BORE_CELLS_PER_MIN`] radial cells across the bore radius, and never fewer, so a
+/// squeezed cushion refines with finer grids in both directions (4 rows at the paper's
+/// 20 radial cells and below, 8 at 40), as a grid-convergence study needs. (2 rows at
+/// 10 radial cells drove the reference case's 3 mm cushion non-physical.)
 pub const MIN_AXIAL_CELLS: usize = 4;
+
+/// Radial cells across the bore radius that keep [`MIN_AXIAL_CELLS`]: the paper's 20.
+pub const BORE_CELLS_PER_MIN: usize = 20;
 
 /// The band of axial cell lengths, in units of `cell_size`, outside which a chamber is
 /// remapped onto `length / cell_size` cells. A shrinking chamber is remapped at 0.75
@@ -115,6 +122,8 @@ pub struct Chamber {
     face_speed: Vec<f64>,
     nr: usize,
     nz: usize,
+    /// Fewest axial cells (see [`MIN_AXIAL_CELLS`]).
+    min_axial: usize,
     cover_z: f64,
     piston_z: f64,
     /// Piston speed at the last step's end (m/s).
@@ -202,6 +211,9 @@ impl Chamber {
             face_speed: Vec::new(),
             nr,
             nz: 0,
+            min_axial: (MIN_AXIAL_CELLS * (nr as f64 * ro / (ro - ri)).round() as usize)
+                .div_ceil(BORE_CELLS_PER_MIN)
+                .max(MIN_AXIAL_CELLS),
             cover_z: geometry.cover_z,
             piston_z,
             piston_speed: 0.0,
@@ -250,7 +262,7 @@ impl Chamber {
     }
 
     fn target_cells(&self, length: f64) -> usize {
-        ((length / self.scheme.cell_size).round() as usize).max(MIN_AXIAL_CELLS)
+        ((length / self.scheme.cell_size).round() as usize).max(self.min_axial)
     }
 
     fn resize(&mut self, nz: usize) {
@@ -470,22 +482,6 @@ impl Chamber {
         }
         let area = self.nz as f64 * self.ring_area.iter().sum::<f64>();
         (pa / area, pa / (self.gas.gas_constant * ra))
-    }
-
-    /// The cell rows next to the cover that a port's source fills: those within one
-    /// `cell_size` of the cover (at least one), so a chamber squeezed into short cells
-    /// still spreads a port's flow over the same gas depth.
-    pub fn cover_rows(&self) -> std::ops::Range<usize> {
-        self.cover_rows_at(self.dz())
-    }
-
-    /// [`Chamber::cover_rows`] when the cells are `dz` (m) long.
-    pub fn cover_rows_at(&self, dz: f64) -> std::ops::Range<usize> {
-        let rows = ((self.scheme.cell_size / dz).round() as usize).clamp(1, self.nz);
-        match self.piston_end {
-            PistonEnd::High => 0..rows,
-            PistonEnd::Low => self.nz - rows..self.nz,
-        }
     }
 
     /// Move the piston to `piston_z1` over `dt` (s) and update every cell by the

@@ -34,6 +34,9 @@ pub struct AxisymChambers {
     rv2: PortFootprint,
     /// Courant number (–).
     cfl: f64,
+    /// Atmospheric pressure (Pa): where RV1 and RV2 vent (for their ports' side of
+    /// the orifice law, [`Chamber::port_state`]).
+    atmosphere: f64,
     /// The two threads the chambers share (see [`AxisymChambers::set_parallel`]).
     team: Option<std::sync::Arc<team::Team>>,
 }
@@ -77,9 +80,11 @@ impl AxisymChambers {
         let area = |inner: f64| std::f64::consts::PI * (bore_radius.powi(2) - inner.powi(2));
         // `cells_radial` spans the bore radius, as in the paper's single grid with the rod
         // a wall inside it: the rod's chamber keeps the cells outside the rod, so both
-        // chambers have the same radial cell size.
+        // chambers have about the same radial cell size. Rounded down, so grids that
+        // double `cells_radial` double the rod chamber's count too (the reference
+        // cylinder: 7, 14, 28 rings for 10, 20, 40; rounding to nearest gave 29 at 40).
         let radial_cells = |inner: f64| {
-            ((s.cells_radial as f64 * (bore_radius - inner) / bore_radius).round() as usize).max(1)
+            ((s.cells_radial as f64 * (bore_radius - inner) / bore_radius).floor() as usize).max(1)
         };
         let env = &case.environment;
         let init = &case.initial;
@@ -131,6 +136,7 @@ impl AxisymChambers {
             drive,
             cushion,
             cfl: s.cfl,
+            atmosphere: env.pressure,
             team: None,
         })
     }
@@ -218,9 +224,9 @@ impl FieldChambers for AxisymChambers {
         ChambersView {
             drive_face: self.drive.piston_face_pressure(),
             cushion_face: self.cushion.piston_face_pressure(),
-            supply_port: self.drive.port_state(&self.supply),
-            rv1_port: self.drive.port_state(&self.rv1),
-            rv2_port: self.cushion.port_state(&self.rv2),
+            supply_port: self.drive.port_state(&self.supply, f64::INFINITY),
+            rv1_port: self.drive.port_state(&self.rv1, self.atmosphere),
+            rv2_port: self.cushion.port_state(&self.rv2, self.atmosphere),
             drive_mean: mean(&self.drive),
             cushion_mean: mean(&self.cushion),
             cushion_peak: self.cushion.peak_pressure(),

@@ -271,6 +271,35 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+  /api/v1/robustness:
+    post:
+      tags: [studies]
+      operationId: checkRobustness
+      summary: Check one design over a robustness block
+      description: >-
+        Runs the case in every scenario of the block (the nominal point first, then the
+        corners and/or Latin-hypercube points; in parallel on the workers and through the
+        result cache) and judges each constraint by its worst scenario. Answers when every
+        scenario has run.
+      security:
+        - {}
+        - bearer: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/RobustnessRequest" }
+      responses:
+        "200":
+          description: The check.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/RobustCheck" }
+        "400": { $ref: "#/components/responses/MalformedJson" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "413": { $ref: "#/components/responses/PayloadTooLarge" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/events:
     get:
       tags: [system]
@@ -722,7 +751,8 @@ components:
             initial_step: { type: number, description: "Initial simplex edge, fraction of each variable's range." }
             sd_tolerance: { type: number, description: "Stop a round when the simplex's encoded costs spread below this." }
             restarts: { type: integer, minimum: 0 }
-            start_samples: { type: integer, minimum: 0, description: "Latin-hypercube designs scored first; start from the best." }
+            start_samples: { type: integer, minimum: 0, description: "Latin-hypercube designs scored first; 0 = a fifth of the budget with `global`." }
+            global: { type: boolean, default: true, description: "Feasibility-first space-filling start and multi-start restarts (the default)." }
         gradient:
           type: object
           additionalProperties: false
@@ -735,7 +765,106 @@ components:
             gradient_tolerance: { type: number }
             max_rounds: { type: integer, minimum: 1 }
             max_iterations: { type: integer, minimum: 1 }
-            start_samples: { type: integer, minimum: 0 }
+            start_samples: { type: integer, minimum: 0, description: "Latin-hypercube designs scored first; 0 = a fifth of the budget with `global`." }
+            global: { type: boolean, default: true, description: "Feasibility-first space-filling start and multi-start restarts (the default)." }
+        robustness:
+          oneOf:
+            - { $ref: "#/components/schemas/Robustness" }
+            - { type: "null" }
+    Robustness:
+      type: object
+      additionalProperties: false
+      required: [parameters]
+      description: >-
+        Uncertain case parameters. A design is feasible only if every constraint holds in
+        every scenario; its violation is its worst scenario's.
+      properties:
+        parameters:
+          type: array
+          minItems: 1
+          items:
+            type: object
+            additionalProperties: false
+            required: [path, lower, upper]
+            properties:
+              path: { type: string, description: "Dot path of a numeric case field (not a design variable)." }
+              lower: { type: number }
+              upper: { type: number }
+        scenarios:
+          default: corners
+          oneOf:
+            - { const: corners, description: "The nominal point and all 2^k corners (k ≤ 8)." }
+            - type: object
+              additionalProperties: false
+              required: [lhs]
+              description: The nominal point, the corners while k ≤ 4, and `lhs` Latin-hypercube points.
+              properties:
+                lhs: { type: integer, minimum: 1, maximum: 256 }
+                seed: { type: integer, minimum: 0 }
+        objective: { type: string, enum: [nominal, worst], default: nominal }
+    RobustnessRequest:
+      type: object
+      additionalProperties: false
+      required: [case, robustness]
+      properties:
+        case: { $ref: "#/components/schemas/Case" }
+        robustness: { $ref: "#/components/schemas/Robustness" }
+        constraints:
+          type: [array, "null"]
+          description: Defaults to the case's `limits`.
+          items:
+            type: object
+            additionalProperties: false
+            required: [metric]
+            properties:
+              metric: { $ref: "#/components/schemas/MetricName" }
+              max: { type: [number, "null"] }
+              min: { type: [number, "null"] }
+    ScenarioRun:
+      type: object
+      required: [kind, values, case_hash, metrics]
+      properties:
+        kind: { type: string, enum: [nominal, corner, lhs] }
+        values: { type: array, items: { type: number }, description: "The uncertain parameters' values, in order." }
+        case_hash: { type: string }
+        metrics:
+          oneOf:
+            - { $ref: "#/components/schemas/Metrics" }
+            - { type: "null" }
+        error: { type: [string, "null"] }
+    Margin:
+      type: object
+      required: [metric, worst, margin, scenario, values]
+      properties:
+        metric: { $ref: "#/components/schemas/MetricName" }
+        max: { type: [number, "null"] }
+        min: { type: [number, "null"] }
+        worst: { type: [number, "null"], description: "The metric in the scenario where the constraint binds." }
+        margin: { type: number, description: "Normalised worst-case margin, (max − worst)/|max|; ≥ 0 holds in every scenario." }
+        scenario: { type: integer, minimum: 0, description: "Index of the binding scenario (0 = nominal)." }
+        values: { type: array, items: { type: number } }
+    Spread:
+      type: object
+      description: Per metric, its least and largest value over the scenarios and where.
+      additionalProperties:
+        type: object
+        required: [min, max, argmin, argmax]
+        properties:
+          min: { type: number }
+          max: { type: number }
+          argmin: { type: integer, minimum: 0 }
+          argmax: { type: integer, minimum: 0 }
+    RobustCheck:
+      type: object
+      required: [feasible, violation, parameters, scenarios, margins, spread]
+      properties:
+        feasible: { type: boolean }
+        violation: { type: [number, "null"], description: "Σ worst-case violations; null (∞) when a scenario failed." }
+        parameters: { type: array, items: { type: string } }
+        scenarios: { type: array, items: { $ref: "#/components/schemas/ScenarioRun" } }
+        margins: { type: array, items: { $ref: "#/components/schemas/Margin" } }
+        spread: { $ref: "#/components/schemas/Spread" }
+        error: { type: [string, "null"] }
     MetricName:
       type: string
       enum: [uav_exit_speed, release_time, switch_time, peak_rod_speed, impact_speed, bounce_back,
@@ -872,6 +1001,11 @@ components:
         feasible: { type: boolean }
         violation: { type: [number, "null"], description: "Σ constraint violations; null (∞) for a failed run." }
         error: { type: [string, "null"] }
+        scenarios:
+          type: array
+          items: { $ref: "#/components/schemas/ScenarioRun" }
+          description: A robust study's scenario runs of the design, nominal first.
+        spread: { $ref: "#/components/schemas/Spread" }
     StudyResult:
       type: object
       required: [evaluations, best, closest, message]
@@ -889,9 +1023,14 @@ components:
                     - { $ref: "#/components/schemas/RunResult" }
                     - { type: "null" }
                 verification_error: { type: [string, "null"] }
+                worst_case:
+                  type: array
+                  items: { $ref: "#/components/schemas/Margin" }
+                  description: A robust study's worst case of each constraint.
             - { type: "null" }
         closest:
           oneOf:
             - { $ref: "#/components/schemas/Evaluation" }
             - { type: "null" }
         message: { type: string }
+        solver_runs: { type: integer, minimum: 0, description: "Cases solved for this run of the study (result-cache misses)." }

@@ -359,7 +359,8 @@ async fn responses_of_the_real_server_validate_against_the_spec() {
         "case": reference(),
         "variables": [{"path": "control.braking_length", "lower": 0.5, "upper": 1.5}],
         "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
-        "method": "sweep", "samples": 3, "max_evaluations": 3
+        "method": "sweep", "samples": 3, "max_evaluations": 3,
+        "robustness": {"parameters": [{"path": "valves.rv2.delay", "lower": 0.0135, "upper": 0.0165}]}
     });
     let accepted = check(
         &spec,
@@ -419,6 +420,45 @@ async fn responses_of_the_real_server_validate_against_the_spec() {
         post("/api/v1/studies", json!({"case": 1})).await.unwrap(),
     )
     .await;
+    // The robustness check of one design: 200 with every scenario, and 422.
+    let robustness = json!({
+        "parameters": [
+            {"path": "valves.rv2.delay", "lower": 0.0135, "upper": 0.0165},
+            {"path": "receiver.pressure", "lower": 0.98e6, "upper": 1.02e6}
+        ],
+        "scenarios": {"lhs": 2, "seed": 1}
+    });
+    let checked = check(
+        &spec,
+        "post",
+        "/api/v1/robustness",
+        post(
+            "/api/v1/robustness",
+            json!({"case": reference(), "robustness": robustness}),
+        )
+        .await
+        .unwrap(),
+    )
+    .await;
+    assert_eq!(checked["scenarios"].as_array().unwrap().len(), 1 + 4 + 2);
+    let mut bad = robustness.clone();
+    bad["parameters"][1]["upper"] = json!(0.9e6);
+    let refused = check(
+        &spec,
+        "post",
+        "/api/v1/robustness",
+        post(
+            "/api/v1/robustness",
+            json!({"case": reference(), "robustness": bad}),
+        )
+        .await
+        .unwrap(),
+    )
+    .await;
+    assert_eq!(
+        refused["errors"][0]["path"],
+        "robustness.parameters[1].upper"
+    );
     server.stop().await;
 }
 

@@ -385,6 +385,9 @@ impl Spread {
     }
 }
 
+/// The error of a run cut short by a cancel (the service's).
+pub const CANCELLED: &str = "cancelled";
+
 /// One scenario's run of a design.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioRun {
@@ -432,10 +435,14 @@ pub struct Assessment {
 /// Judge scenario runs against `constraints`: each constraint's value is its worst
 /// scenario's, and the scenario where it binds is reported.
 pub fn assess(constraints: &[ConstraintSpec], runs: &[ScenarioRun]) -> Assessment {
+    // A run cut short by a cancel is no result: its design's evaluation is "cancelled"
+    // as a whole (the service does not store it, a resumed study runs it again).
+    let cancelled = runs.iter().any(|r| r.error.as_deref() == Some(CANCELLED));
     let failure = runs
         .iter()
         .enumerate()
         .find_map(|(i, r)| match (&r.metrics, &r.error) {
+            (None, _) if cancelled => Some(CANCELLED.to_string()),
             (None, e) => Some(format!(
                 "scenario {i} {:?}: {}",
                 r.values,

@@ -51,7 +51,7 @@ pub fn parse_study(
 
 /// The error of an evaluation whose run was cancelled with its study: not a result, so
 /// it is not stored (a restarted study runs it again).
-const CANCELLED_RUN: &str = "cancelled";
+const CANCELLED_RUN: &str = crate::optimise::robust::CANCELLED;
 
 /// Whether `candidate` beats `best` on the objective in the study's sense.
 fn better(sense: Sense, candidate: f64, best: f64) -> bool {

@@ -42,6 +42,15 @@ fn robust_study(max_evaluations: usize) -> Value {
     })
 }
 
+fn error_paths(body: &Value) -> Vec<&str> {
+    body["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["path"].as_str().unwrap())
+        .collect()
+}
+
 async fn result_rows(database: &std::path::Path) -> Vec<(String, i64)> {
     let url = format!("sqlite://{}?mode=ro", database.display());
     let pool = sqlx::SqlitePool::connect(&url).await.unwrap();
@@ -69,12 +78,7 @@ async fn robustness_errors_are_422_naming_the_field() {
         .push(json!({"path": "valves.rv4.delay", "lower": 0.0, "upper": 0.1}));
     let (code, body) = server.post_json("/api/v1/studies", &study).await;
     assert_eq!(code, 422, "{body}");
-    let paths: Vec<&str> = body["errors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["path"].as_str().unwrap())
-        .collect();
+    let paths = error_paths(&body);
     assert_eq!(
         paths,
         vec![
@@ -89,12 +93,7 @@ async fn robustness_errors_are_422_naming_the_field() {
     check["constraints"] = json!([{"metric": "impact_sped", "max": 1.1}]);
     let (code, body) = server.post_json("/api/v1/robustness", &check).await;
     assert_eq!(code, 422, "{body}");
-    let paths: Vec<&str> = body["errors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["path"].as_str().unwrap())
-        .collect();
+    let paths = error_paths(&body);
     assert_eq!(
         paths,
         vec!["robustness.scenarios.lhs", "constraints[0].metric"],

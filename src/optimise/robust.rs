@@ -20,9 +20,6 @@ use super::study::normalised_violation;
 use super::{ConstraintSpec, Evaluator};
 use crate::case::{Budget, Case, FieldError, StudyPath};
 use crate::solver::{Metrics, RunResult};
-use rand::rngs::StdRng;
-use rand::seq::SliceRandom;
-use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 /// Most uncertain parameters of a `"corners"` block (2⁸ = 256 corners).
@@ -322,18 +319,10 @@ impl Robustness {
     }
 }
 
-/// Points of a Latin hypercube in `[0, 1]ᵏ` (one per stratum of each axis, seeded).
+/// Points of a Latin hypercube in `[0, 1]ᵏ` (one per stratum of each axis, seeded): the
+/// sweeps' own.
 pub fn latin_hypercube(dimension: usize, samples: usize, seed: u64) -> Vec<Vec<f64>> {
-    let mut rng = StdRng::seed_from_u64(seed);
-    let mut points = vec![vec![0.0; dimension]; samples];
-    for d in 0..dimension {
-        let mut strata: Vec<usize> = (0..samples).collect();
-        strata.shuffle(&mut rng);
-        for (point, stratum) in points.iter_mut().zip(strata) {
-            point[d] = (stratum as f64 + rng.random::<f64>()) / samples as f64;
-        }
-    }
-    points
+    super::sweep::unit_points(super::SweepKind::Lhs, dimension, samples, seed)
 }
 
 /// The spread of one metric over a design's scenarios.

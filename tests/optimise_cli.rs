@@ -130,3 +130,51 @@ fn the_gradient_example_ends_with_a_design_that_runs_feasible() {
 fn the_nelder_mead_example_ends_with_a_design_that_runs_feasible() {
     the_best_case_of_an_example_study_is_feasible_when_run("nelder-mead");
 }
+
+#[test]
+fn run_with_robustness_checks_every_scenario_or_names_the_bad_field() {
+    let case = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/reference.json");
+    let block = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(
+        block.path(),
+        r#"{"parameters": [{"path": "valves.rv2.delay", "lower": 0.0135, "upper": 0.0165}],
+            "scenarios": {"lhs": 2, "seed": 4}}"#,
+    )
+    .unwrap();
+    let check = json_of(&["run", case, "--robustness", block.path().to_str().unwrap()]);
+    let scenarios = check["scenarios"].as_array().unwrap();
+    // The nominal point, both corners, two Latin-hypercube points.
+    assert_eq!(scenarios.len(), 5);
+    let delays: Vec<f64> = scenarios
+        .iter()
+        .map(|s| s["values"][0].as_f64().unwrap())
+        .collect();
+    assert_eq!(&delays[..3], &[0.015, 0.0135, 0.0165]);
+    // The reference design breaks the impact limit (7.3 m/s nominal): infeasible, and the
+    // impact's worst case is the largest impact of the five.
+    assert_eq!(check["feasible"], false);
+    let worst = scenarios
+        .iter()
+        .map(|s| s["metrics"]["impact_speed"].as_f64().unwrap())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let impact = &check["margins"][0];
+    assert_eq!(impact["metric"], "impact_speed");
+    assert_eq!(impact["worst"].as_f64(), Some(worst));
+    assert!((impact["margin"].as_f64().unwrap() - (1.1 - worst) / 1.1).abs() < 1e-12);
+
+    std::fs::write(
+        block.path(),
+        r#"{"parameters": [{"path": "valves.rv2.delay", "lower": 0.0165, "upper": 0.0135}]}"#,
+    )
+    .unwrap();
+    let out = catapult()
+        .args(["run", case, "--robustness", block.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("robustness.parameters[0].upper"),
+        "{stderr}"
+    );
+}

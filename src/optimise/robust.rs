@@ -20,9 +20,6 @@ use super::study::normalised_violation;
 use super::{ConstraintSpec, Evaluator};
 use crate::case::{Budget, Case, FieldError, StudyPath};
 use crate::solver::{Metrics, RunResult};
-use rand::rngs::StdRng;
-use rand::seq::SliceRandom;
-use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 /// Most uncertain parameters of a `"corners"` block (2⁸ = 256 corners).
@@ -322,18 +319,10 @@ impl Robustness {
     }
 }
 
-/// Points of a Latin hypercube in `[0, 1]ᵏ` (one per stratum of each axis, seeded).
+/// Points of a Latin hypercube in `[0, 1]ᵏ` (one per stratum of each axis, seeded): the
+/// sweeps' own.
 pub fn latin_hypercube(dimension: usize, samples: usize, seed: u64) -> Vec<Vec<f64>> {
-    let mut rng = StdRng::seed_from_u64(seed);
-    let mut points = vec![vec![0.0; dimension]; samples];
-    for d in 0..dimension {
-        let mut strata: Vec<usize> = (0..samples).collect();
-        strata.shuffle(&mut rng);
-        for (point, stratum) in points.iter_mut().zip(strata) {
-            point[d] = (stratum as f64 + rng.random::<f64>()) / samples as f64;
-        }
-    }
-    points
+    super::sweep::unit_points(super::SweepKind::Lhs, dimension, samples, seed)
 }
 
 /// The spread of one metric over a design's scenarios.
@@ -385,6 +374,9 @@ impl Spread {
     }
 }
 
+/// The error of a run cut short by a cancel (the service's).
+pub const CANCELLED: &str = "cancelled";
+
 /// One scenario's run of a design.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioRun {
@@ -432,10 +424,14 @@ pub struct Assessment {
 /// Judge scenario runs against `constraints`: each constraint's value is its worst
 /// scenario's, and the scenario where it binds is reported.
 pub fn assess(constraints: &[ConstraintSpec], runs: &[ScenarioRun]) -> Assessment {
+    // A run cut short by a cancel is no result: its design's evaluation is "cancelled"
+    // as a whole (the service does not store it, a resumed study runs it again).
+    let cancelled = runs.iter().any(|r| r.error.as_deref() == Some(CANCELLED));
     let failure = runs
         .iter()
         .enumerate()
         .find_map(|(i, r)| match (&r.metrics, &r.error) {
+            (None, _) if cancelled => Some(CANCELLED.to_string()),
             (None, e) => Some(format!(
                 "scenario {i} {:?}: {}",
                 r.values,

@@ -205,7 +205,26 @@ pub(super) async fn series(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let csv = wants_csv(query(q)?, &headers)?;
-    // A few large reads at once: the rest wait, so memory stays bounded.
+    if !csv {
+        // JSON goes out as stored, a piece at a time.
+        let row = succeeded(&state, &id).await?;
+        let len = state
+            .store
+            .result_part_len(&row.case_hash, ResultPart::Series)
+            .await?
+            .ok_or_else(|| ApiError::NotFound(format!("case {id} has no stored series")))?;
+        return Ok((
+            [(header::CONTENT_TYPE, "application/json")],
+            Body::from_stream(pieces(
+                state.store.clone(),
+                row.case_hash,
+                ResultPart::Series,
+                len,
+            )),
+        )
+            .into_response());
+    }
+    // CSV is converted in memory: a few at once, the rest wait, so memory stays bounded.
     let _permit = state
         .big_reads
         .acquire()
@@ -214,9 +233,6 @@ pub(super) async fn series(
     let json = part(&state, &id, ResultPart::Series)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("case {id} has no stored series")))?;
-    if !csv {
-        return Ok(([(header::CONTENT_TYPE, "application/json")], json).into_response());
-    }
     let text = tokio::task::spawn_blocking(move || {
         serde_json::from_str::<Series>(&json).map(|s| s.to_csv())
     })
@@ -247,35 +263,84 @@ pub(super) async fn frames(
         ));
     }
     let row = succeeded(&state, &id).await?;
-    let json = state
-        .store
-        .result_part(&row.case_hash, ResultPart::Frames)
-        .await?
-        .flatten()
-        .ok_or_else(|| {
-            ApiError::NotFound(format!(
-                "case {id} has no field frames (only axisymmetric runs keep them)"
-            ))
-        })?;
+    let none = || {
+        ApiError::NotFound(format!(
+            "case {id} has no field frames (only axisymmetric runs keep them)"
+        ))
+    };
     let count = state.store.frame_count(&row.case_hash).await?;
     if count > 0 {
-        return stream_frames(&state, row.case_hash, &json, every, count).await;
+        // Frames stored one by one: the stored part is their (small) header.
+        let header = state
+            .store
+            .result_part(&row.case_hash, ResultPart::Frames)
+            .await?
+            .flatten()
+            .ok_or_else(none)?;
+        return stream_frames(&state, row.case_hash, &header, every, count).await;
     }
     // A result stored whole (before frames were stored one by one).
+    if every == 1 {
+        let len = state
+            .store
+            .result_part_len(&row.case_hash, ResultPart::Frames)
+            .await?
+            .ok_or_else(none)?;
+        return Ok((
+            [(header::CONTENT_TYPE, "application/json")],
+            Body::from_stream(pieces(
+                state.store.clone(),
+                row.case_hash,
+                ResultPart::Frames,
+                len,
+            )),
+        )
+            .into_response());
+    }
     let _permit = state
         .big_reads
         .acquire()
         .await
         .map_err(|e| ApiError::Internal(e.to_string()))?;
-    let json = if every == 1 {
-        json
-    } else {
-        tokio::task::spawn_blocking(move || thin_frames(&json, every))
-            .await
-            .map_err(|e| ApiError::Internal(e.to_string()))?
-            .map_err(|e| ApiError::Internal(format!("stored frames unreadable: {e}")))?
-    };
+    let json = state
+        .store
+        .result_part(&row.case_hash, ResultPart::Frames)
+        .await?
+        .flatten()
+        .ok_or_else(none)?;
+    let json = tokio::task::spawn_blocking(move || thin_frames(&json, every))
+        .await
+        .map_err(|e| ApiError::Internal(e.to_string()))?
+        .map_err(|e| ApiError::Internal(format!("stored frames unreadable: {e}")))?;
     Ok(([(header::CONTENT_TYPE, "application/json")], json).into_response())
+}
+
+/// Bytes of a stored part read from the store at a time while the body is sent.
+const PIECE_BYTES: i64 = 1 << 20;
+
+/// A stored part of `len` bytes as a stream of pieces read one after the other.
+fn pieces(
+    store: Store,
+    case_hash: String,
+    part: ResultPart,
+    len: i64,
+) -> impl futures::Stream<Item = Result<Bytes, crate::store::StoreError>> {
+    futures::stream::unfold(0i64, move |offset| {
+        let (store, hash) = (store.clone(), case_hash.clone());
+        async move {
+            if offset >= len {
+                return None;
+            }
+            let piece = store
+                .result_part_piece(&hash, part, offset, PIECE_BYTES)
+                .await;
+            let next = match &piece {
+                Ok(bytes) if !bytes.is_empty() => offset + bytes.len() as i64,
+                _ => len,
+            };
+            Some((piece.map(Bytes::from), next))
+        }
+    })
 }
 
 /// Frames read from the store a page at a time while the body is sent.

@@ -306,6 +306,43 @@ impl Store {
         Ok(())
     }
 
+    /// Length in bytes of a stored part of the result of `case_hash` (None: no result
+    /// or no such part).
+    pub async fn result_part_len(
+        &self,
+        case_hash: &str,
+        part: ResultPart,
+    ) -> Result<Option<i64>, StoreError> {
+        let row: Option<Option<i64>> = sqlx::query_scalar(&format!(
+            "SELECT LENGTH(CAST({} AS BLOB)) FROM results WHERE case_hash = ?1",
+            part.column()
+        ))
+        .bind(case_hash)
+        .fetch_optional(self.pool())
+        .await?;
+        Ok(row.flatten())
+    }
+
+    /// `len` bytes of a stored part from byte `offset` (0-based): a piece to send.
+    pub async fn result_part_piece(
+        &self,
+        case_hash: &str,
+        part: ResultPart,
+        offset: i64,
+        len: i64,
+    ) -> Result<Vec<u8>, StoreError> {
+        let piece: Option<Vec<u8>> = sqlx::query_scalar(&format!(
+            "SELECT SUBSTR(CAST({} AS BLOB), ?2, ?3) FROM results WHERE case_hash = ?1",
+            part.column()
+        ))
+        .bind(case_hash)
+        .bind(offset + 1)
+        .bind(len)
+        .fetch_optional(self.pool())
+        .await?;
+        Ok(piece.unwrap_or_default())
+    }
+
     /// Number of frames stored one by one for `case_hash` (0 for a result stored whole).
     pub async fn frame_count(&self, case_hash: &str) -> Result<i64, StoreError> {
         Ok(

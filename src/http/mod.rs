@@ -161,7 +161,9 @@ async fn require_token(State(state): State<AppState>, request: Request, next: Ne
 
 /// Error answers made outside the handlers (extractor rejections such as a path that is
 /// not UTF-8, the body limit) become problem+json like every other error.
+/// The dashboard's assets answer in plain text, as documented.
 async fn problem_json(request: Request, next: Next) -> Response {
+    let asset = request.uri().path().starts_with("/assets/");
     let response = next.run(request).await;
     let status = response.status();
     let is_problem = response
@@ -169,7 +171,7 @@ async fn problem_json(request: Request, next: Next) -> Response {
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .is_some_and(|ct| ct.starts_with("application/problem+json"));
-    if !(status.is_client_error() || status.is_server_error()) || is_problem {
+    if !(status.is_client_error() || status.is_server_error()) || is_problem || asset {
         return response;
     }
     let detail = match axum::body::to_bytes(response.into_body(), 16 << 10).await {

@@ -294,7 +294,7 @@ impl Case {
         if s.fidelity != Fidelity::Axisymmetric {
             return;
         }
-        self.validate_axisymmetric(c, budget);
+        self.validate_axisymmetric(c);
         if s.cells_radial == 0 {
             c.fail("solver.cells_radial", "must be ≥ 1");
         }
@@ -377,7 +377,7 @@ impl Case {
 
     /// What the axisymmetric model needs of the cylinder: a gas column at each cover
     /// (positive dead volumes) and adiabatic walls.
-    fn validate_axisymmetric(&self, c: &mut Checker, _budget: &Budget) {
+    fn validate_axisymmetric(&self, c: &mut Checker) {
         let cyl = &self.cylinder;
         for (path, volume) in [
             ("cylinder.dead_volume_drive", cyl.dead_volume_drive),

@@ -729,12 +729,13 @@ mod properties {
         }
     }
 
-    /// A value near `centre` over many decades, sometimes negative or zero: inside and
-    /// around the validation ranges.
-    fn around(centre: f64) -> impl Strategy<Value = f64> {
+    /// A factor: half the time within ×0.5–2 (mostly valid, so the run happens), else
+    /// over six decades, negative or zero (around and past the validation ranges).
+    fn factor() -> impl Strategy<Value = f64> {
         prop_oneof![
-            8 => (-3.0f64..3.0).prop_map(move |e| centre * 10f64.powf(e)),
-            1 => (-3.0f64..3.0).prop_map(move |e| -centre * 10f64.powf(e)),
+            5 => 0.5f64..2.0,
+            3 => (-3.0f64..3.0).prop_map(|e| 10f64.powf(e)),
+            1 => (-3.0f64..3.0).prop_map(|e| -(10f64.powf(e))),
             1 => Just(0.0),
         ]
     }
@@ -764,7 +765,7 @@ mod properties {
         #[test]
         fn every_document_is_refused_or_finishes_within_its_budget(
             picks in proptest::collection::vec(0..FIELDS.len(), 1..4),
-            values in proptest::collection::vec(around(1.0), 3),
+            values in proptest::collection::vec(factor(), 3),
         ) {
             let mut doc = reference();
             for (i, scale) in picks.iter().zip(&values) {

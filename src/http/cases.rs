@@ -89,10 +89,21 @@ pub(super) fn recorded(state: &AppState, insert: Insert) -> Result<JobStatus, Ap
         Insert::Recorded(status) => Ok(status),
         Insert::QueueFull => Err(ApiError::QueueFull(state.config.max_queue)),
         Insert::HourFull => {
-            tracing::warn!(
-                limit = state.config.max_new_per_hour,
-                "new records per hour: cap hit"
-            );
+            // Logged at most once a minute, however many are refused.
+            use std::sync::atomic::{AtomicI64, Ordering::Relaxed};
+            static LAST_LOG_MS: AtomicI64 = AtomicI64::new(0);
+            let now = crate::store::now_ms();
+            let last = LAST_LOG_MS.load(Relaxed);
+            if now - last >= 60_000
+                && LAST_LOG_MS
+                    .compare_exchange(last, now, Relaxed, Relaxed)
+                    .is_ok()
+            {
+                tracing::warn!(
+                    limit = state.config.max_new_per_hour,
+                    "new records per hour: cap hit, refusing new cases and studies"
+                );
+            }
             Err(ApiError::HourFull(state.config.max_new_per_hour))
         }
     }
@@ -208,21 +219,10 @@ pub(super) async fn series(
     if !csv {
         // JSON goes out as stored, a piece at a time.
         let row = succeeded(&state, &id).await?;
-        let len = state
-            .store
-            .result_part_len(&row.case_hash, ResultPart::Series)
-            .await?
-            .ok_or_else(|| ApiError::NotFound(format!("case {id} has no stored series")))?;
-        return Ok((
-            [(header::CONTENT_TYPE, "application/json")],
-            Body::from_stream(pieces(
-                state.store.clone(),
-                row.case_hash,
-                ResultPart::Series,
-                len,
-            )),
-        )
-            .into_response());
+        return stream_part(&state, row.case_hash, ResultPart::Series, || {
+            ApiError::NotFound(format!("case {id} has no stored series"))
+        })
+        .await;
     }
     // CSV is converted in memory: a few at once, the rest wait, so memory stays bounded.
     let _permit = state
@@ -281,21 +281,7 @@ pub(super) async fn frames(
     }
     // A result stored whole (before frames were stored one by one).
     if every == 1 {
-        let len = state
-            .store
-            .result_part_len(&row.case_hash, ResultPart::Frames)
-            .await?
-            .ok_or_else(none)?;
-        return Ok((
-            [(header::CONTENT_TYPE, "application/json")],
-            Body::from_stream(pieces(
-                state.store.clone(),
-                row.case_hash,
-                ResultPart::Frames,
-                len,
-            )),
-        )
-            .into_response());
+        return stream_part(&state, row.case_hash, ResultPart::Frames, none).await;
     }
     let _permit = state
         .big_reads
@@ -317,6 +303,25 @@ pub(super) async fn frames(
 
 /// Bytes of a stored part read from the store at a time while the body is sent.
 const PIECE_BYTES: i64 = 1 << 20;
+
+/// A stored JSON part sent as stored, a piece at a time; `missing` when there is none.
+async fn stream_part(
+    state: &AppState,
+    case_hash: String,
+    part: ResultPart,
+    missing: impl FnOnce() -> ApiError,
+) -> Result<Response, ApiError> {
+    let len = state
+        .store
+        .result_part_len(&case_hash, part)
+        .await?
+        .ok_or_else(missing)?;
+    Ok((
+        [(header::CONTENT_TYPE, "application/json")],
+        Body::from_stream(pieces(state.store.clone(), case_hash, part, len)),
+    )
+        .into_response())
+}
 
 /// A stored part of `len` bytes as a stream of pieces read one after the other.
 fn pieces(

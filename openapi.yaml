@@ -1028,36 +1028,6 @@ components:
           oneOf:
             - { $ref: "#/components/schemas/Robustness" }
             - { type: "null" }
-    Robustness:
-      type: object
-      additionalProperties: false
-      required: [parameters]
-      description: >-
-        Uncertain case fields and how scenarios are drawn from their box: "corners" (the
-        nominal point and all 2^k corners) or {"lhs": N, "seed": S} (the nominal point,
-        the corners while k ≤ 4, and N Latin-hypercube points).
-      properties:
-        parameters:
-          type: array
-          minItems: 1
-          items:
-            type: object
-            additionalProperties: false
-            required: [path, lower, upper]
-            properties:
-              path: { type: string, description: "Dot path of a numeric case field." }
-              lower: { type: number }
-              upper: { type: number }
-        scenarios:
-          oneOf:
-            - { const: corners }
-            - type: object
-              additionalProperties: false
-              required: [lhs]
-              properties:
-                lhs: { type: integer, minimum: 1 }
-                seed: { type: integer, minimum: 0 }
-        objective: { type: string, enum: [nominal, worst] }
     PreviewRun:
       type: object
       required: [metrics, constraints, feasible, events, series, steps, wall_time_s, series_interval]

@@ -319,9 +319,11 @@ impl Launcher {
         let f_supply = supply_act.fraction(t);
         let f_rv1 = rv1_act.fraction(t);
         let f_rv2 = rv2_act.fraction(t);
-        let receiver = (receiver || f_supply > 0.0)
-            .then(|| self.receiver_state(y[ix::RECEIVER_MASS]))
-            .unwrap_or_default();
+        let receiver = if receiver || f_supply > 0.0 {
+            self.receiver_state(y[ix::RECEIVER_MASS])
+        } else {
+            GasState::default()
+        };
         // The check valve makes the supply one-way: receiver → drive only.
         let mdot_supply = supply.mass_flow(g, f_supply, receiver.p, receiver.t, ch.port_supply.p);
         let (p1, p2) = (ch.port_rv1, ch.port_rv2);

@@ -369,8 +369,8 @@ mod tests {
             assert!((ext - phi0).abs() < 1e-9 * phi0.abs(), "{ext} vs {phi0}");
             let ratio = m.ratio.expect("ratio");
             assert!((ratio - 2f64.powf(-p)).abs() < 1e-9);
-            for k in 1..h.len() {
-                let f = values[k].expect("value");
+            for (k, value) in values.iter().enumerate().skip(1) {
+                let f = value.expect("value");
                 let exact = SAFETY_FACTOR * ((f - phi0) / f).abs();
                 let gci = m.gci[k].expect("gci");
                 assert!(

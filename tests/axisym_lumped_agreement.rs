@@ -5,21 +5,17 @@
 //!
 //! Measured (10 radial cells across the bore radius, 7 in the rod's annulus, the paper's
 //! 10 mm axial grid, order 2, t_end 0.45 s,
-//! `cargo nextest run --test axisym_lumped_agreement --no-capture`):
-//! - reference: exit speed 48.08 vs 48.51 m/s (−0.90%, holds); peak cushion 9.11 vs
-//!   2.46 bar (does NOT hold). The piston hits the cover at 7 m/s and runs 8 mm into the
-//!   end stop, leaving a ~1 mm gas film of the 10 mm dead length; that film must reach
-//!   RV2 on the axis by a supersonic radial flow (Mach 1.55), which throttles it (the chamber's
-//!   *mean* pressure peaks at 8.35 bar too), while the lumped chamber vents through the
-//!   60 mm orifice at once. The case is slow for the piston, not for the gas.
-//! - stopping damper: exit speed 45.81 vs 46.37 m/s (−1.2%, holds); peak cushion 26.4
-//!   vs 27.7 bar (−4.4%, holds).
+//! `cargo nextest run --test axisym_lumped_agreement --no-capture`), with the ports
+//! reading the stagnation state of their approach region (issue 14,
+//! docs/validation-axisymmetric.md):
+//! - reference: exit speed 48.509 vs 48.512 m/s (−0.01%, holds); peak cushion 8.3 vs
+//!   2.46 bar (does NOT hold, and should not: the squeeze film below).
+//! - stopping damper: exit speed 46.368 vs 46.372 m/s (−0.01%); peak cushion 27.65 vs
+//!   27.66 bar (−0.01%).
 //!
-//! The remaining exit-speed deficit: the supply orifice sees the pressure of the cells
-//! at its port, slightly above the chamber mean while the supply is subsonic, so a
-//! little less air flows than in the lumped model. (Depositing the ports' flows at the
-//! end of a step, as the first version did, biased the port cells by the step's own
-//! deposit and cost another 1%: they are deposited between the two sweeps.)
+//! (Before issue 14 the supply and RV2 orifices read the static state of the cover row,
+//! which cost 0.9–1.4% of exit speed and 4–5% of peak cushion pressure here and grew with
+//! refinement.)
 
 use catapult::case::{Case, Fidelity};
 use catapult::solver::{run, Metrics, RunHooks};

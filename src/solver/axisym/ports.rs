@@ -1,14 +1,19 @@
 //! Ports as sources and sinks (the paper's "method of singularities"): the mass and
-//! total enthalpy a valve delivered over a step go into the cells next to the cover
-//! that its opening overlaps, weighted by the overlapped cover area (and spread over
-//! the rows within one `cell_size` of the cover when the chamber's cells are short).
+//! total enthalpy a valve delivered over a step go into the port's *approach region*:
+//! the rings its opening overlaps on the cover (weighted by the overlapped area) and a
+//! fixed depth of half the opening's diameter from the cover ([`Chamber::approach_cells`]),
+//! so the source is the same body of gas on every grid. (A source one cell deep shrinks
+//! to a sheet under refinement and has no grid-converged solution: issue 14,
+//! docs/validation-axisymmetric.md.) The orifice law reads the region's mass-mean
+//! stagnation state when the gas leaves ([`Chamber::port_state`]).
 //!
 //! Momentum: inflow enters as a jet along the chamber axis, directed into the chamber,
 //! with the speed `w = ṁ/(ρ_cell A_port)` (A_port the valve's flow area, from its
 //! diameter or its ISO 6358 conductance), capped at the cell's sound speed; outflow
 //! takes the cell's own momentum per unit mass (it leaves the velocity unchanged). The
 //! kinetic energy of the jet is part of the delivered total enthalpy. Outflow takes
-//! the same fraction of each footprint cell's mass, each cell giving its own enthalpy.
+//! the same fraction of each region cell's mass, each cell giving its own total
+//! enthalpy.
 
 use super::euler::{Conserved, IdealGas, Primitive, AXIAL, RADIAL};
 use super::grid::Chamber;

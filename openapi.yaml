@@ -641,7 +641,7 @@ components:
     Method:
       type: string
       enum: [nelder-mead, gradient, sweep]
-    # ---- the case document (case-format.md) ----
+    # ---- the case document (docs/case-format.md) ----
     Case:
       type: object
       additionalProperties: false
@@ -955,7 +955,7 @@ components:
     # ---- results ----
     Metrics:
       type: object
-      description: The metrics of physics.md (SI; null when not reached).
+      description: The metrics of docs/model.md (SI; null when not reached).
       properties:
         uav_exit_speed: { type: [number, "null"], description: m/s }
         release_time: { type: [number, "null"], description: s }

@@ -31,7 +31,7 @@ pub const SAFETY_FACTOR: f64 = 1.25;
 /// The refinement ratio of a study (both directions).
 pub const REFINEMENT: f64 = 2.0;
 
-/// Metrics a study reports by default (physics.md names).
+/// Metrics a study reports by default (docs/model.md names).
 pub const DEFAULT_METRICS: [&str; 4] = [
     "uav_exit_speed",
     "peak_cushion_pressure",
@@ -61,7 +61,7 @@ pub enum Behaviour {
 /// One metric's convergence over the grids.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MetricConvergence {
-    /// physics.md name.
+    /// docs/model.md name.
     pub metric: String,
     /// Value on each grid, coarsest first (`null` where the run has none).
     pub values: Vec<Option<f64>>,

@@ -127,7 +127,7 @@ enum Command {
         /// 1 makes the case's grid the middle one of three).
         #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
         finest: i32,
-        /// Metrics to analyse (physics.md names), comma-separated.
+        /// Metrics to analyse (docs/model.md names), comma-separated.
         #[arg(long, value_delimiter = ',', default_values_t = catapult::converge::DEFAULT_METRICS.map(String::from))]
         metrics: Vec<String>,
         /// Write the study as JSON to this file.

@@ -1,4 +1,4 @@
-//! The case document (`shared/design/case-format.md`): what users submit through the CLI,
+//! The case document (docs/case-format.md): what users submit through the CLI,
 //! the REST API and the dashboard. SI units, absolute pressures.
 //!
 //! Parsing rejects unknown fields and wrong types (naming the path); [`Case::validate`]
@@ -13,7 +13,7 @@ pub use validate::{check_name_length, Budget, FieldError, ValidationErrors, MAX_
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-/// The reference case of the paper (`shared/cases/reference.json`), embedded.
+/// The reference case of the paper (`examples/reference.json`), embedded.
 pub const REFERENCE_CASE_JSON: &str = include_str!("../../examples/reference.json");
 
 /// A complete catapult case.

@@ -62,7 +62,7 @@ pub enum Sense {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Objective {
-    /// A metric name of physics.md.
+    /// A metric name of docs/model.md.
     pub metric: String,
     pub sense: Sense,
 }
@@ -86,7 +86,7 @@ pub enum Method {
     Sweep,
 }
 
-/// A study document (case-format.md).
+/// A study document (docs/case-format.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Study {

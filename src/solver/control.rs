@@ -1,4 +1,4 @@
-//! The damper's control sequence (physics.md "Sequence") as a hybrid system: state events
+//! The damper's control sequence (docs/model.md "Sequence") as a hybrid system: state events
 //! (release, reed switch, first stop, RV2 re-open by position, end-stop contact, lock
 //! release, direction reversal) whose crossings are located on the integrator's
 //! continuous extension, and time events (RV2 re-open by delay, valve motion kinks) that

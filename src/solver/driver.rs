@@ -20,7 +20,7 @@ use super::{RunHooks, SolverError};
 use crate::case::{Case, DriveSide};
 use std::time::Instant;
 
-/// Events are located to this time tolerance (s); physics.md asks for 1e-7.
+/// Events are located to this time tolerance (s); docs/model.md asks for 1e-7.
 const EVENT_TOLERANCE: f64 = 1e-10;
 
 /// Series rows reserved up front at most (a longer series grows as it goes).

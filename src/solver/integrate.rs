@@ -4,7 +4,7 @@
 //! together that the maintained ODE crates do not offer in one piece: a fixed-size state
 //! with no allocation per step, steps that stop exactly on known breakpoints (valve
 //! motion kinks), and root-finding of state events on the continuous extension so that
-//! events are located to 1e-10 s inside a step (physics.md asks for 1e-7 s).
+//! events are located to 1e-10 s inside a step (docs/model.md asks for 1e-7 s).
 
 #![allow(clippy::needless_range_loop)] // stage loops index several arrays at once
 

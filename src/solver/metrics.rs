@@ -1,4 +1,4 @@
-//! The run's metrics (physics.md names): extrema tracked on the integrator's continuous
+//! The run's metrics (docs/model.md names): extrema tracked on the integrator's continuous
 //! extension — a peak inside a step is found by golden-section search, not taken at a
 //! step boundary — so that every metric is a smooth function of the design.
 

@@ -1,10 +1,10 @@
-//! What a run produces: the result summary (case-format.md), the time series and, for
+//! What a run produces: the result summary (docs/case-format.md), the time series and, for
 //! axisymmetric runs, the field frames.
 
 use crate::case::Fidelity;
 use serde::{Deserialize, Serialize};
 
-/// The metrics of physics.md, with their exact names. SI units.
+/// The metrics of docs/model.md, with their exact names. SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Metrics {
     /// Cart speed at release (m/s); null if never released.
@@ -40,7 +40,7 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    /// A metric by its physics.md name (for study objectives and constraints).
+    /// A metric by its docs/model.md name (for study objectives and constraints).
     pub fn get(&self, name: &str) -> Option<f64> {
         Some(match name {
             "uav_exit_speed" => self.uav_exit_speed?,
@@ -100,7 +100,7 @@ impl Verdict {
     }
 }
 
-/// The mission's constraints (physics.md).
+/// The mission's constraints (docs/model.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Constraints {
     pub impact_speed: Verdict,
@@ -163,7 +163,7 @@ pub struct Stats {
     pub wall_time_s: f64,
 }
 
-/// The result summary of a finished case (case-format.md).
+/// The result summary of a finished case (docs/case-format.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunResult {
     pub case_hash: String,

@@ -1,5 +1,5 @@
 // The live bench (#/bench) in headless Chromium against the real server. Run by
-// `cargo test --test browser bench`.
+// `cargo test --test service browser::bench`.
 //
 // Opens a design from its link; moves the braking-length slider 30 times, after each
 // move waits for the exit-speed metric to change, checks that the verdict follows the

@@ -1,5 +1,5 @@
 // The dashboard in a real browser against the real server (Debian's headless Chromium,
-// driven by playwright-core). Run by `cargo test --test browser`, which starts
+// driven by playwright-core). Run by `cargo test --test service browser::`, which starts
 // `catapult serve` and passes its address in CATAPULT_URL.
 //
 // Steps: open the dashboard; a bad field gets the service's error next to it; submit the

@@ -9,7 +9,7 @@ import { fileURLToPath } from 'node:url';
 
 export const BASE = process.env.CATAPULT_URL;
 if (!BASE) {
-  console.error('CATAPULT_URL is not set (cargo test --test browser sets it)');
+  console.error('CATAPULT_URL is not set (cargo test --test service browser:: sets it)');
   process.exit(2);
 }
 const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';

@@ -115,7 +115,7 @@ export function setPath(doc, path, value) {
   obj[keys[keys.length - 1]] = value;
 }
 
-/** Display unit of a result metric by its physics.md name. */
+/** Display unit of a result metric by its docs/model.md name. */
 export function unitOfMetric(name) {
   if (/_g$/.test(name)) return 'g';
   if (/pressure/.test(name)) return 'bar';

@@ -1,12 +1,12 @@
 // The studies page: submit a study (JSON editor prefilled from the reference case and the
-// three damper variables of case-format.md), and the list with live progress.
+// three damper variables of docs/case-format.md), and the list with live progress.
 
 import { api, fieldErrorSummary, problemText } from './api.js';
 import { badge, fmt, h, progressBar, replace, setProgress, unitOfMetric, when } from './dom.js';
 
 const FINISHED = ['succeeded', 'failed', 'cancelled'];
 
-/** The study of case-format.md over a given case, with RV2's re-open time as a fourth
+/** The study of docs/case-format.md over a given case, with RV2's re-open time as a fourth
  *  variable: RV2 re-opens `control.rv2_reopen.time` after the reed switch (the `delay`
  *  trigger), which vents the cushion before the piston stops instead of after it. The
  *  methods' defaults search globally (a space-filling start and restarts), so no method

@@ -149,7 +149,7 @@ impl IdealGas {
 
     /// Pressure on a wall from the exact reflection problem: `u_into` is the gas speed
     /// toward the wall relative to the wall (m/s). Compression gives the reflected
-    /// shock (`p₂ = p₁ + ρ₁ W_s u`, physics.md), expansion the rarefaction
+    /// shock (`p₂ = p₁ + ρ₁ W_s u`, docs/model.md), expansion the rarefaction
     /// (vacuum-limited at 0).
     #[inline]
     pub fn wall_pressure(&self, w: &Primitive, u_into: f64) -> f64 {
@@ -660,7 +660,7 @@ mod tests {
         }
     }
 
-    /// The wall pressure matches the piston-shock formula of physics.md and the
+    /// The wall pressure matches the piston-shock formula of docs/model.md and the
     /// isentropic expansion.
     #[test]
     fn wall_pressure_formulas() {

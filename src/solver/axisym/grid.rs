@@ -49,7 +49,7 @@ pub const BORE_CELLS_PER_MIN: usize = 20;
 
 /// The band of axial cell lengths, in units of `cell_size`, outside which a chamber is
 /// remapped onto `length / cell_size` cells. A shrinking chamber is remapped at 0.75
-/// rather than physics.md's "about 0.5": its squeezed cells set the axial Courant step
+/// rather than docs/model.md's "about 0.5": its squeezed cells set the axial Courant step
 /// of the whole coupled run while the cushion is long (on the reference case, cells of
 /// 5–7.5 mm set it for a tenth of a second before the switch), and at 0.75 its cells
 /// stay as long as the radial ones. A stretching chamber goes to 2 (long cells cost

@@ -21,7 +21,7 @@ use crate::case::Valve;
 use crate::solver::chambers::{Delivery, GasState};
 use std::f64::consts::PI;
 
-/// ISO 6358 reference density (kg/m³) and temperature (K) (physics.md).
+/// ISO 6358 reference density (kg/m³) and temperature (K) (docs/model.md).
 const ISO_RHO0: f64 = 1.185;
 const ISO_T0: f64 = 293.15;
 

@@ -1,12 +1,11 @@
 //! Bad input over loopback: malformed JSON (400), wrong types, unknown fields and every
-//! invalid field class of case-format.md (422 naming the path), oversized bodies (413),
+//! invalid field class of docs/case-format.md (422 naming the path), oversized bodies (413),
 //! unknown routes (404), a full queue (429). Each answer is problem+json, nothing is
 //! stored, and the server keeps serving.
 
-mod service_support;
 
 use serde_json::{json, Value};
-use service_support::{reference, slow_case, start, TestServer};
+use crate::support::{reference, slow_case, start, TestServer};
 
 /// POST raw bytes; (status, content type, body).
 async fn post_raw(
@@ -39,7 +38,7 @@ fn set(case: &mut Value, path: &str, value: Value) {
     *slot = value;
 }
 
-/// One case per invalid field class of case-format.md, with the path it must name.
+/// One case per invalid field class of docs/case-format.md, with the path it must name.
 fn invalid_cases() -> Vec<(&'static str, Value, &'static str)> {
     let classes: Vec<(&str, Value, &str)> = vec![
         ("non-positive size", json!(0.0), "cylinder.bore"),

@@ -2,10 +2,9 @@
 //! stores every evaluation as it finishes, is listed and streamed; cancel; and a study
 //! stopped mid-way continues after a restart without losing what it had.
 
-mod service_support;
 
 use serde_json::{json, Value};
-use service_support::{reference, start};
+use crate::support::{reference, start};
 use std::time::Duration;
 
 const RUN: Duration = Duration::from_secs(120);
@@ -13,7 +12,7 @@ const RUN: Duration = Duration::from_secs(120);
 fn sweep(samples: usize, t_end: f64) -> Value {
     let mut case = reference();
     case["solver"]["t_end"] = t_end.into();
-    service_support::sweep_study("braking sweep", case, samples)
+    crate::support::sweep_study("braking sweep", case, samples)
 }
 
 fn finished(s: &str) -> bool {

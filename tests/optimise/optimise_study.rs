@@ -81,11 +81,11 @@ fn check_reproducible(study: &Study, evaluation: &Evaluation, case: &Case) {
     assert_eq!(rerun.result.case_hash, evaluation.case_hash);
 }
 
-/// The example studies (case-format.md's three variables, maximise UAV exit speed,
+/// The example studies (docs/case-format.md's three variables, maximise UAV exit speed,
 /// impact ≤ 1.1 m/s, bounce-back ≤ 5 mm) from the paper's 0.72 m braking length.
 /// Start: impact 7.30 m/s, bounce-back 0.155 m, normalised violation 35.6.
 ///
-/// The braking-length lower bound is 0.05 m, not case-format.md's 0.3 m: with RV2
+/// The braking-length lower bound is 0.05 m, not docs/case-format.md's 0.3 m: with RV2
 /// re-opening at the first stop the 0.3 m box holds no feasible design (see
 /// `the_original_box_has_no_feasible_design`). Both methods must
 /// end with a feasible best design within 300 evaluations, the same metrics and case hash
@@ -136,7 +136,7 @@ fn gradient_on_the_reference_case() {
     reference_study("gradient");
 }
 
-/// Why the example studies' braking-length bound is 0.05 m and not case-format.md's 0.3 m.
+/// Why the example studies' braking-length bound is 0.05 m and not docs/case-format.md's 0.3 m.
 /// Measured: a 20 000-sample Latin hypercube (seed 7) over the 0.3–4 m box finds no
 /// feasible design (least normalised violation 0.65, at braking 0.314 m, impact 1.82 m/s):
 /// with RV2 re-opening at the first stop and 15 ms valve delays, the trapped cushion is a

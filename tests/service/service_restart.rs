@@ -2,10 +2,9 @@
 //! on the same database: every job finishes and no finished result is lost or
 //! recomputed. Then SIGTERM: a graceful stop that returns running jobs to the queue.
 
-mod service_support;
 
 use serde_json::Value;
-use service_support::{slow_case, with_braking_length};
+use crate::support::{slow_case, with_braking_length};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};

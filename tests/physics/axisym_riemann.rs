@@ -142,7 +142,7 @@ fn sod_l1(cells: usize, order: u8) -> f64 {
         .sum()
 }
 
-/// Source: Toro (2009) §4.3.3, Test 1 (Sod): p* = 0.30313, u* = 0.92745 (physics.md).
+/// Source: Toro (2009) §4.3.3, Test 1 (Sod): p* = 0.30313, u* = 0.92745 (docs/model.md).
 #[test]
 fn exact_sod_star_state_matches_the_published_values() {
     let (_, p, u) = exact_density((1.0, 1.0), (0.125, 0.1), 0.0);
@@ -187,7 +187,7 @@ fn sod_l1_error_falls_at_the_expected_rate() {
 
 /// A piston driven into gas at rest at u_p: the shock runs ahead at
 /// W_s = (γ+1)u_p/4 + √(((γ+1)u_p/4)² + a₁²) and leaves p₂ = p₁ + ρ₁ W_s u_p
-/// (physics.md; Anderson, "Modern Compressible Flow", §7.2). Tolerance 1% on both,
+/// (docs/model.md; Anderson, "Modern Compressible Flow", §7.2). Tolerance 1% on both,
 /// and on the piston-face pressure the mechanics would see.
 #[test]
 fn piston_driven_shock_speed_and_pressure() {

@@ -4,10 +4,9 @@
 //! field, previews past `--max-previews` get 429 while the API stays responsive, and a
 //! robustness block runs every scenario with the worst one's verdict.
 
-mod service_support;
 
 use serde_json::{json, Value};
-use service_support::{reference, start};
+use crate::support::{reference, start};
 use std::process::Command;
 use std::time::{Duration, Instant};
 

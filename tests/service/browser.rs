@@ -3,7 +3,7 @@
 //! (playwright-core driving Debian's headless Chromium) with the server's URL in
 //! `CATAPULT_URL`, and fails if it fails: `tests/browser/dashboard.test.mjs` (cases,
 //! charts, field, studies) and `tests/browser/bench.test.mjs` (the live bench; it prints
-//! the p50 and p95 input-to-redraw times: `cargo test --test browser bench -- --nocapture`).
+//! the p50 and p95 input-to-redraw times: `cargo test --test service browser::bench -- --nocapture`).
 //!
 //! Needs `node`/`npm` and `/usr/bin/chromium` (or `CHROMIUM=/path`); `.ci/run` installs
 //! them (`apt-get install -y nodejs npm chromium`). npm dependencies are installed with

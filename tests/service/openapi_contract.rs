@@ -3,10 +3,9 @@
 //! SQLite) validate against the spec's schemas for their status and content type.
 //! (`tests/contract/run.sh` runs schemathesis against the server as well.)
 
-mod service_support;
 
 use serde_json::{json, Value};
-use service_support::{reference, start};
+use crate::support::{reference, start};
 use std::collections::BTreeSet;
 use std::time::Duration;
 
@@ -372,7 +371,7 @@ async fn responses_of_the_real_server_validate_against_the_spec() {
         &spec,
         "post",
         "/api/v1/cases",
-        post("/api/v1/cases", service_support::slow_case(0.9))
+        post("/api/v1/cases", crate::support::slow_case(0.9))
             .await
             .unwrap(),
     )

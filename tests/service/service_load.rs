@@ -4,9 +4,8 @@
 //! shared 2-vCPU VM a scheduler hiccup held one probe of 90 for 58 ms once, with the rest
 //! far below.)
 
-mod service_support;
 
-use service_support::{start, with_braking_length};
+use crate::support::{start, with_braking_length};
 use std::collections::HashSet;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

@@ -2,9 +2,8 @@
 //! solver sees its cancel flag and stops, freeing its worker at once; a finished job
 //! answers 409.
 
-mod service_support;
 
-use service_support::{reference, slow_case, start};
+use crate::support::{reference, slow_case, start};
 use std::time::{Duration, Instant};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

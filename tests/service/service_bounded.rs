@@ -6,12 +6,11 @@
 //! verdicts, the crash loop (a real `catapult serve` process that aborts), and a
 //! property-based test over the case document.
 
-mod service_support;
 
 use catapult::case::{Budget, Case, CaseError};
 use catapult::solver::{self, RunBudget, RunHooks, SolverError};
 use serde_json::{json, Value};
-use service_support::{reference, start, TestServer};
+use crate::support::{reference, start, TestServer};
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
@@ -477,7 +476,7 @@ async fn new_records_are_bounded_and_a_storage_error_fails_the_job() {
 }
 
 fn sweep_study(samples: usize, case: Value) -> Value {
-    service_support::sweep_study("verdicts", case, samples)
+    crate::support::sweep_study("verdicts", case, samples)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

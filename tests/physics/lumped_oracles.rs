@@ -1,6 +1,6 @@
 //! Physics oracles for the lumped coupled model. Each test names its source and
 //! tolerance. The reference metrics come from an independent implementation of
-//! physics.md (`shared/cases/reference.expected.json`, copied to tests/data/).
+//! docs/model.md (`tests/data/reference.expected.json`).
 
 use catapult::case::{Budget, Case};
 use catapult::solver::{self, EventKind, RunOutput, SolverError};
@@ -42,7 +42,7 @@ fn event_time(out: &RunOutput, kind: EventKind) -> Option<f64> {
 #[test]
 fn reference_agrees_with_independent_implementation() {
     let expected: Value =
-        serde_json::from_str(include_str!("data/reference.expected.json")).unwrap();
+        serde_json::from_str(include_str!("../data/reference.expected.json")).unwrap();
     let got = run(&Case::reference()).result.metrics;
     let one_percent = [
         "uav_exit_speed",
@@ -289,7 +289,7 @@ fn free_piston_energy_matches_the_adiabatic_work() {
     assert!(checked > 10, "only {checked} rows checked");
 }
 
-/// Every `rv2_reopen` trigger re-opens RV2 where physics.md says (1e-7 s / 1e-8 m).
+/// Every `rv2_reopen` trigger re-opens RV2 where docs/model.md says (1e-7 s / 1e-8 m).
 #[test]
 fn rv2_reopen_triggers() {
     let reopen = |trigger: Value| {

@@ -15,7 +15,7 @@ fn area() -> f64 {
     std::f64::consts::PI * BORE * BORE / 4.0
 }
 
-/// Exact ideal-gun position (m) and speed (m/s) (physics.md; Seigel, "The Theory of
+/// Exact ideal-gun position (m) and speed (m/s) (docs/model.md; Seigel, "The Theory of
 /// High Speed Guns", AGARDograph 91, 1965).
 fn ideal_gun(t: f64) -> (f64, f64) {
     let a0 = (GAMMA * P0 / RHO0).sqrt();
@@ -70,7 +70,7 @@ fn at(out: &RunOutput, t: f64) -> (f64, f64) {
 }
 
 /// Position and speed within 1% of the exact solution at 10, 20 and 40 ms.
-/// Source: physics.md (x = 6.550 m, u = 276.65 m/s at 40 ms); tolerance 1%.
+/// Source: docs/model.md (x = 6.550 m, u = 276.65 m/s at 40 ms); tolerance 1%.
 #[test]
 fn ideal_gun_matches_the_lagrange_solution() {
     let (x40, u40) = ideal_gun(0.04);

@@ -1,11 +1,11 @@
 //! Slow cases: where the piston is slow against the sound speed the axisymmetric and
-//! lumped gas models must agree (physics.md). Source: the lumped model (same
+//! lumped gas models must agree (docs/model.md). Source: the lumped model (same
 //! mechanics, valves and control code); tolerances from issue 3: exit speed 2%, peak
 //! cushion pressure 10%.
 //!
 //! Measured (10 radial cells across the bore radius, 7 in the rod's annulus, the paper's
 //! 10 mm axial grid, order 2, t_end 0.45 s,
-//! `cargo nextest run --test axisym_lumped_agreement --no-capture`), with the ports
+//! `cargo nextest run --test physics axisym_lumped_agreement:: --no-capture`), with the ports
 //! reading the stagnation state of their approach region (issue 14,
 //! docs/validation-axisymmetric.md):
 //! - reference: exit speed 48.509 vs 48.512 m/s (−0.01%, holds); peak cushion 8.3 vs

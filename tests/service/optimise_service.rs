@@ -3,10 +3,9 @@
 //! the result cache on a second submission, and a study stopped mid-way that recomputes
 //! nothing after a restart (counted in the store's `results` table).
 
-mod service_support;
 
 use serde_json::{json, Value};
-use service_support::{reference, start};
+use crate::support::{reference, start};
 use std::time::Duration;
 
 const RUN: Duration = Duration::from_secs(240);

@@ -1,0 +1,19 @@
+//! The service over loopback and in process, its limits, the CLI, the OpenAPI
+//! contract and the dashboard in a real browser.
+//!
+//! One test binary per area (link time is most of a clean build's test cost);
+//! each module is one former test file.
+
+mod support;
+mod service_api;
+mod service_bounded;
+mod service_cancel;
+mod service_load;
+mod service_preview;
+mod service_restart;
+mod service_studies;
+mod service_validation;
+mod openapi_contract;
+mod cli;
+mod browser;
+mod optimise_service;

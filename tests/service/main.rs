@@ -4,7 +4,10 @@
 //! One test binary per area (link time is most of a clean build's test cost);
 //! each module is one former test file.
 
-mod support;
+mod browser;
+mod cli;
+mod openapi_contract;
+mod optimise_service;
 mod service_api;
 mod service_bounded;
 mod service_cancel;
@@ -13,7 +16,4 @@ mod service_preview;
 mod service_restart;
 mod service_studies;
 mod service_validation;
-mod openapi_contract;
-mod cli;
-mod browser;
-mod optimise_service;
+mod support;

@@ -3,9 +3,8 @@
 //! SQLite) validate against the spec's schemas for their status and content type.
 //! (`tests/contract/run.sh` runs schemathesis against the server as well.)
 
-
-use serde_json::{json, Value};
 use crate::support::{reference, start};
+use serde_json::{json, Value};
 use std::collections::BTreeSet;
 use std::time::Duration;
 

@@ -3,9 +3,8 @@
 //! the result cache on a second submission, and a study stopped mid-way that recomputes
 //! nothing after a restart (counted in the store's `results` table).
 
-
-use serde_json::{json, Value};
 use crate::support::{reference, start};
+use serde_json::{json, Value};
 use std::time::Duration;
 
 const RUN: Duration = Duration::from_secs(240);

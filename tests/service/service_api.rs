@@ -1,10 +1,9 @@
 //! The service over loopback with a real SQLite file: a case from submission to result,
 //! the result cache, series and frames, listing, events, health and the bearer token.
 
-
+use crate::support::{reference, start, with_braking_length};
 use futures::StreamExt;
 use serde_json::{json, Value};
-use crate::support::{reference, start, with_braking_length};
 use std::time::Duration;
 
 const RUN: Duration = Duration::from_secs(60);

@@ -6,11 +6,10 @@
 //! verdicts, the crash loop (a real `catapult serve` process that aborts), and a
 //! property-based test over the case document.
 
-
+use crate::support::{reference, start, TestServer};
 use catapult::case::{Budget, Case, CaseError};
 use catapult::solver::{self, RunBudget, RunHooks, SolverError};
 use serde_json::{json, Value};
-use crate::support::{reference, start, TestServer};
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 

@@ -2,7 +2,6 @@
 //! solver sees its cancel flag and stops, freeing its worker at once; a finished job
 //! answers 409.
 
-
 use crate::support::{reference, slow_case, start};
 use std::time::{Duration, Instant};
 

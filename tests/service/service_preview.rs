@@ -4,9 +4,8 @@
 //! field, previews past `--max-previews` get 429 while the API stays responsive, and a
 //! robustness block runs every scenario with the worst one's verdict.
 
-
-use serde_json::{json, Value};
 use crate::support::{reference, start};
+use serde_json::{json, Value};
 use std::process::Command;
 use std::time::{Duration, Instant};
 

@@ -2,9 +2,8 @@
 //! on the same database: every job finishes and no finished result is lost or
 //! recomputed. Then SIGTERM: a graceful stop that returns running jobs to the queue.
 
-
-use serde_json::Value;
 use crate::support::{slow_case, with_braking_length};
+use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};

@@ -2,9 +2,8 @@
 //! stores every evaluation as it finishes, is listed and streamed; cancel; and a study
 //! stopped mid-way continues after a restart without losing what it had.
 
-
-use serde_json::{json, Value};
 use crate::support::{reference, start};
+use serde_json::{json, Value};
 use std::time::Duration;
 
 const RUN: Duration = Duration::from_secs(120);

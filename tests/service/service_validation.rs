@@ -3,9 +3,8 @@
 //! unknown routes (404), a full queue (429). Each answer is problem+json, nothing is
 //! stored, and the server keeps serving.
 
-
-use serde_json::{json, Value};
 use crate::support::{reference, slow_case, start, TestServer};
+use serde_json::{json, Value};
 
 /// POST raw bytes; (status, content type, body).
 async fn post_raw(

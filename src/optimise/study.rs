@@ -471,6 +471,9 @@ impl<'a> CaseProblem<'a> {
         let (Some(metrics), Some(objective), false) = (metrics, objective, failed) else {
             return Score::failure(self.constraints.len());
         };
+        // A design that never launches the UAV is never feasible, whatever the
+        // constraints say (a supply valve too small to move the piston meets them all).
+        let launched = metrics.release_time.is_some();
         Score {
             objective: match self.study.objective.sense {
                 Sense::Minimize => objective,
@@ -479,9 +482,12 @@ impl<'a> CaseProblem<'a> {
             constraints: self
                 .constraints
                 .iter()
-                .map(|c| normalised_violation(c, metrics.get(&c.metric)))
+                .map(|c| match launched {
+                    true => normalised_violation(c, metrics.get(&c.metric)),
+                    false => f64::INFINITY,
+                })
                 .collect(),
-            failed: false,
+            failed: !launched && self.constraints.is_empty(),
         }
     }
 

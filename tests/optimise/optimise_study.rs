@@ -621,3 +621,40 @@ fn a_robust_study_keeps_every_scenario_and_a_restart_recomputes_nothing() {
         }
     }
 }
+
+/// A design that never launches the UAV (a supply valve too small to move the piston
+/// within t_end) meets impact and bounce-back limits trivially and uses almost no air.
+/// Minimising the air used, a sweep over the supply diameter must still never call it
+/// feasible: the best design launches.
+#[test]
+fn a_design_that_never_launches_is_never_feasible() {
+    let mut study = example("sweep");
+    study.variables = vec![catapult::optimise::Variable {
+        path: "valves.supply.diameter".into(),
+        lower: 1e-5,
+        upper: 0.05,
+        initial: None,
+    }];
+    study.objective = catapult::optimise::Objective {
+        metric: "air_used".into(),
+        sense: catapult::optimise::Sense::Minimize,
+    };
+    study.constraints = Some(vec![catapult::optimise::ConstraintSpec {
+        metric: "impact_speed".into(),
+        max: Some(20.0),
+        min: None,
+    }]);
+    study.samples = Some(8);
+    study.max_evaluations = 8;
+    study.sweep = catapult::optimise::SweepKind::Grid;
+    let result = run_study(&study, &evaluator(), &StudyHooks::default()).expect("study runs");
+    let unlaunched: Vec<_> = result
+        .evaluations
+        .iter()
+        .filter(|e| e.metrics.as_ref().is_some_and(|m| m.release_time.is_none()))
+        .collect();
+    assert!(!unlaunched.is_empty(), "the grid's smallest valve must not launch");
+    assert!(unlaunched.iter().all(|e| !e.feasible), "{unlaunched:?}");
+    let best = result.best.expect("a launching design is feasible");
+    assert!(best.evaluation.metrics.unwrap().release_time.is_some());
+}

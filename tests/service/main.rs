@@ -1,4 +1,4 @@
-//! The service over loopback and in process, its limits, the CLI, the OpenAPI
+//! The service over loopback, its limits, the CLI, the OpenAPI
 //! contract and the dashboard in a real browser.
 //!
 //! One test binary per area (link time is most of a clean build's test cost);

@@ -653,7 +653,10 @@ fn a_design_that_never_launches_is_never_feasible() {
         .iter()
         .filter(|e| e.metrics.as_ref().is_some_and(|m| m.release_time.is_none()))
         .collect();
-    assert!(!unlaunched.is_empty(), "the grid's smallest valve must not launch");
+    assert!(
+        !unlaunched.is_empty(),
+        "the grid's smallest valve must not launch"
+    );
     assert!(unlaunched.iter().all(|e| !e.feasible), "{unlaunched:?}");
     let best = result.best.expect("a launching design is feasible");
     assert!(best.evaluation.metrics.unwrap().release_time.is_some());

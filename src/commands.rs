@@ -1,7 +1,7 @@
 //! The CLI's robustness and benchmark commands: `run --robustness`, `robustness-price`,
 //! `bench-problems`.
 
-use crate::{load_case, load_study, read_input};
+use crate::{load_study, read_input, valid_case};
 use anyhow::Context;
 use catapult::case::{Budget, Fidelity};
 use catapult::optimise::benchmark::{self, Reference};
@@ -15,12 +15,9 @@ pub fn check_robustness(
     fidelity: Option<Fidelity>,
     robustness_path: &PathBuf,
 ) -> anyhow::Result<ExitCode> {
-    let case = match load_case(case_path, fidelity)? {
+    let case = match valid_case(case_path, fidelity)? {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("invalid case {}:\n{e}", case_path.display());
-            return Ok(ExitCode::from(2));
-        }
+        Err(code) => return Ok(code),
     };
     let text = read_input(robustness_path)?;
     let parsed = serde_json::from_str::<serde_json::Value>(&text)

@@ -170,18 +170,26 @@ pub(crate) fn load_case(
     Ok(Case::from_value(value, &Default::default()))
 }
 
+/// The case at `path`, or exit status 2 once its field errors are on stderr.
+pub(crate) fn valid_case(
+    path: &PathBuf,
+    fidelity: Option<Fidelity>,
+) -> anyhow::Result<Result<Case, ExitCode>> {
+    Ok(load_case(path, fidelity)?.map_err(|e| {
+        eprintln!("invalid case {}:\n{e}", path.display());
+        ExitCode::from(2)
+    }))
+}
+
 fn run_case(
     case_path: &PathBuf,
     fidelity: Option<Fidelity>,
     series: Option<PathBuf>,
     frames: Option<PathBuf>,
 ) -> anyhow::Result<ExitCode> {
-    let case = match load_case(case_path, fidelity)? {
+    let case = match valid_case(case_path, fidelity)? {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("invalid case {}:\n{e}", case_path.display());
-            return Ok(ExitCode::from(2));
-        }
+        Err(code) => return Ok(code),
     };
     // A single run: the field model may split its sweeps across two threads.
     let hooks = catapult::solver::RunHooks {
@@ -234,12 +242,9 @@ fn converge(
     json: &PathBuf,
 ) -> anyhow::Result<ExitCode> {
     use catapult::converge;
-    let case = match load_case(case_path, Some(Fidelity::Axisymmetric))? {
+    let case = match valid_case(case_path, Some(Fidelity::Axisymmetric))? {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("invalid case {}:\n{e}", case_path.display());
-            return Ok(ExitCode::from(2));
-        }
+        Err(code) => return Ok(code),
     };
     if let Some(bad) = metrics
         .iter()

@@ -432,6 +432,15 @@ fn optimise_study(
 
 fn main() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
+    if !matches!(cli.command, Command::Serve(_)) {
+        // A batch command piped into `head` ends quietly, as Unix tools do, instead of
+        // panicking on a broken pipe. (The server keeps Rust's default: sockets report
+        // EPIPE as an error.)
+        // SAFETY: restoring the default disposition of one signal before any thread exists.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     match cli.command {
         Command::Run {
             case,

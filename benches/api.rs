@@ -57,7 +57,7 @@ async fn main() {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let base = format!("http://{}", listener.local_addr().unwrap());
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(catapult::service::serve(config, listener, async {
+    let server = tokio::spawn(catapult::http::serve(config, listener, async {
         let _ = stopped.await;
     }));
     let client = reqwest::Client::new();

@@ -314,7 +314,7 @@ fn serve(config: catapult::service::ServiceConfig) -> anyhow::Result<ExitCode> {
             // Best effort: no browser is not an error.
             let _ = std::process::Command::new("xdg-open").arg(&url).spawn();
         }
-        catapult::service::serve(config, listener, shutdown_signal()).await?;
+        catapult::http::serve(config, listener, shutdown_signal()).await?;
         Ok(ExitCode::SUCCESS)
     })
 }

@@ -1,168 +1,83 @@
-//! `/api/v1/cases…`: submit, list, get, cancel, series, frames.
+//! `/api/v1/cases…`: what is a case's own — reading the document, its summary and event,
+//! and its output (series, frames). Submit, list, get and cancel are [`super::jobs`].
 
-use super::{accepted, json_body, query, stored_json, time, ApiError, AppState, ListQuery};
+use super::jobs::{find, stored_json, HeaderView, Kind};
+use super::{query, ApiError, AppState};
 use crate::case::{Case, CaseError};
 use crate::solver::{FieldFrames, Series};
-use crate::store::{
-    CancelOutcome, CaseRow, Insert, JobKind, JobStatus, NewCase, ResultPart, Store,
-};
+use crate::store::{CasePayload, CaseRow, JobStatus, NewJob, NewPayload, ResultPart, Store};
 use axum::body::{Body, Bytes};
-use axum::extract::rejection::{BytesRejection, QueryRejection};
+use axum::extract::rejection::QueryRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap};
 use axum::response::{IntoResponse, Response};
-use axum::Json;
-use serde_json::{json, Value};
+use serde::Serialize;
+use serde_json::Value;
+
+/// Cases as a [`Kind`] of job.
+pub(super) struct Cases;
 
 /// CaseSummary of the contract.
-fn summary(row: &CaseRow) -> Value {
-    json!({
-        "id": row.id,
-        "name": row.name,
-        "status": row.status,
-        "progress": row.progress,
-        "fidelity": row.fidelity,
-        "case_hash": row.case_hash,
-        "created_at": time(Some(row.created_at)),
-        "started_at": time(row.started_at),
-        "finished_at": time(row.finished_at),
-        "error": row.error,
-        "feasible": row.feasible,
-        "metrics": stored_json(row.metrics.as_deref()),
-    })
+#[derive(Debug, Serialize)]
+pub(super) struct CaseSummary {
+    #[serde(flatten)]
+    header: HeaderView,
+    fidelity: String,
+    case_hash: String,
+    feasible: Option<bool>,
+    metrics: Value,
 }
 
-async fn find(state: &AppState, id: &str) -> Result<CaseRow, ApiError> {
-    state
-        .store
-        .get_case(id)
-        .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no case {id}")))
-}
+impl Kind for Cases {
+    type Payload = CasePayload;
+    type Summary = CaseSummary;
+    const NOUN: &'static str = "case";
+    const COLLECTION: &'static str = "/api/v1/cases";
 
-/// `POST /api/v1/cases`.
-pub(super) async fn submit(
-    State(state): State<AppState>,
-    body: Result<Bytes, BytesRejection>,
-) -> Result<Response, ApiError> {
-    if state.shutting_down() {
-        return Err(ApiError::Unavailable);
+    fn parse(state: &AppState, value: Value) -> Result<NewJob, ApiError> {
+        let case = Case::from_value(value, &state.config.budget()).map_err(|e| match e {
+            CaseError::Syntax(s) => ApiError::MalformedJson(s),
+            CaseError::Invalid(errors) => ApiError::Invalid(errors),
+        })?;
+        Ok(NewJob {
+            id: uuid::Uuid::new_v4().to_string(),
+            name: case.name.clone(),
+            document: serde_json::to_string(&case)
+                .map_err(|e| ApiError::Internal(format!("case not serialisable: {e}")))?,
+            payload: NewPayload::Case {
+                case_hash: case.canonical_hash(),
+                fidelity: case.solver.fidelity.as_str().to_string(),
+            },
+        })
     }
-    let value = json_body(&state, body)?;
-    let case = Case::from_value(value, &state.config.budget()).map_err(|e| match e {
-        CaseError::Syntax(s) => ApiError::MalformedJson(s),
-        CaseError::Invalid(errors) => ApiError::Invalid(errors),
-    })?;
-    let new = NewCase {
-        id: uuid::Uuid::new_v4().to_string(),
-        name: case.name.clone(),
-        case_hash: case.canonical_hash(),
-        fidelity: case.solver.fidelity.as_str().to_string(),
-        document: serde_json::to_string(&case)
-            .map_err(|e| ApiError::Internal(format!("case not serialisable: {e}")))?,
-    };
-    let status = recorded(
-        &state,
-        state
-            .store
-            .insert_case(&new, state.config.max_queue, state.config.max_new_per_hour)
-            .await?,
-    )?;
-    if status == JobStatus::Queued {
-        state.wake.notify_one();
-    }
-    let progress = if status == JobStatus::Succeeded {
-        1.0
-    } else {
-        0.0
-    };
-    state.events.case(&new.id, status.as_str(), progress);
-    Ok(accepted(
-        format!("/api/v1/cases/{}", new.id),
-        json!({"id": new.id, "status": status, "case_hash": new.case_hash}),
-    ))
-}
 
-/// The status of a recorded insert, or 429 (queue full, or the hour's records).
-pub(super) fn recorded(state: &AppState, insert: Insert) -> Result<JobStatus, ApiError> {
-    match insert {
-        Insert::Recorded(status) => Ok(status),
-        Insert::QueueFull => Err(ApiError::QueueFull(state.config.max_queue)),
-        Insert::HourFull => {
-            // Logged at most once a minute, however many are refused.
-            use std::sync::atomic::{AtomicI64, Ordering::Relaxed};
-            static LAST_LOG_MS: AtomicI64 = AtomicI64::new(0);
-            let now = crate::store::now_ms();
-            let last = LAST_LOG_MS.load(Relaxed);
-            if now - last >= 60_000
-                && LAST_LOG_MS
-                    .compare_exchange(last, now, Relaxed, Relaxed)
-                    .is_ok()
-            {
-                tracing::warn!(
-                    limit = state.config.max_new_per_hour,
-                    "new records per hour: cap hit, refusing new cases and studies"
-                );
-            }
-            Err(ApiError::HourFull(state.config.max_new_per_hour))
+    fn summary(job: &CaseRow) -> CaseSummary {
+        let p = &job.payload;
+        CaseSummary {
+            header: HeaderView::from(&job.header),
+            fidelity: p.fidelity.clone(),
+            case_hash: p.case_hash.clone(),
+            feasible: p.feasible,
+            metrics: stored_json(p.metrics.as_deref()),
         }
     }
-}
 
-/// `GET /api/v1/cases`.
-pub(super) async fn list(
-    State(state): State<AppState>,
-    q: Result<Query<ListQuery>, QueryRejection>,
-) -> Result<Json<Value>, ApiError> {
-    let (status, limit, offset) = query(q)?.checked()?;
-    let (rows, total) = state.store.list_cases(status, limit, offset).await?;
-    let items: Vec<Value> = rows.iter().map(summary).collect();
-    Ok(Json(
-        json!({"items": items, "total": total, "limit": limit, "offset": offset}),
-    ))
-}
+    fn announce(state: &AppState, job: &CaseRow) {
+        let h = &job.header;
+        state.events.case(&h.id, h.status.as_str(), h.progress);
+    }
 
-/// `GET /api/v1/cases/{id}`: the summary, the document and the result.
-pub(super) async fn get_one(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
-    let row = find(&state, &id).await?;
-    let result = if row.status == JobStatus::Succeeded {
-        state
+    async fn result(state: &AppState, job: &CaseRow) -> Result<Value, ApiError> {
+        if job.header.status != JobStatus::Succeeded {
+            return Ok(Value::Null);
+        }
+        let result = state
             .store
-            .result_part(&row.case_hash, ResultPart::Result)
+            .result_part(&job.payload.case_hash, ResultPart::Result)
             .await?
-            .flatten()
-    } else {
-        None
-    };
-    let mut body = summary(&row);
-    body["case"] = stored_json(row.document.as_deref());
-    body["result"] = stored_json(result.as_deref());
-    Ok(Json(body))
-}
-
-/// `POST /api/v1/cases/{id}/cancel`.
-pub(super) async fn cancel(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
-    match state.store.cancel(JobKind::Case, &id).await? {
-        CancelOutcome::NotFound => return Err(ApiError::NotFound(format!("no case {id}"))),
-        CancelOutcome::AlreadyFinished(st) => {
-            return Err(ApiError::Conflict(format!(
-                "case {id} has already finished ({})",
-                st.as_str()
-            )))
-        }
-        CancelOutcome::Cancelled { .. } => {
-            state.running.cancel(&id);
-        }
+            .flatten();
+        Ok(stored_json(result.as_deref()))
     }
-    let row = find(&state, &id).await?;
-    state.events.case(&id, row.status.as_str(), row.progress);
-    Ok(Json(summary(&row)))
 }
 
 #[derive(Debug, serde::Deserialize)]
@@ -187,15 +102,15 @@ fn wants_csv(q: SeriesQuery, headers: &HeaderMap) -> Result<bool, ApiError> {
 }
 
 /// A succeeded case, or 404.
-async fn succeeded(state: &AppState, id: &str) -> Result<CaseRow, ApiError> {
-    let row = find(state, id).await?;
-    if row.status != JobStatus::Succeeded {
+async fn succeeded(state: &AppState, id: &str) -> Result<CasePayload, ApiError> {
+    let row = find::<Cases>(state, id).await?;
+    if row.header.status != JobStatus::Succeeded {
         return Err(ApiError::NotFound(format!(
             "case {id} is {}: its output exists once it has succeeded",
-            row.status.as_str()
+            row.header.status.as_str()
         )));
     }
-    Ok(row)
+    Ok(row.payload)
 }
 
 /// A stored part of a succeeded case's result.

@@ -2,9 +2,11 @@
 //! axum [`Router`]. Errors are `application/problem+json` ([`ApiError`]).
 
 mod cases;
+mod connections;
 mod error;
 mod events;
 mod guard;
+mod jobs;
 mod preview;
 mod robust;
 mod studies;
@@ -13,7 +15,7 @@ mod system;
 pub use error::ApiError;
 pub use guard::RequestGuard;
 
-use crate::service::ServiceState;
+use crate::service::{Service, ServiceConfig, ServiceError, ServiceState};
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Request, State};
@@ -27,15 +29,47 @@ use std::ops::Deref;
 use std::sync::Arc;
 use tower_http::trace::TraceLayer;
 
-/// The state every handler gets.
+/// The state every handler gets: the service, and what requests must look like.
 #[derive(Clone)]
-pub struct AppState(pub Arc<ServiceState>);
+pub struct AppState {
+    pub service: Arc<ServiceState>,
+    pub guard: Arc<RequestGuard>,
+}
+
+impl AppState {
+    /// The state of an app whose listener is bound to `bound` (its `Host` is accepted).
+    pub fn new(service: Arc<ServiceState>, bound: std::net::SocketAddr) -> AppState {
+        let guard = Arc::new(RequestGuard::new(&service.config, bound));
+        AppState { service, guard }
+    }
+}
 
 impl Deref for AppState {
     type Target = ServiceState;
     fn deref(&self) -> &ServiceState {
-        &self.0
+        &self.service
     }
+}
+
+/// Serve the API and dashboard on `listener` until `stop` resolves, then shut down
+/// gracefully (open event streams end, running jobs go back to the queue).
+pub async fn serve(
+    config: ServiceConfig,
+    listener: tokio::net::TcpListener,
+    stop: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), ServiceError> {
+    let bound = listener.local_addr()?;
+    let service = Service::start(config).await?;
+    let app = app(AppState::new(service.state(), bound));
+    let handle = service.shutdown_handle();
+    let graceful = async move {
+        stop.await;
+        tracing::info!("shutting down");
+        handle.begin();
+    };
+    let served = connections::serve(listener, app, &service.state().config, graceful).await;
+    service.shutdown().await;
+    Ok(served?)
 }
 
 /// The HTTP methods the API uses.
@@ -80,26 +114,28 @@ where
 
 /// The API's routes: the single table the router is built from.
 fn api_routes() -> Vec<Route> {
+    use cases::Cases;
+    use studies::Studies;
     use Verb::{Get, Post};
     vec![
         route(Get, "/healthz", system::health),
         route(Get, "/api/v1/example", system::example),
-        route(Post, "/api/v1/cases", cases::submit),
-        route(Get, "/api/v1/cases", cases::list),
-        route(Get, "/api/v1/cases/{id}", cases::get_one),
-        route(Post, "/api/v1/cases/{id}/cancel", cases::cancel),
+        route(Post, "/api/v1/cases", jobs::submit::<Cases>),
+        route(Get, "/api/v1/cases", jobs::list::<Cases>),
+        route(Get, "/api/v1/cases/{id}", jobs::get_one::<Cases>),
+        route(Post, "/api/v1/cases/{id}/cancel", jobs::cancel::<Cases>),
         route(Get, "/api/v1/cases/{id}/series", cases::series),
         route(Get, "/api/v1/cases/{id}/frames", cases::frames),
         route(Post, "/api/v1/preview", preview::preview),
-        route(Post, "/api/v1/studies", studies::submit),
-        route(Get, "/api/v1/studies", studies::list),
-        route(Get, "/api/v1/studies/{id}", studies::get_one),
+        route(Post, "/api/v1/studies", jobs::submit::<Studies>),
+        route(Get, "/api/v1/studies", jobs::list::<Studies>),
+        route(Get, "/api/v1/studies/{id}", jobs::get_one::<Studies>),
         route(
             Get,
             "/api/v1/studies/{id}/evaluations",
             studies::evaluations,
         ),
-        route(Post, "/api/v1/studies/{id}/cancel", studies::cancel),
+        route(Post, "/api/v1/studies/{id}/cancel", jobs::cancel::<Studies>),
         route(Post, "/api/v1/robustness", robust::check),
         route(Get, "/api/v1/events", events::stream),
     ]
@@ -218,7 +254,10 @@ impl ListQuery {
         let status = self
             .status
             .filter(|s| !s.is_empty())
-            .map(|s| s.parse().map_err(ApiError::BadRequest))
+            .map(|s| {
+                s.parse()
+                    .map_err(|e: crate::store::UnknownStatus| ApiError::BadRequest(e.to_string()))
+            })
             .transpose()?;
         let limit = self.limit.unwrap_or(50);
         if !(1..=MAX_LIMIT).contains(&limit) {
@@ -242,25 +281,4 @@ fn query<T: serde::de::DeserializeOwned>(
 ) -> Result<T, ApiError> {
     q.map(|axum::extract::Query(v)| v)
         .map_err(|e| ApiError::BadRequest(e.body_text()))
-}
-
-/// RFC 3339 of an optional stored time.
-fn time(ms: Option<i64>) -> serde_json::Value {
-    ms.map(crate::store::rfc3339).into()
-}
-
-/// A stored JSON text as a value (null when absent or unreadable).
-fn stored_json(text: Option<&str>) -> serde_json::Value {
-    text.and_then(|t| serde_json::from_str(t).ok())
-        .unwrap_or(serde_json::Value::Null)
-}
-
-/// `202 Accepted` with `Location` and a JSON body.
-fn accepted(location: String, body: serde_json::Value) -> Response {
-    (
-        StatusCode::ACCEPTED,
-        [(header::LOCATION, location)],
-        axum::Json(body),
-    )
-        .into_response()
 }

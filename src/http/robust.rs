@@ -1,7 +1,8 @@
 //! `POST /api/v1/robustness`: one design checked over a robustness block, without a study.
 
 use super::{json_body, ApiError, AppState};
-use crate::service::study::{check_robustness, parse_robustness_check};
+use crate::optimise::parse_robustness_check;
+use crate::service::study::check_robustness;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::State;
@@ -19,7 +20,7 @@ pub(super) async fn check(
     let value = json_body(&state, body)?;
     let request =
         parse_robustness_check(value, &state.config.budget()).map_err(ApiError::Invalid)?;
-    let checked = check_robustness(state.0.clone(), request)
+    let checked = check_robustness(state.service.clone(), request)
         .await
         .map_err(ApiError::Internal)?;
     let body = serde_json::to_value(&checked)

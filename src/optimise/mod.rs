@@ -23,6 +23,7 @@ pub mod nelder_mead;
 pub mod price;
 pub mod problem;
 pub mod robust;
+pub mod spec;
 pub mod study;
 pub mod sweep;
 
@@ -33,6 +34,7 @@ pub use problem::{best_of, Bounds, Problem, Score, Scored, Session, Stop};
 pub use robust::{
     Margin, RobustCheck, RobustObjective, Robustness, ScenarioRun, Scenarios, Spread,
 };
+pub use spec::{parse_robustness_check, parse_study, RobustnessCheck};
 pub use sweep::SweepKind;
 
 use crate::case::{Case, Fidelity};

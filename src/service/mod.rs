@@ -1,15 +1,19 @@
-//! The service: configuration, the solver worker pool, the job loops that claim cases
-//! and studies from the store's queue (with leases), and start-up / shutdown.
+//! The service: configuration, the solver worker pool, the job loops that claim jobs
+//! from the store's queue with leases ([`lease`]; one runner per kind: [`case`],
+//! [`study`]), and start-up / shutdown. The HTTP layer sits above it ([`crate::http`]).
 
+mod case;
 pub mod config;
-mod connections;
 pub mod events;
-mod jobs;
+mod lease;
 pub mod pool;
 pub mod study;
 
 pub use config::{BearerToken, ServiceConfig};
 pub use events::{Events, ServerEvent};
+
+pub use lease::Wakes;
+pub use pool::SolveFn;
 
 use crate::store::{JobKind, Store, StoreError};
 use pool::SolverPool;
@@ -18,8 +22,7 @@ use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use tokio::net::TcpListener;
-use tokio::sync::{watch, Notify};
+use tokio::sync::watch;
 use tokio::task::JoinSet;
 
 /// Why the service could not start or run.
@@ -31,6 +34,8 @@ pub enum ServiceError {
     Pool(#[from] rayon::ThreadPoolBuildError),
     #[error("listener: {0}")]
     Io(#[from] std::io::Error),
+    #[error("serving: {0}")]
+    Serve(String),
     #[error("configuration: {0}")]
     Config(String),
 }
@@ -78,17 +83,15 @@ pub struct ServiceState {
     pub config: ServiceConfig,
     pub running: RunningJobs,
     pub pool: SolverPool,
-    /// Woken when a job is queued.
-    pub wake: Notify,
+    /// One wake-up per kind, when a job of it is queued.
+    pub wakes: Wakes,
     /// Identity of this process as a lease owner.
     pub owner: String,
     /// Queued and running jobs as last counted (refreshed every 200 ms), so `/healthz`
     /// answers without waiting on the database while the queue is busy.
     pub queue_counts: QueueCounts,
     /// Jobs this process holds (a suspect runs alone).
-    pub claims: jobs::Claims,
-    /// What requests must look like to be served (hosts, origins).
-    pub guard: crate::http::RequestGuard,
+    pub claims: lease::Claims,
     /// Reads of large stored output (series, frames) at once; more wait.
     pub big_reads: tokio::sync::Semaphore,
     /// Permits of the previews computed at once (`config.max_previews`).
@@ -105,7 +108,6 @@ pub struct QueueCounts {
 
 /// Keep [`ServiceState::queue_counts`] fresh until shutdown.
 async fn refresh_queue_counts(state: Arc<ServiceState>) {
-    use crate::store::JobKind;
     use std::sync::atomic::Ordering::Relaxed;
     let mut tick = tokio::time::interval(std::time::Duration::from_millis(200));
     loop {
@@ -113,11 +115,9 @@ async fn refresh_queue_counts(state: Arc<ServiceState>) {
             _ = tick.tick() => {}
             _ = state.on_shutdown() => return,
         }
-        let cases = state.store.counts(JobKind::Case).await;
-        let studies = state.store.counts(JobKind::Study).await;
-        if let (Ok((cq, cr)), Ok((sq, sr))) = (cases, studies) {
-            state.queue_counts.queued.store(cq + sq, Relaxed);
-            state.queue_counts.running.store(cr + sr, Relaxed);
+        if let Ok((queued, running)) = state.store.counts().await {
+            state.queue_counts.queued.store(queued, Relaxed);
+            state.queue_counts.running.store(running, Relaxed);
         }
     }
 }
@@ -126,6 +126,11 @@ impl ServiceState {
     /// Whether shutdown has begun.
     pub fn shutting_down(&self) -> bool {
         *self.shutdown.borrow()
+    }
+
+    /// A job of `kind` was queued: wake one loop of that kind.
+    pub fn job_queued(&self, kind: JobKind) {
+        self.wakes.of(kind).notify_one();
     }
 
     /// Resolves when shutdown begins.
@@ -148,35 +153,31 @@ impl Service {
     /// Open the store, take back jobs left running by a previous process, start the
     /// solver pool, the case and study loops and the lease reaper.
     pub async fn start(config: ServiceConfig) -> Result<Service, ServiceError> {
-        Self::start_on(config, None).await
+        Self::start_with(config, Arc::new(pool::solve)).await
     }
 
-    /// [`Service::start`] for a listener bound to `bound` (its `Host` is then accepted).
-    pub async fn start_on(
+    /// [`Service::start`] with the solver threads running cases with `solve`.
+    pub async fn start_with(
         mut config: ServiceConfig,
-        bound: Option<std::net::SocketAddr>,
+        solve: Arc<SolveFn>,
     ) -> Result<Service, ServiceError> {
         config.token = config.resolve_token().map_err(ServiceError::Config)?;
         let store = Store::open(&config.database).await?;
-        for kind in [JobKind::Case, JobKind::Study] {
-            let n = store.requeue_stale(kind, true).await?;
-            if n > 0 {
-                tracing::info!(?kind, jobs = n, "re-queued jobs left running");
-            }
+        let n = store.requeue_stale(true).await?;
+        if n > 0 {
+            tracing::info!(jobs = n, "re-queued jobs left running");
         }
-        let pool = SolverPool::new(config.worker_count(), config.budget())?;
-        let guard = crate::http::RequestGuard::new(&config, bound.unwrap_or(config.bind));
+        let pool = SolverPool::with_solver(config.worker_count(), config.budget(), solve)?;
         let (stop, shutdown) = watch::channel(false);
         let state = Arc::new(ServiceState {
             store,
             events: Events::default(),
             running: RunningJobs::default(),
-            wake: Notify::new(),
+            wakes: Wakes::default(),
             owner: format!("catapult-{}", uuid::Uuid::new_v4()),
             pool,
             queue_counts: QueueCounts::default(),
-            claims: jobs::Claims::default(),
-            guard,
+            claims: lease::Claims::default(),
             big_reads: tokio::sync::Semaphore::new(BIG_READS),
             previews: Arc::new(tokio::sync::Semaphore::new(config.max_previews.max(1))),
             shutdown,
@@ -184,12 +185,16 @@ impl Service {
         });
         let mut tasks = JoinSet::new();
         for _ in 0..state.pool.workers() {
-            tasks.spawn(jobs::job_loop(state.clone(), JobKind::Case));
+            tasks.spawn(lease::job_loop(state.clone(), JobKind::Case, case::runner));
         }
         for _ in 0..state.config.study_runners.max(1) {
-            tasks.spawn(jobs::job_loop(state.clone(), JobKind::Study));
+            tasks.spawn(lease::job_loop(
+                state.clone(),
+                JobKind::Study,
+                study::runner,
+            ));
         }
-        tasks.spawn(jobs::reaper(state.clone()));
+        tasks.spawn(lease::reaper(state.clone()));
         tasks.spawn(refresh_queue_counts(state.clone()));
         Ok(Service { state, stop, tasks })
     }
@@ -200,8 +205,15 @@ impl Service {
 
     /// Begin shutdown: the loops stop claiming and running jobs are asked to stop.
     pub fn begin_shutdown(&self) {
-        let _ = self.stop.send(true);
-        self.state.running.cancel_all();
+        self.shutdown_handle().begin();
+    }
+
+    /// What begins shutdown from elsewhere (the server's stop signal).
+    pub fn shutdown_handle(&self) -> ShutdownHandle {
+        ShutdownHandle {
+            stop: self.stop.clone(),
+            state: self.state.clone(),
+        }
     }
 
     /// Stop: wait (up to 10 s) for the loops, then put this process's running jobs back
@@ -215,44 +227,28 @@ impl Service {
         if joined.is_err() {
             tracing::warn!("job loops did not stop in 10 s");
         }
-        for kind in [JobKind::Case, JobKind::Study] {
-            match self
-                .state
-                .store
-                .release_owned(kind, &self.state.owner)
-                .await
-            {
-                Ok(n) if n > 0 => {
-                    tracing::info!(?kind, jobs = n, "returned running jobs to the queue")
-                }
-                Ok(_) => {}
-                Err(e) => tracing::error!(error = %e, "could not return running jobs to the queue"),
-            }
+        match self.state.store.release_owned(&self.state.owner).await {
+            Ok(n) if n > 0 => tracing::info!(jobs = n, "returned running jobs to the queue"),
+            Ok(_) => {}
+            Err(e) => tracing::error!(error = %e, "could not return running jobs to the queue"),
         }
+    }
+}
+
+/// Begins a [`Service`]'s shutdown; cheap to clone.
+#[derive(Clone)]
+pub struct ShutdownHandle {
+    stop: watch::Sender<bool>,
+    state: Arc<ServiceState>,
+}
+
+impl ShutdownHandle {
+    /// The loops stop claiming and running jobs are asked to stop.
+    pub fn begin(&self) {
+        let _ = self.stop.send(true);
+        self.state.running.cancel_all();
     }
 }
 
 /// Reads of large stored output served at once.
 const BIG_READS: usize = 2;
-
-/// Serve the API and dashboard on `listener` until `stop` resolves, then shut down
-/// gracefully (open event streams end, running jobs go back to the queue).
-pub async fn serve(
-    config: ServiceConfig,
-    listener: TcpListener,
-    stop: impl Future<Output = ()> + Send + 'static,
-) -> Result<(), ServiceError> {
-    let service = Service::start_on(config, Some(listener.local_addr()?)).await?;
-    let app = crate::http::app(crate::http::AppState(service.state()));
-    let state = service.state();
-    let stop_tx = service.stop.clone();
-    let graceful = async move {
-        stop.await;
-        tracing::info!("shutting down");
-        let _ = stop_tx.send(true);
-        state.running.cancel_all();
-    };
-    let served = connections::serve(listener, app, &service.state.config, graceful).await;
-    service.shutdown().await;
-    Ok(served?)
-}

@@ -38,14 +38,28 @@ impl Progress {
     }
 }
 
+/// What runs one case on a solver thread: [`solve`], or a wrapper of it (a test that
+/// counts the runs or watches one stop).
+pub type SolveFn = dyn Fn(&Case, &AtomicBool, &Progress, &Budget) -> Solved + Send + Sync;
+
 /// A fixed set of solver threads with a FIFO queue.
 pub struct SolverPool {
     threads: rayon::ThreadPool,
     budget: Arc<Budget>,
+    solve: Arc<SolveFn>,
 }
 
 impl SolverPool {
     pub fn new(workers: usize, budget: Budget) -> Result<SolverPool, rayon::ThreadPoolBuildError> {
+        Self::with_solver(workers, budget, Arc::new(solve))
+    }
+
+    /// A pool whose threads run cases with `solve`.
+    pub fn with_solver(
+        workers: usize,
+        budget: Budget,
+        solve: Arc<SolveFn>,
+    ) -> Result<SolverPool, rayon::ThreadPoolBuildError> {
         let threads = rayon::ThreadPoolBuilder::new()
             .num_threads(workers)
             .thread_name(|i| format!("solver-{i}"))
@@ -54,6 +68,7 @@ impl SolverPool {
         Ok(SolverPool {
             threads,
             budget: Arc::new(budget),
+            solve,
         })
     }
 
@@ -69,12 +84,15 @@ impl SolverPool {
         progress: Arc<Progress>,
     ) -> oneshot::Receiver<Solved> {
         let (tx, rx) = oneshot::channel();
-        let budget = self.budget.clone();
+        let (budget, solve) = (self.budget.clone(), self.solve.clone());
         self.threads.spawn_fifo(move || {
             let outcome = if cancel.load(Ordering::Relaxed) {
                 Err(RunFailure::Cancelled)
             } else {
-                solve(&case, &cancel, &progress, &budget)
+                catch_unwind(AssertUnwindSafe(|| {
+                    solve(&case, &cancel, &progress, &budget)
+                }))
+                .unwrap_or_else(|payload| Err(panicked(payload.as_ref())))
             };
             // The job may have given up waiting; nothing to do then.
             let _ = tx.send(outcome);
@@ -100,6 +118,10 @@ pub(super) fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
         .map(|s| s.to_string())
         .or_else(|| payload.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into())
+}
+
+fn panicked(payload: &(dyn std::any::Any + Send)) -> RunFailure {
+    RunFailure::Failed(format!("solver panicked: {}", panic_message(payload)))
 }
 
 /// The case name that makes a run abort its process (`CATAPULT_TEST_ABORT_ON`): a hidden
@@ -139,12 +161,7 @@ pub fn solve(case: &Case, cancel: &AtomicBool, progress: &Progress, budget: &Bud
         Ok(Ok(output)) => output,
         Ok(Err(SolverError::Cancelled { .. })) => return Err(RunFailure::Cancelled),
         Ok(Err(e)) => return Err(RunFailure::Failed(e.to_string())),
-        Err(payload) => {
-            return Err(RunFailure::Failed(format!(
-                "solver panicked: {}",
-                panic_message(payload.as_ref())
-            )))
-        }
+        Err(payload) => return Err(panicked(payload.as_ref())),
     };
     let mut output = output;
     let frames = output.frames.take();

@@ -1,52 +1,33 @@
-//! Studies in the service: reading a study document, the study job, and the
-//! [`Evaluator`] that answers from the store's result cache and otherwise runs the cases
-//! on the solver pool (all of a batch at once), storing each result as it finishes.
+//! Studies in the service: the study job, and the [`Evaluator`] that answers from the
+//! store's result cache and otherwise runs the cases on the solver pool (all of a batch
+//! at once), storing each result as it finishes. Reading a study document is
+//! [`crate::optimise::parse_study`].
 //!
 //! A study interrupted by a restart simply runs again: the optimisers are deterministic,
 //! so every evaluation it had is a cache hit.
 
-use super::jobs::supervise;
+use super::lease::{finish, supervise};
 use super::pool::{Progress, RunFailure};
 use super::ServiceState;
-use crate::case::{Budget, Case, CaseError, FieldError, ValidationErrors};
+use crate::case::Case;
 use crate::optimise::{
-    run_study, ConstraintSpec, Evaluation, Evaluator, RobustCheck, Robustness, Sense, Study,
-    StudyError, StudyHooks,
+    run_study, Evaluation, Evaluator, RobustCheck, RobustnessCheck, Sense, Study, StudyError,
+    StudyHooks,
 };
 use crate::solver::RunResult;
-use crate::store::{ClaimedJob, JobKind, JobStatus, ResultPart};
+use crate::store::{ClaimedJob, JobStatus, ResultPart};
+use std::future::Future;
+use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use tokio::runtime::Handle;
 
-fn field(path: impl Into<String>, message: impl Into<String>) -> FieldError {
-    FieldError {
-        path: path.into(),
-        message: message.into(),
-    }
-}
-
-/// Parse and validate a study document ([`Study::from_value`]: serde errors name their
-/// path, the case's paths are prefixed `case.`), then the service's evaluation limit.
-pub fn parse_study(
-    value: serde_json::Value,
-    budget: &Budget,
-    max_evaluations: usize,
-) -> Result<Study, ValidationErrors> {
-    let study = Study::from_value(value, budget).map_err(|e| match e {
-        CaseError::Invalid(errors) => errors,
-        CaseError::Syntax(message) => ValidationErrors(vec![field("", message)]),
-    })?;
-    if study.max_evaluations > max_evaluations {
-        return Err(ValidationErrors(vec![field(
-            "max_evaluations",
-            format!(
-                "exceeds the service's max_study_evaluations = {max_evaluations}, got {}",
-                study.max_evaluations
-            ),
-        )]));
-    }
-    Ok(study)
+/// The [`super::lease::Runner`] of studies.
+pub(super) fn runner(
+    state: Arc<ServiceState>,
+    job: ClaimedJob,
+) -> Pin<Box<dyn Future<Output = ()> + Send>> {
+    Box::pin(async move { run(&state, job).await })
 }
 
 /// The error of an evaluation whose run was cancelled with its study: not a result, so
@@ -265,13 +246,13 @@ async fn run_blocking(
 }
 
 /// Run one claimed study to its end (or until cancelled / shutdown).
-pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
+async fn run(state: &Arc<ServiceState>, job: ClaimedJob) {
     let id = job.id.as_str();
     let study: Study = match serde_json::from_str(&job.document) {
         Ok(s) => s,
         Err(e) => {
             let reason = format!("stored study unreadable: {e}");
-            finish_study(state, id, JobStatus::Failed, Some(&reason)).await;
+            finish(state, id, JobStatus::Failed, Some(&reason)).await;
             return;
         }
     };
@@ -288,7 +269,6 @@ pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
     progress.announce(JobStatus::Running);
     let outcome = supervise(
         state,
-        JobKind::Study,
         id,
         &cancel,
         || progress.fraction(),
@@ -300,11 +280,11 @@ pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
     let status = match outcome {
         Ok(Ok(result)) if all_failed(&result).is_some() => {
             let reason = all_failed(&result).unwrap_or_default();
-            finish_study(state, id, JobStatus::Failed, Some(&reason)).await
+            finish(state, id, JobStatus::Failed, Some(&reason)).await
         }
         Ok(Ok(result)) => match serde_json::to_string(&result) {
             Ok(json) => match state.store.set_study_result(id, &state.owner, &json).await {
-                Ok(true) => finish_study(state, id, JobStatus::Succeeded, None).await,
+                Ok(true) => finish(state, id, JobStatus::Succeeded, None).await,
                 Ok(false) => None,
                 Err(e) => {
                     tracing::error!(error = %e, study = id, "storing a study result failed");
@@ -312,7 +292,7 @@ pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
                 }
             },
             Err(e) => {
-                finish_study(
+                finish(
                     state,
                     id,
                     JobStatus::Failed,
@@ -323,8 +303,8 @@ pub(super) async fn run_study_job(state: &Arc<ServiceState>, job: ClaimedJob) {
         },
         // By request (already recorded), or shutdown / lost lease (back to the queue).
         Ok(Err(StudyError::Cancelled { .. })) => None,
-        Ok(Err(e)) => finish_study(state, id, JobStatus::Failed, Some(&e.to_string())).await,
-        Err(reason) => finish_study(state, id, JobStatus::Failed, Some(&reason)).await,
+        Ok(Err(e)) => finish(state, id, JobStatus::Failed, Some(&e.to_string())).await,
+        Err(reason) => finish(state, id, JobStatus::Failed, Some(&reason)).await,
     };
     if let Some(status) = status {
         progress.announce(status);
@@ -348,111 +328,6 @@ fn all_failed(result: &crate::optimise::StudyResult) -> Option<String> {
         errors.len(),
         errors.len()
     ))
-}
-
-/// Record the end of a study this process held; the status when it was recorded.
-async fn finish_study(
-    state: &ServiceState,
-    id: &str,
-    status: JobStatus,
-    error: Option<&str>,
-) -> Option<JobStatus> {
-    match state
-        .store
-        .finish(JobKind::Study, id, &state.owner, status, error)
-        .await
-    {
-        Ok(true) => Some(status),
-        Ok(false) => None,
-        Err(e) => {
-            tracing::error!(error = %e, study = id, "recording the end of a study failed");
-            None
-        }
-    }
-}
-
-/// The body of `POST /api/v1/robustness`: one design over a robustness block.
-#[derive(Debug, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RobustnessRequest {
-    case: Case,
-    robustness: Robustness,
-    /// Defaults to the case's `limits`.
-    #[serde(default)]
-    constraints: Option<Vec<ConstraintSpec>>,
-}
-
-/// A checked robustness request: the case, the block, the constraints in force.
-pub struct RobustnessCheck {
-    pub case: Case,
-    pub robustness: Robustness,
-    pub constraints: Vec<ConstraintSpec>,
-}
-
-/// Parse and validate a robustness request (every offending field with its path:
-/// `case.…`, `robustness.parameters[1].upper`, `constraints[0].metric`).
-pub fn parse_robustness_check(
-    value: serde_json::Value,
-    budget: &Budget,
-) -> Result<RobustnessCheck, ValidationErrors> {
-    let request: RobustnessRequest =
-        crate::case::deserialize_document(value).map_err(|e| match e {
-            CaseError::Invalid(errors) => errors,
-            CaseError::Syntax(message) => ValidationErrors(vec![field("", message)]),
-        })?;
-    let mut case = request.case;
-    case.fill_defaults();
-    let mut errors = Vec::new();
-    match case.validate(budget) {
-        Ok(()) => errors.extend(
-            request
-                .robustness
-                .validate("robustness", &case, &[], budget),
-        ),
-        Err(ValidationErrors(list)) => errors.extend(list.into_iter().map(|e| {
-            field(
-                if e.path.is_empty() {
-                    "case".to_string()
-                } else {
-                    format!("case.{}", e.path)
-                },
-                e.message,
-            )
-        })),
-    }
-    for (j, c) in request.constraints.iter().flatten().enumerate() {
-        if !crate::solver::Metrics::NAMES.contains(&c.metric.as_str()) {
-            errors.push(field(
-                format!("constraints[{j}].metric"),
-                format!("unknown metric `{}`", c.metric),
-            ));
-        }
-        if c.max.is_none() && c.min.is_none() {
-            errors.push(field(
-                format!("constraints[{j}].max"),
-                "a constraint needs `max` and/or `min`",
-            ));
-        }
-        for (name, limit) in [("max", c.max), ("min", c.min)] {
-            if limit.is_some_and(|l| !l.is_finite()) {
-                errors.push(field(
-                    format!("constraints[{j}].{name}"),
-                    "must be a finite number",
-                ));
-            }
-        }
-    }
-    if !errors.is_empty() {
-        return Err(ValidationErrors(errors));
-    }
-    let constraints = request
-        .constraints
-        .unwrap_or_else(|| crate::optimise::robust::limit_constraints(&case.limits));
-    Ok(RobustnessCheck {
-        case,
-        robustness: request.robustness,
-        constraints,
-    })
 }
 
 /// Run a checked robustness request: every scenario through the result cache and the

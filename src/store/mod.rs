@@ -1,16 +1,22 @@
-//! The store: the only place SQL lives. Cases, studies, their evaluations, run results
-//! (keyed by canonical case hash) and the durable job queue, in SQLite (WAL).
+//! The store: the only place SQL lives. Jobs (one header table for every kind, each
+//! kind's payload beside it), study evaluations, run results (keyed by canonical case
+//! hash) and the durable job queue, in SQLite (WAL).
 //!
-//! The API is narrow on purpose: plain structs in, plain rows out, JSON documents as text.
-//! A Postgres backend would implement the same methods (`UPDATE … RETURNING` and
-//! `INSERT … SELECT … WHERE` work there too; `FOR UPDATE SKIP LOCKED` would replace the
-//! single-writer claim).
+//! The API is narrow on purpose: plain structs in, typed rows out (`sqlx::FromRow`), JSON
+//! documents as text. A Postgres backend would implement the same methods
+//! (`UPDATE … RETURNING` and `INSERT … SELECT … WHERE` work there too; the claim's inner
+//! `SELECT` takes `FOR UPDATE SKIP LOCKED`).
 
+mod jobs;
 mod queue;
-mod records;
+mod results;
 
-pub use queue::{CancelOutcome, ClaimedJob, JobKind, Suspects, MAX_CRASHES};
-pub use records::{CaseRow, Insert, NewCase, NewStudy, ResultPart, StoredOutput, StudyRow};
+pub use jobs::{
+    CasePayload, CaseRow, Insert, Job, JobHeader, NewJob, NewPayload, Payload, StudyPayload,
+    StudyRow,
+};
+pub use queue::{CancelOutcome, ClaimedJob, Crashed, JobKind, Suspects, MAX_CRASHES};
+pub use results::{ResultPart, StoredOutput};
 
 use serde::{Deserialize, Serialize};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
@@ -27,7 +33,14 @@ pub enum StoreError {
     Migrate(#[from] sqlx::migrate::MigrateError),
     #[error("bad database location `{0}`")]
     Location(String),
+    #[error(transparent)]
+    Status(#[from] UnknownStatus),
 }
+
+/// A status name that is none of [`JobStatus::ALL`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown status `{0}` (expected queued, running, succeeded, failed or cancelled)")]
+pub struct UnknownStatus(pub String);
 
 /// Life cycle of a case or a study.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -66,14 +79,19 @@ impl JobStatus {
 }
 
 impl FromStr for JobStatus {
-    type Err = String;
+    type Err = UnknownStatus;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         JobStatus::ALL
             .into_iter()
             .find(|st| st.as_str() == s)
-            .ok_or_else(|| {
-                format!("unknown status `{s}` (expected queued, running, succeeded, failed or cancelled)")
-            })
+            .ok_or_else(|| UnknownStatus(s.to_string()))
+    }
+}
+
+impl TryFrom<String> for JobStatus {
+    type Error = UnknownStatus;
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        s.parse()
     }
 }
 
@@ -86,8 +104,14 @@ pub struct Store {
 impl Store {
     /// Open (creating if missing) the database at `location` — a file path or a
     /// `sqlite://…` URL — in WAL mode, and apply the migrations of `migrations/`.
+    /// `sqlite::memory:` (or `:memory:`) is a private in-memory database on one
+    /// connection, for tests.
     pub async fn open(location: &str) -> Result<Store, StoreError> {
-        let options = if location.starts_with("sqlite:") {
+        let memory = matches!(location, ":memory:" | "sqlite::memory:");
+        let options = if memory {
+            SqliteConnectOptions::from_str("sqlite::memory:")
+                .map_err(|_| StoreError::Location(location.to_string()))?
+        } else if location.starts_with("sqlite:") {
             SqliteConnectOptions::from_str(location)
                 .map_err(|_| StoreError::Location(location.to_string()))?
         } else {
@@ -99,10 +123,18 @@ impl Store {
             .synchronous(SqliteSynchronous::Normal)
             .busy_timeout(Duration::from_secs(30))
             .foreign_keys(true);
-        let pool = SqlitePoolOptions::new()
-            .max_connections(8)
-            .connect_with(options)
-            .await?;
+        // An in-memory database lives as long as its one connection: keep that one open.
+        let pool = if memory {
+            SqlitePoolOptions::new()
+                .max_connections(1)
+                .min_connections(1)
+                .idle_timeout(None)
+                .max_lifetime(None)
+        } else {
+            SqlitePoolOptions::new().max_connections(8)
+        }
+        .connect_with(options)
+        .await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
         Ok(Store { pool })
     }

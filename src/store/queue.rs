@@ -1,15 +1,16 @@
-//! The durable job queue: cases and studies are jobs in their own tables with the same
-//! queue columns (`status`, `lease_owner`, `lease_until`, `attempts`).
+//! The durable job queue over the `jobs` header table, one code path for every kind.
 //!
-//! A worker claims the oldest queued job atomically (`UPDATE … RETURNING`) with a lease it
-//! renews while the job runs; a job whose lease expired, or that was running when the
-//! service stopped, goes back to the queue. Every write that ends a job is conditioned on
-//! the lease owner, so a worker that lost its lease cannot overwrite a newer state.
+//! A worker claims the best queued job of a kind (priority, then age) atomically
+//! (`UPDATE … WHERE id = (SELECT …) RETURNING`) with a lease (`lease_owner`,
+//! `lease_expires_at`) it renews while the job runs (the heartbeat, [`Store::renew`]); a
+//! job whose lease expired, or that was running when the service stopped, goes back to the
+//! queue. Every write that ends a job is conditioned on the lease owner, so a worker that
+//! lost its lease cannot overwrite a newer state. On PostgreSQL the inner `SELECT` takes
+//! `FOR UPDATE SKIP LOCKED`; the statement keeps its shape.
 
 use super::{now_ms, JobStatus, Store, StoreError};
-use sqlx::Row;
 
-/// Which kind of job (and so which table).
+/// Which kind of job (the `kind` of its header, and the table of its payload).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum JobKind {
     Case,
@@ -17,22 +18,35 @@ pub enum JobKind {
 }
 
 impl JobKind {
-    fn table(self) -> &'static str {
+    pub const ALL: [JobKind; 2] = [JobKind::Case, JobKind::Study];
+
+    pub fn as_str(self) -> &'static str {
         match self {
-            JobKind::Case => "cases",
-            JobKind::Study => "studies",
+            JobKind::Case => "case",
+            JobKind::Study => "study",
         }
     }
 }
 
 /// A job a worker now holds.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, sqlx::FromRow)]
 pub struct ClaimedJob {
     pub id: String,
     /// The stored (validated) document.
     pub document: String,
     /// Its process died under it before: it runs alone.
-    pub suspect: bool,
+    #[sqlx(rename = "crashes", try_from = "i64")]
+    pub suspect: Crashed,
+}
+
+/// Whether a job's process died under it before (it then runs alone).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Crashed(pub bool);
+
+impl From<i64> for Crashed {
+    fn from(crashes: i64) -> Self {
+        Crashed(crashes > 0)
+    }
 }
 
 /// Which queued jobs a claim may take.
@@ -71,62 +85,56 @@ impl Store {
         max_attempts: i64,
         suspects: Suspects,
     ) -> Result<Option<ClaimedJob>, StoreError> {
-        let table = kind.table();
         let now = now_ms();
-        let failed = sqlx::query(&format!(
-            "UPDATE {table} SET status = 'failed', finished_at = ?1, lease_owner = NULL,
-                 lease_until = NULL,
+        let failed: Vec<String> = sqlx::query_scalar(
+            "UPDATE jobs SET status = 'failed', finished_at = ?1, lease_owner = NULL,
+                 lease_expires_at = NULL,
                  error = CASE WHEN crashes >= ?3
                      THEN 'the run ended its process ' || crashes || ' times (it was killed, \
                            aborted or ran out of memory); not retried'
                      ELSE 'abandoned: the job was interrupted ' || attempts || ' times' END
-             WHERE status = 'queued' AND (attempts >= ?2 OR crashes >= ?3)
-             RETURNING id"
-        ))
+             WHERE kind = ?4 AND status = 'queued' AND (attempts >= ?2 OR crashes >= ?3)
+             RETURNING id",
+        )
         .bind(now)
         .bind(max_attempts)
         .bind(MAX_CRASHES)
+        .bind(kind.as_str())
         .fetch_all(self.pool())
         .await?;
-        for row in &failed {
-            tracing::warn!(id = %row.get::<String, _>("id"), ?kind, "a job that crashed its process failed");
+        for id in &failed {
+            tracing::warn!(%id, ?kind, "a job that crashed its process failed");
         }
-        let row = sqlx::query(&format!(
-            "UPDATE {table} SET status = 'running', lease_owner = ?1, lease_until = ?2,
+        Ok(sqlx::query_as(
+            "UPDATE jobs SET status = 'running', lease_owner = ?1, lease_expires_at = ?2,
                  started_at = COALESCE(started_at, ?3), attempts = attempts + 1
-             WHERE id = (SELECT id FROM {table} WHERE status = 'queued'
-                             AND (crashes > 0) = ?4 ORDER BY rowid LIMIT 1)
+             WHERE id = (SELECT id FROM jobs WHERE kind = ?5 AND status = 'queued'
+                             AND (crashes > 0) = ?4 ORDER BY priority DESC, rowid LIMIT 1)
                AND status = 'queued'
-             RETURNING id, document, crashes"
-        ))
+             RETURNING id, document, crashes",
+        )
         .bind(owner)
         .bind(now + lease_ms)
         .bind(now)
         .bind(suspects == Suspects::Only)
+        .bind(kind.as_str())
         .fetch_optional(self.pool())
-        .await?;
-        Ok(row.map(|r| ClaimedJob {
-            id: r.get("id"),
-            document: r.get("document"),
-            suspect: r.get::<i64, _>("crashes") > 0,
-        }))
+        .await?)
     }
 
-    /// Renew the lease and record progress (0..1). False when the job is no longer this
-    /// owner's running job (cancelled, or its lease was taken back).
+    /// The heartbeat: renew the lease and record progress (0..1). False when the job is no
+    /// longer this owner's running job (cancelled, or its lease was taken back).
     pub async fn renew(
         &self,
-        kind: JobKind,
         id: &str,
         owner: &str,
         lease_ms: i64,
         progress: f64,
     ) -> Result<bool, StoreError> {
-        let table = kind.table();
-        let done = sqlx::query(&format!(
-            "UPDATE {table} SET lease_until = ?1, progress = ?2
-             WHERE id = ?3 AND status = 'running' AND lease_owner = ?4"
-        ))
+        let done = sqlx::query(
+            "UPDATE jobs SET lease_expires_at = ?1, progress = ?2
+             WHERE id = ?3 AND status = 'running' AND lease_owner = ?4",
+        )
         .bind(now_ms() + lease_ms)
         .bind(progress.clamp(0.0, 1.0))
         .bind(id)
@@ -140,23 +148,17 @@ impl Store {
     /// False when the job was no longer this owner's (e.g. cancelled meanwhile).
     pub async fn finish(
         &self,
-        kind: JobKind,
         id: &str,
         owner: &str,
         status: JobStatus,
         error: Option<&str>,
     ) -> Result<bool, StoreError> {
-        let table = kind.table();
-        let progress = if status == JobStatus::Succeeded {
-            "1.0"
-        } else {
-            "progress"
-        };
-        let done = sqlx::query(&format!(
-            "UPDATE {table} SET status = ?1, error = ?2, finished_at = ?3, progress = {progress},
-                 lease_owner = NULL, lease_until = NULL
-             WHERE id = ?4 AND status = 'running' AND lease_owner = ?5"
-        ))
+        let done = sqlx::query(
+            "UPDATE jobs SET status = ?1, error = ?2, finished_at = ?3,
+                 progress = CASE WHEN ?1 = 'succeeded' THEN 1.0 ELSE progress END,
+                 lease_owner = NULL, lease_expires_at = NULL
+             WHERE id = ?4 AND status = 'running' AND lease_owner = ?5",
+        )
         .bind(status.as_str())
         .bind(error)
         .bind(now_ms())
@@ -167,27 +169,27 @@ impl Store {
         Ok(done.rows_affected() == 1)
     }
 
-    /// Cancel a queued or running job.
+    /// Cancel a queued or running job of `kind`.
     pub async fn cancel(&self, kind: JobKind, id: &str) -> Result<CancelOutcome, StoreError> {
-        let table = kind.table();
         loop {
             let current: Option<String> =
-                sqlx::query_scalar(&format!("SELECT status FROM {table} WHERE id = ?1"))
+                sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?1 AND kind = ?2")
                     .bind(id)
+                    .bind(kind.as_str())
                     .fetch_optional(self.pool())
                     .await?;
-            let Some(was) = current.and_then(|s| s.parse::<JobStatus>().ok()) else {
+            let Some(was) = current.map(|s| s.parse::<JobStatus>()).transpose()? else {
                 return Ok(CancelOutcome::NotFound);
             };
             if !was.is_active() {
                 return Ok(CancelOutcome::AlreadyFinished(was));
             }
             // Conditioned on the status just read: a job that moved on meanwhile is read again.
-            let done = sqlx::query(&format!(
-                "UPDATE {table} SET status = 'cancelled', finished_at = ?1,
-                     lease_owner = NULL, lease_until = NULL, error = 'cancelled by request'
-                 WHERE id = ?2 AND status = ?3"
-            ))
+            let done = sqlx::query(
+                "UPDATE jobs SET status = 'cancelled', finished_at = ?1,
+                     lease_owner = NULL, lease_expires_at = NULL, error = 'cancelled by request'
+                 WHERE id = ?2 AND status = ?3",
+            )
             .bind(now_ms())
             .bind(id)
             .bind(was.as_str())
@@ -199,22 +201,21 @@ impl Store {
         }
     }
 
-    /// Put back into the queue the running jobs whose lease ended before now; with
+    /// Put back into the queue the running jobs whose lease expired before now; with
     /// `all_running`, every running job (start-up of the only service on this file).
     /// Those left running at start-up had their process die under them (a graceful stop
     /// releases its jobs): each counts a crash, not an attempt, and runs alone next time.
-    pub async fn requeue_stale(&self, kind: JobKind, all_running: bool) -> Result<u64, StoreError> {
-        let table = kind.table();
+    pub async fn requeue_stale(&self, all_running: bool) -> Result<u64, StoreError> {
         let (cutoff, crashed) = if all_running {
             (i64::MAX, 1)
         } else {
             (now_ms(), 0)
         };
-        let done = sqlx::query(&format!(
-            "UPDATE {table} SET status = 'queued', lease_owner = NULL, lease_until = NULL,
+        let done = sqlx::query(
+            "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
                  crashes = crashes + ?2, attempts = MAX(attempts - ?2, 0)
-             WHERE status = 'running' AND (lease_until IS NULL OR lease_until < ?1)"
-        ))
+             WHERE status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < ?1)",
+        )
         .bind(cutoff)
         .bind(crashed)
         .execute(self.pool())
@@ -223,29 +224,26 @@ impl Store {
     }
 
     /// Put back into the queue the running jobs of `owner` (graceful shutdown).
-    pub async fn release_owned(&self, kind: JobKind, owner: &str) -> Result<u64, StoreError> {
-        let table = kind.table();
-        let done = sqlx::query(&format!(
-            "UPDATE {table} SET status = 'queued', lease_owner = NULL, lease_until = NULL,
+    pub async fn release_owned(&self, owner: &str) -> Result<u64, StoreError> {
+        let done = sqlx::query(
+            "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
                  attempts = MAX(attempts - 1, 0)
-             WHERE status = 'running' AND lease_owner = ?1"
-        ))
+             WHERE status = 'running' AND lease_owner = ?1",
+        )
         .bind(owner)
         .execute(self.pool())
         .await?;
         Ok(done.rows_affected())
     }
 
-    /// Number of queued and running jobs of `kind`.
-    pub async fn counts(&self, kind: JobKind) -> Result<(i64, i64), StoreError> {
-        let table = kind.table();
-        let row = sqlx::query(&format!(
+    /// Number of queued and running jobs, every kind together.
+    pub async fn counts(&self) -> Result<(i64, i64), StoreError> {
+        Ok(sqlx::query_as(
             "SELECT
-                 (SELECT COUNT(*) FROM {table} WHERE status = 'queued') AS queued,
-                 (SELECT COUNT(*) FROM {table} WHERE status = 'running') AS running"
-        ))
+                 (SELECT COUNT(*) FROM jobs WHERE status = 'queued'),
+                 (SELECT COUNT(*) FROM jobs WHERE status = 'running')",
+        )
         .fetch_one(self.pool())
-        .await?;
-        Ok((row.get("queued"), row.get("running")))
+        .await?)
     }
 }

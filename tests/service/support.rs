@@ -31,7 +31,7 @@ pub async fn start(configure: impl FnOnce(&mut ServiceConfig)) -> TestServer {
     let base = format!("http://{}", listener.local_addr().expect("addr"));
     let (stop, stopped) = oneshot::channel::<()>();
     let task = tokio::spawn(async move {
-        catapult::service::serve(config, listener, async {
+        catapult::http::serve(config, listener, async {
             let _ = stopped.await;
         })
         .await

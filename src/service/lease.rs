@@ -1,27 +1,54 @@
-//! The job loops: claim a job from the queue, run it on the solver pool while renewing
-//! its lease and reporting progress, and record how it ended.
+//! Leases, one code path for every kind of job: claim a job from the queue, hold it while
+//! it runs (the heartbeat renews the lease and reports progress), record how it ended,
+//! and take back jobs whose lease lapsed. What a job *does* is its kind's runner
+//! ([`super::case::run`], [`super::study::run`]).
 
-use super::pool::{Progress, RunFailure};
 use super::ServiceState;
-use crate::case::Case;
-use crate::store::{ClaimedJob, JobKind, JobStatus, ResultPart, StoreError, Suspects};
+use crate::store::{ClaimedJob, JobKind, JobStatus, StoreError, Suspects};
 use std::future::Future;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::pin::Pin;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use tokio::sync::Notify;
 
 /// Progress is written and broadcast at most this often (the ~5 per second of the contract).
 const TICK: Duration = Duration::from_millis(200);
 /// A job whose lease was taken back this many times fails.
 const MAX_ATTEMPTS: i64 = 5;
+/// A loop with nothing to claim looks again this often even when not woken.
+const POLL: Duration = Duration::from_millis(500);
 
 /// Jobs this process holds, and whether one of them is a suspect (its process died
 /// under it before): a suspect runs alone, so that a second crash is surely its own.
 #[derive(Debug, Default)]
 pub struct Claims {
-    held: std::sync::atomic::AtomicUsize,
+    held: AtomicUsize,
     suspect: AtomicBool,
     gate: tokio::sync::Mutex<()>,
+}
+
+/// One wake-up per kind: queuing a case wakes a case loop, never a study runner.
+#[derive(Debug, Default)]
+pub struct Wakes {
+    case: Notify,
+    study: Notify,
+}
+
+impl Wakes {
+    pub fn of(&self, kind: JobKind) -> &Notify {
+        match kind {
+            JobKind::Case => &self.case,
+            JobKind::Study => &self.study,
+        }
+    }
+
+    /// Wake every waiting loop of every kind (jobs came back to the queue).
+    pub fn all(&self) {
+        for kind in JobKind::ALL {
+            self.of(kind).notify_waiters();
+        }
+    }
 }
 
 /// Claim a job of `kind` unless a suspect runs here: a suspect only when nothing else
@@ -47,7 +74,7 @@ async fn claim(state: &ServiceState, kind: JobKind) -> Result<Option<ClaimedJob>
     }
     if let Some(job) = &job {
         claims.held.fetch_add(1, Ordering::AcqRel);
-        if job.suspect {
+        if job.suspect.0 {
             tracing::warn!(id = %job.id, ?kind, "running alone a job whose process died under it");
             claims.suspect.store(true, Ordering::Release);
         }
@@ -55,26 +82,26 @@ async fn claim(state: &ServiceState, kind: JobKind) -> Result<Option<ClaimedJob>
     Ok(job)
 }
 
-/// Claim and run jobs of `kind` until shutdown.
-pub(super) async fn job_loop(state: Arc<ServiceState>, kind: JobKind) {
+/// What runs a claimed job of one kind to its end.
+pub type Runner = fn(Arc<ServiceState>, ClaimedJob) -> Pin<Box<dyn Future<Output = ()> + Send>>;
+
+/// Claim and run jobs of `kind` with `run` until shutdown.
+pub(super) async fn job_loop(state: Arc<ServiceState>, kind: JobKind, run: Runner) {
     while !state.shutting_down() {
         match claim(&state, kind).await {
             Ok(Some(job)) => {
-                let suspect = job.suspect;
-                match kind {
-                    JobKind::Case => run_case(&state, job).await,
-                    JobKind::Study => super::study::run_study_job(&state, job).await,
-                }
+                let suspect = job.suspect.0;
+                run(state.clone(), job).await;
                 state.claims.held.fetch_sub(1, Ordering::AcqRel);
                 if suspect {
                     state.claims.suspect.store(false, Ordering::Release);
-                    state.wake.notify_waiters();
+                    state.wakes.all();
                 }
             }
             Ok(None) => {
                 tokio::select! {
-                    _ = state.wake.notified() => {}
-                    _ = tokio::time::sleep(Duration::from_millis(500)) => {}
+                    _ = state.wakes.of(kind).notified() => {}
+                    _ = tokio::time::sleep(POLL) => {}
                     _ = state.on_shutdown() => {}
                 }
             }
@@ -94,15 +121,13 @@ pub(super) async fn reaper(state: Arc<ServiceState>) {
             _ = tokio::time::sleep(period) => {}
             _ = state.on_shutdown() => return,
         }
-        for kind in [JobKind::Case, JobKind::Study] {
-            match state.store.requeue_stale(kind, false).await {
-                Ok(n) if n > 0 => {
-                    tracing::warn!(?kind, jobs = n, "re-queued jobs whose lease lapsed");
-                    state.wake.notify_waiters();
-                }
-                Ok(_) => {}
-                Err(e) => tracing::error!(error = %e, "re-queueing lapsed jobs failed"),
+        match state.store.requeue_stale(false).await {
+            Ok(n) if n > 0 => {
+                tracing::warn!(jobs = n, "re-queued jobs whose lease lapsed");
+                state.wakes.all();
             }
+            Ok(_) => {}
+            Err(e) => tracing::error!(error = %e, "re-queueing lapsed jobs failed"),
         }
     }
 }
@@ -112,7 +137,6 @@ pub(super) async fn reaper(state: Arc<ServiceState>) {
 /// (cancelled by request, lease taken back) or the service shuts down.
 pub(super) async fn supervise<T>(
     state: &ServiceState,
-    kind: JobKind,
     id: &str,
     cancel: &AtomicBool,
     progress: impl Fn() -> f64,
@@ -137,7 +161,7 @@ pub(super) async fn supervise<T>(
                 if !moved && last_renew.elapsed() < renew_every {
                     continue;
                 }
-                match state.store.renew(kind, id, &state.owner, lease, p).await {
+                match state.store.renew(id, &state.owner, lease, p).await {
                     Ok(true) => last_renew = Instant::now(),
                     Ok(false) => cancel.store(true, Ordering::Relaxed),
                     Err(e) => tracing::warn!(error = %e, id, "renewing a lease failed"),
@@ -151,90 +175,21 @@ pub(super) async fn supervise<T>(
     }
 }
 
-/// Record the end of a job this process held; a failure to write is logged (the lease
-/// will lapse and the job run again).
-async fn finish(
+/// Record the end of a job this process held: the status when it was recorded, None
+/// when the job was no longer ours (cancelled meanwhile) or the write failed (logged; the
+/// lease will lapse and the job run again).
+pub(super) async fn finish(
     state: &ServiceState,
-    kind: JobKind,
     id: &str,
     status: JobStatus,
     error: Option<&str>,
-) -> bool {
-    match state
-        .store
-        .finish(kind, id, &state.owner, status, error)
-        .await
-    {
-        Ok(ours) => ours,
+) -> Option<JobStatus> {
+    match state.store.finish(id, &state.owner, status, error).await {
+        Ok(true) => Some(status),
+        Ok(false) => None,
         Err(e) => {
             tracing::error!(error = %e, id, "recording the end of a job failed");
-            false
-        }
-    }
-}
-
-/// Run one claimed case: from the stored result when one exists, else on the pool.
-async fn run_case(state: &ServiceState, job: ClaimedJob) {
-    let id = job.id.as_str();
-    let case: Case = match serde_json::from_str(&job.document) {
-        Ok(case) => case,
-        Err(e) => {
-            let reason = format!("stored case unreadable: {e}");
-            if finish(state, JobKind::Case, id, JobStatus::Failed, Some(&reason)).await {
-                state.events.case(id, "failed", 0.0);
-            }
-            return;
-        }
-    };
-    let hash = case.canonical_hash();
-    if let Ok(Some(_)) = state.store.result_part(&hash, ResultPart::Result).await {
-        if finish(state, JobKind::Case, id, JobStatus::Succeeded, None).await {
-            state.events.case(id, "succeeded", 1.0);
-        }
-        return;
-    }
-    state.events.case(id, "running", 0.0);
-    let cancel = state.running.register(id);
-    let progress = Arc::new(Progress::default());
-    let outcome = state.pool.submit(case, cancel.clone(), progress.clone());
-    let outcome = supervise(
-        state,
-        JobKind::Case,
-        id,
-        &cancel,
-        || progress.get(),
-        |p| state.events.case(id, "running", p),
-        async {
-            outcome
-                .await
-                .unwrap_or(Err(RunFailure::Failed("solver thread lost".into())))
-        },
-    )
-    .await;
-    state.running.remove(id);
-    match outcome {
-        Ok((_, stored)) => {
-            if let Err(e) = state.store.put_result(&hash, &stored).await {
-                // Not run again: the same run would meet the same storage error.
-                tracing::error!(error = %e, id, "storing a result failed");
-                let reason = format!("storing the result failed: {e}");
-                if finish(state, JobKind::Case, id, JobStatus::Failed, Some(&reason)).await {
-                    state.events.case(id, "failed", progress.get());
-                }
-                return;
-            }
-            if finish(state, JobKind::Case, id, JobStatus::Succeeded, None).await {
-                state.events.case(id, "succeeded", 1.0);
-            }
-        }
-        // Cancelled by request (the store says so already), lease lost or shutdown (the
-        // job goes back to the queue): nothing to record here.
-        Err(RunFailure::Cancelled) => {}
-        Err(RunFailure::Failed(reason)) => {
-            tracing::info!(id, %reason, "case failed");
-            if finish(state, JobKind::Case, id, JobStatus::Failed, Some(&reason)).await {
-                state.events.case(id, "failed", progress.get());
-            }
+            None
         }
     }
 }

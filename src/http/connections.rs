@@ -3,7 +3,7 @@
 //! written), and a cap on open connections; a connection over the cap is closed at once
 //! and the refusals are logged (at most once a second).
 
-use super::ServiceConfig;
+use crate::service::ServiceConfig;
 use axum::Router;
 use hyper::body::Incoming;
 use hyper_util::rt::{TokioIo, TokioTimer};

@@ -1,0 +1,180 @@
+//! Run results, keyed by the canonical case hash (identical cases share one), and their
+//! field frames, stored one row each and read a piece at a time.
+
+use super::{now_ms, Store, StoreError};
+
+/// A run's output, serialised, ready to store.
+#[derive(Debug, Clone)]
+pub struct StoredOutput {
+    pub fidelity: String,
+    pub feasible: bool,
+    pub metrics: String,
+    pub result: String,
+    pub series: String,
+    /// The frames' header (`FieldFrames` with an empty `frames` list).
+    pub frames: Option<String>,
+    /// Each `FieldFrame`, in order, stored one row each.
+    pub frame_parts: Vec<String>,
+}
+
+/// One of the stored parts of a result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResultPart {
+    Result,
+    Series,
+    Frames,
+}
+
+impl ResultPart {
+    fn column(self) -> &'static str {
+        match self {
+            ResultPart::Result => "result",
+            ResultPart::Series => "series",
+            ResultPart::Frames => "frames",
+        }
+    }
+}
+
+impl Store {
+    /// Store a run's output under its case hash (the first one stored wins), its frames
+    /// one row each, in one transaction.
+    pub async fn put_result(&self, case_hash: &str, out: &StoredOutput) -> Result<(), StoreError> {
+        let mut tx = self.pool().begin().await?;
+        let inserted = sqlx::query(
+            "INSERT OR IGNORE INTO results
+                 (case_hash, fidelity, feasible, metrics, result, series, frames, created_at)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+        )
+        .bind(case_hash)
+        .bind(&out.fidelity)
+        .bind(out.feasible)
+        .bind(&out.metrics)
+        .bind(&out.result)
+        .bind(&out.series)
+        .bind(&out.frames)
+        .bind(now_ms())
+        .execute(&mut *tx)
+        .await?;
+        if inserted.rows_affected() == 1 {
+            for (idx, frame) in out.frame_parts.iter().enumerate() {
+                sqlx::query(
+                    "INSERT INTO result_frames (case_hash, idx, frame) VALUES (?1, ?2, ?3)",
+                )
+                .bind(case_hash)
+                .bind(idx as i64)
+                .bind(frame)
+                .execute(&mut *tx)
+                .await?;
+            }
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Length in bytes of a stored part of the result of `case_hash` (None: no result
+    /// or no such part).
+    pub async fn result_part_len(
+        &self,
+        case_hash: &str,
+        part: ResultPart,
+    ) -> Result<Option<i64>, StoreError> {
+        let row: Option<Option<i64>> = sqlx::query_scalar(&format!(
+            "SELECT LENGTH(CAST({} AS BLOB)) FROM results WHERE case_hash = ?1",
+            part.column()
+        ))
+        .bind(case_hash)
+        .fetch_optional(self.pool())
+        .await?;
+        Ok(row.flatten())
+    }
+
+    /// `len` bytes of a stored part from byte `offset` (0-based): a piece to send.
+    pub async fn result_part_piece(
+        &self,
+        case_hash: &str,
+        part: ResultPart,
+        offset: i64,
+        len: i64,
+    ) -> Result<Vec<u8>, StoreError> {
+        let piece: Option<Vec<u8>> = sqlx::query_scalar(&format!(
+            "SELECT SUBSTR(CAST({} AS BLOB), ?2, ?3) FROM results WHERE case_hash = ?1",
+            part.column()
+        ))
+        .bind(case_hash)
+        .bind(offset + 1)
+        .bind(len)
+        .fetch_optional(self.pool())
+        .await?;
+        Ok(piece.unwrap_or_default())
+    }
+
+    /// Number of frames stored one by one for `case_hash` (0 for a result stored whole).
+    pub async fn frame_count(&self, case_hash: &str) -> Result<i64, StoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT COUNT(*) FROM result_frames WHERE case_hash = ?1")
+                .bind(case_hash)
+                .fetch_one(self.pool())
+                .await?,
+        )
+    }
+
+    /// Bytes of the stored frames a read with `every` (every N-th and the last, index
+    /// `last`) selects.
+    pub async fn frames_bytes(
+        &self,
+        case_hash: &str,
+        every: i64,
+        last: i64,
+    ) -> Result<i64, StoreError> {
+        Ok(sqlx::query_scalar(
+            "SELECT COALESCE(SUM(LENGTH(frame)), 0) FROM result_frames
+             WHERE case_hash = ?1 AND (idx % ?2 = 0 OR idx = ?3)",
+        )
+        .bind(case_hash)
+        .bind(every.max(1))
+        .bind(last)
+        .fetch_one(self.pool())
+        .await?)
+    }
+
+    /// Up to `limit` stored frames with index ≥ `from` that a read with `every` selects:
+    /// (index, `FieldFrame` JSON), by index.
+    pub async fn frames_page(
+        &self,
+        case_hash: &str,
+        from: i64,
+        every: i64,
+        last: i64,
+        limit: i64,
+    ) -> Result<Vec<(i64, String)>, StoreError> {
+        let rows: Vec<(i64, String)> = sqlx::query_as(
+            "SELECT idx, frame FROM result_frames
+             WHERE case_hash = ?1 AND idx >= ?2 AND (idx % ?3 = 0 OR idx = ?4)
+             ORDER BY idx LIMIT ?5",
+        )
+        .bind(case_hash)
+        .bind(from)
+        .bind(every.max(1))
+        .bind(last)
+        .bind(limit)
+        .fetch_all(self.pool())
+        .await?;
+        Ok(rows)
+    }
+
+    /// One stored part of the result of `case_hash`: None when there is no result;
+    /// `Some(None)` when the part is absent (frames of a lumped run).
+    pub async fn result_part(
+        &self,
+        case_hash: &str,
+        part: ResultPart,
+    ) -> Result<Option<Option<String>>, StoreError> {
+        Ok(sqlx::query_scalar(&format!(
+            "SELECT {} FROM results WHERE case_hash = ?1",
+            part.column()
+        ))
+        .bind(case_hash)
+        .fetch_optional(self.pool())
+        .await?)
+    }
+}

@@ -11,6 +11,7 @@ mod optimise_service;
 mod service_api;
 mod service_bounded;
 mod service_cancel;
+mod service_edge;
 mod service_load;
 mod service_preview;
 mod service_restart;

@@ -3,7 +3,7 @@
 //! SQLite) validate against the spec's schemas for their status and content type.
 //! (`tests/contract/run.sh` runs schemathesis against the server as well.)
 
-use crate::support::{reference, start};
+use crate::support::{reference, start, Api};
 use serde_json::{json, Value};
 use std::collections::BTreeSet;
 use std::time::Duration;

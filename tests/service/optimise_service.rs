@@ -3,7 +3,7 @@
 //! the result cache on a second submission, and a study stopped mid-way that recomputes
 //! nothing after a restart (counted in the store's `results` table).
 
-use crate::support::{reference, start};
+use crate::support::{app, reference, start, Api};
 use serde_json::{json, Value};
 use std::time::Duration;
 
@@ -63,7 +63,7 @@ async fn result_rows(database: &std::path::Path) -> Vec<(String, i64)> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn robustness_errors_are_422_naming_the_field() {
-    let server = start(|_| {}).await;
+    let server = app(|_| {}).await;
     let mut study = robust_study(10);
     study["robustness"]["parameters"][1]["upper"] = json!(0.9e6);
     study["robustness"]["parameters"]

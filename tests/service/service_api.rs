@@ -1,7 +1,7 @@
 //! The service over loopback with a real SQLite file: a case from submission to result,
 //! the result cache, series and frames, listing, events, health and the bearer token.
 
-use crate::support::{reference, start, with_braking_length};
+use crate::support::{app, reference, start, with_braking_length, Api};
 use futures::StreamExt;
 use serde_json::{json, Value};
 use std::time::Duration;
@@ -11,7 +11,7 @@ const RUN: Duration = Duration::from_secs(60);
 /// Oracle: `catapult run` (the CLI, same solver, run as a subprocess) on the same
 /// document; the service's metrics must be identical (tolerance: exact, the solver is
 /// deterministic and JSON round-trips f64 exactly).
-fn cli_result(case: &Value) -> Value {
+pub(crate) fn cli_result(case: &Value) -> Value {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("case.json");
     std::fs::write(&path, case.to_string()).unwrap();
@@ -130,7 +130,7 @@ async fn identical_case_is_computed_once_and_outputs_are_served() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn list_pages_newest_first_and_filters_by_status() {
-    let server = start(|_| {}).await;
+    let server = app(|_| {}).await;
     let mut ids = Vec::new();
     for i in 0..5 {
         ids.push(
@@ -263,7 +263,7 @@ async fn bearer_token_guards_every_post_and_reads_stay_open() {
 /// with `?every=N`, and a clear 400 for a bad stride.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn frames_are_served_whole_or_thinned() {
-    let server = start(|_| {}).await;
+    let server = app(|_| {}).await;
     let mut case = reference();
     case["solver"] = serde_json::json!({
         "fidelity": "axisymmetric", "t_end": 0.01, "cells_radial": 4, "cell_size": 0.05,

@@ -4,7 +4,7 @@
 //! shared 2-vCPU VM a scheduler hiccup held one probe of 90 for 58 ms once, with the rest
 //! far below.)
 
-use crate::support::{start, with_braking_length};
+use crate::support::{start, with_braking_length, Api};
 use std::collections::HashSet;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

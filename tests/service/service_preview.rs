@@ -4,7 +4,7 @@
 //! field, previews past `--max-previews` get 429 while the API stays responsive, and a
 //! robustness block runs every scenario with the worst one's verdict.
 
-use crate::support::{reference, start};
+use crate::support::{app, reference, start, Api};
 use serde_json::{json, Value};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -62,7 +62,7 @@ fn errors_at(body: &Value) -> Vec<String> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn preview_metrics_are_catapult_runs_and_nothing_is_stored() {
-    let server = start(|_| {}).await;
+    let server = app(|_| {}).await;
     for (braking_length, feasible) in [(3.02, true), (2.72, false)] {
         let case = delayed_reopen(braking_length);
         let (status, preview) = server
@@ -270,7 +270,7 @@ async fn previews_past_the_limit_get_429_and_the_api_stays_responsive() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_robustness_block_runs_every_scenario_and_the_worst_decides() {
-    let server = start(|_| {}).await;
+    let server = app(|_| {}).await;
     let mut body = slow_preview();
     body["scenario_rows"] = json!(100);
     let (status, preview) = server.post_json("/api/v1/preview", &body).await;

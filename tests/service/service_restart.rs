@@ -165,3 +165,93 @@ async fn sigkill_then_restart_loses_nothing_and_sigterm_requeues() {
     third.child.kill().unwrap();
     third.child.wait().unwrap();
 }
+
+/// A database written before the job header (migrations 0001–0002 only) opens: its
+/// cases, studies and evaluations are served as before, and its queued case runs.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_database_of_the_old_layout_opens_with_its_jobs() {
+    use crate::support::{app, Api};
+    let dir = tempfile::tempdir().unwrap();
+    let old = dir.path().join("migrations");
+    std::fs::create_dir(&old).unwrap();
+    for name in ["0001_init.sql", "0002_bounded.sql"] {
+        let from = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("migrations")
+            .join(name);
+        std::fs::copy(from, old.join(name)).unwrap();
+    }
+    let db = dir.path().join("old.db");
+    let url = format!("sqlite://{}?mode=rwc", db.display());
+    let pool = sqlx::SqlitePool::connect(&url).await.unwrap();
+    sqlx::migrate::Migrator::new(old.as_path())
+        .await
+        .unwrap()
+        .run(&pool)
+        .await
+        .unwrap();
+    let mut case: serde_json::Value =
+        serde_json::from_str(catapult::case::REFERENCE_CASE_JSON).unwrap();
+    case["name"] = "from before".into();
+    for (id, status, created) in [
+        ("old-done", "failed", 1_000),
+        ("old-queued", "queued", 2_000),
+    ] {
+        sqlx::query(
+            "INSERT INTO cases (id, name, case_hash, fidelity, document, status, error,
+                                created_at, finished_at)
+             VALUES (?1, 'from before', 'h-' || ?1, 'lumped', ?2, ?3,
+                     CASE WHEN ?3 = 'failed' THEN 'it failed then' END, ?4, ?4)",
+        )
+        .bind(id)
+        .bind(case.to_string())
+        .bind(status)
+        .bind(created)
+        .execute(&pool)
+        .await
+        .unwrap();
+    }
+    sqlx::query(
+        "INSERT INTO studies (id, name, method, max_evaluations, document, status, best,
+                              created_at, finished_at)
+         VALUES ('old-study', 'old sweep', 'sweep', 2, '{}', 'cancelled', '{\"objective\": 3.5}',
+                 3000, 3000)",
+    )
+    .execute(&pool)
+    .await
+    .unwrap();
+    sqlx::query("INSERT INTO evaluations VALUES ('old-study', 0, '{\"index\": 0}')")
+        .execute(&pool)
+        .await
+        .unwrap();
+    pool.close().await;
+
+    let server = app(|c| c.database = db.to_str().unwrap().to_string()).await;
+    let (code, failed) = server.get_json("/api/v1/cases/old-done").await;
+    assert_eq!(code, 200, "{failed}");
+    assert_eq!(failed["status"], "failed");
+    assert_eq!(failed["error"], "it failed then");
+    assert_eq!(failed["created_at"], "1970-01-01T00:00:01.000Z");
+    assert_eq!(failed["case"]["name"], "from before");
+    let (_, list) = server.get_json("/api/v1/cases").await;
+    let ids: Vec<&str> = list["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, ["old-queued", "old-done"], "newest first");
+    let (_, study) = server.get_json("/api/v1/studies/old-study").await;
+    assert_eq!(study["status"], "cancelled");
+    assert_eq!(study["evaluations"], 1);
+    assert_eq!(study["best"]["objective"], 3.5);
+    let (_, evals) = server
+        .get_json("/api/v1/studies/old-study/evaluations")
+        .await;
+    assert_eq!(evals["items"], serde_json::json!([{"index": 0}]));
+    // The old queued case is a job of the new queue: it runs.
+    let done = server
+        .wait_finished("old-queued", std::time::Duration::from_secs(60))
+        .await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    server.stop().await;
+}

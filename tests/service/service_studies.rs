@@ -1,8 +1,10 @@
-//! Studies over loopback: a sweep runs through the result cache and the worker pool,
-//! stores every evaluation as it finishes, is listed and streamed; cancel; and a study
-//! stopped mid-way continues after a restart without losing what it had.
+//! Studies: a sweep runs through the result cache and the worker pool, stores every
+//! evaluation as it finishes, is listed and streamed (over loopback); cancel; a study
+//! stopped mid-way continues after a restart (in process, on a file) and recomputes
+//! nothing, counted by a watched solver and the store; and the verification of the best
+//! design matches a direct run of that case at the verification's fidelity.
 
-use crate::support::{reference, start};
+use crate::support::{app_with, reference, start, Api, RunEnd, Watched};
 use serde_json::{json, Value};
 use std::time::Duration;
 
@@ -93,16 +95,28 @@ async fn a_sweep_stores_every_evaluation_in_the_cache() {
     server.stop().await;
 }
 
+/// Runs of the main study's designs that the watched solver finished.
+fn solved_designs(solver: &Watched) -> usize {
+    solver
+        .ends()
+        .iter()
+        .filter(|(name, end)| name == "braking sweep-design" && *end == RunEnd::Solved)
+        .count()
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_study_is_cancelled_and_one_stopped_midway_continues_after_restart() {
+async fn a_study_is_cancelled_and_one_stopped_midway_recomputes_nothing_after_restart() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("catapult.db");
     let db_path = db.to_str().unwrap().to_string();
-    // Evaluations of ≈ 0.7 s each (3 s simulated), two workers.
-    let server = start(|c| c.database = db_path.clone()).await;
+    // Evaluations of ≈ 0.7 s each (3 s simulated), two workers, in process on a file.
+    let first = Watched::default();
+    let server = app_with(|c| c.database = db_path.clone(), first.solver()).await;
     let (_, accepted) = server.post_json("/api/v1/studies", &sweep(8, 3.0)).await;
     let location = format!("/api/v1/studies/{}", accepted["id"].as_str().unwrap());
-    let (_, cancelled) = server.post_json("/api/v1/studies", &sweep(3, 2.5)).await;
+    let mut other = sweep(3, 2.5);
+    other["name"] = "cancelled sweep".into();
+    let (_, cancelled) = server.post_json("/api/v1/studies", &other).await;
     let cancelled = format!("/api/v1/studies/{}", cancelled["id"].as_str().unwrap());
     let (code, body) = server
         .post_json(&format!("{cancelled}/cancel"), &json!({}))
@@ -121,11 +135,31 @@ async fn a_study_is_cancelled_and_one_stopped_midway_continues_after_restart() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
     server.stop().await;
+    let solved_before = solved_designs(&first);
+    assert!(solved_before >= 2, "{:?}", first.ends());
+    let stored_before = result_count(&db_path).await;
 
-    let server = start(|c| c.database = db_path.clone()).await;
+    let second = Watched::default();
+    let server = app_with(|c| c.database = db_path.clone(), second.solver()).await;
     let done = server.wait_for(&location, finished, RUN).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["evaluations"], 8);
+    // Nothing solved before the restart is solved again: the two runs of the service
+    // together solved each of the 8 designs once, and the store gained one result per
+    // design solved after the restart.
+    let solved_after = solved_designs(&second);
+    assert_eq!(
+        solved_before + solved_after,
+        8,
+        "{:?} / {:?}",
+        first.ends(),
+        second.ends()
+    );
+    assert_eq!(second.count(), solved_after, "{:?}", second.ends());
+    assert_eq!(
+        result_count(&db_path).await,
+        stored_before + solved_after as i64
+    );
     let (_, after) = server.get_json(&format!("{location}/evaluations")).await;
     let after = after["items"].as_array().unwrap();
     for e in &before {
@@ -140,5 +174,60 @@ async fn a_study_is_cancelled_and_one_stopped_midway_continues_after_restart() {
     for e in evals["items"].as_array().unwrap() {
         assert_ne!(e["error"], "cancelled", "{e}");
     }
+    server.stop().await;
+}
+
+/// Results stored in the database file (read apart from the service).
+async fn result_count(db_path: &str) -> i64 {
+    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{db_path}"))
+        .await
+        .unwrap();
+    let n = sqlx::query_scalar("SELECT COUNT(*) FROM results")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    pool.close().await;
+    n
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_verification_is_the_best_design_run_at_the_other_fidelity() {
+    let server = crate::support::app(|_| {}).await;
+    let mut case = reference();
+    // A coarse grid keeps the axisymmetric re-run short (the lumped runs ignore it).
+    case["solver"]["cells_radial"] = 4.into();
+    case["solver"]["cell_size"] = 0.05.into();
+    case["solver"]["frames"] = 10.into();
+    let mut study = crate::support::sweep_study("verified sweep", case, 4);
+    study["constraints"] = json!([{"metric": "impact_speed", "max": 20.0}]);
+    study["verify_fidelity"] = "axisymmetric".into();
+    let (code, accepted) = server.post_json("/api/v1/studies", &study).await;
+    assert_eq!(code, 202, "{accepted}");
+    let location = format!("/api/v1/studies/{}", accepted["id"].as_str().unwrap());
+    let done = server.wait_for(&location, finished, RUN).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let best = &done["result"]["best"];
+    assert_eq!(best["case"]["solver"]["fidelity"], "lumped", "{best}");
+    let verification = &best["verification"];
+    assert_eq!(verification["fidelity"], "axisymmetric", "{best}");
+
+    // Oracle: `catapult run` (a separate process) on the best design at that fidelity.
+    let mut direct = best["case"].clone();
+    direct["solver"]["fidelity"] = "axisymmetric".into();
+    let direct = crate::service_api::cli_result(&direct);
+    let (ours, theirs) = (&verification["metrics"], &direct["metrics"]);
+    let names = ours.as_object().expect("metrics");
+    assert!(names.len() >= 5, "{ours}");
+    for (name, value) in names {
+        match (value.as_f64(), theirs[name].as_f64()) {
+            // Same solver, same case: equal to rounding (1e-9 relative).
+            (Some(a), Some(b)) => assert!(
+                (a - b).abs() <= 1e-9 * b.abs().max(1e-12),
+                "{name}: verification {a}, direct run {b}"
+            ),
+            _ => assert_eq!(value, &theirs[name], "{name}"),
+        }
+    }
+    assert_eq!(verification["feasible"], direct["feasible"]);
     server.stop().await;
 }

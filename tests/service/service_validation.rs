@@ -3,7 +3,7 @@
 //! unknown routes (404), a full queue (429). Each answer is problem+json, nothing is
 //! stored, and the server keeps serving.
 
-use crate::support::{reference, slow_case, start, TestServer};
+use crate::support::{app, reference, slow_case, start, Api, TestServer};
 use serde_json::{json, Value};
 
 /// POST raw bytes; (status, content type, body).
@@ -126,11 +126,29 @@ fn invalid_cases() -> Vec<(&'static str, Value, &'static str)> {
         .collect()
 }
 
+/// POST raw JSON text through [`Api`]; (status, content type, body).
+async fn post_text(
+    server: &impl Api,
+    path: &str,
+    body: impl Into<Vec<u8>>,
+) -> (u16, String, Value) {
+    let a = server
+        .send(
+            "POST",
+            path,
+            &[("content-type", "application/json")],
+            Some(body.into()),
+        )
+        .await;
+    let ct = a.header("content-type").unwrap_or_default().to_string();
+    (a.status, ct, a.json())
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_invalid_field_class_is_422_naming_its_path() {
-    let server = start(|_| {}).await;
+    let server = app(|_| {}).await;
     for (label, case, path) in invalid_cases() {
-        let (status, ct, body) = post_raw(&server, "/api/v1/cases", case.to_string()).await;
+        let (status, ct, body) = post_text(&server, "/api/v1/cases", case.to_string()).await;
         assert_eq!(status, 422, "{label}: {body}");
         assert_eq!(ct, "application/problem+json", "{label}");
         assert_eq!(body["status"], 422);
@@ -145,13 +163,13 @@ async fn every_invalid_field_class_is_422_naming_its_path() {
     // Unknown field, by its path.
     let mut case = reference();
     case["valves"]["rv1"]["diamter"] = json!(0.03);
-    let (status, _, body) = post_raw(&server, "/api/v1/cases", case.to_string()).await;
+    let (status, _, body) = post_text(&server, "/api/v1/cases", case.to_string()).await;
     assert_eq!(status, 422);
     assert_eq!(body["errors"][0]["path"], "valves.rv1.diamter");
     // The budget error names the limit.
     let mut case = reference();
     case["solver"]["t_end"] = json!(100.0);
-    let (_, _, body) = post_raw(&server, "/api/v1/cases", case.to_string()).await;
+    let (_, _, body) = post_text(&server, "/api/v1/cases", case.to_string()).await;
     assert!(
         body["errors"][0]["message"]
             .as_str()
@@ -164,7 +182,7 @@ async fn every_invalid_field_class_is_422_naming_its_path() {
     case["cylinder"]["bore"] = json!(-1.0);
     case["mechanics"]["piston_mass"] = json!(0.0);
     case["valves"]["rv2"]["discharge_coefficient"] = json!(2.0);
-    let (_, _, body) = post_raw(&server, "/api/v1/cases", case.to_string()).await;
+    let (_, _, body) = post_text(&server, "/api/v1/cases", case.to_string()).await;
     let paths: Vec<&str> = body["errors"]
         .as_array()
         .unwrap()
@@ -179,7 +197,7 @@ async fn every_invalid_field_class_is_422_naming_its_path() {
         assert!(paths.contains(&p), "{p} missing from {paths:?}");
     }
     // A JSON value that is not a case document at all.
-    let (status, _, _) = post_raw(&server, "/api/v1/cases", "[1,2,3]").await;
+    let (status, _, _) = post_text(&server, "/api/v1/cases", "[1,2,3]").await;
     assert_eq!(status, 422);
     // Nothing was stored, and the server still works.
     assert_eq!(server.case_total(None).await, 0);
@@ -239,7 +257,7 @@ async fn malformed_oversized_and_unknown_routes() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_full_queue_answers_429_and_stores_nothing() {
-    let server = start(|c| {
+    let server = app(|c| {
         c.workers = Some(1);
         c.max_queue = 2;
     })
@@ -262,19 +280,17 @@ async fn a_full_queue_answers_429_and_stores_nothing() {
     assert_eq!(body["type"], "/problems/queue-full");
     assert_eq!(server.case_total(None).await, 3);
     for id in queued.iter().chain([&running]) {
-        server
-            .client
-            .post(server.url(&format!("/api/v1/cases/{id}/cancel")))
-            .send()
-            .await
-            .unwrap();
+        let (code, _) = server
+            .post_json(&format!("/api/v1/cases/{id}/cancel"), &json!({}))
+            .await;
+        assert_eq!(code, 200);
     }
     server.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_invalid_study_names_its_paths_with_the_case_prefix() {
-    let server = start(|c| c.max_study_evaluations = 5).await;
+    let server = app(|c| c.max_study_evaluations = 5).await;
     let mut case = reference();
     case["valves"]["rv1"]["diameter"] = json!(-1.0);
     let study = json!({

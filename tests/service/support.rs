@@ -1,12 +1,209 @@
-//! Shared by the `service_*` tests: a real server on an ephemeral loopback port with a
-//! real SQLite file in a temporary directory, and helpers to drive it over HTTP.
+//! Shared by the `service_*` tests: the app called in process ([`app`]: the router's
+//! `oneshot` over an in-memory SQLite, no socket), or a real server on an ephemeral
+//! loopback port with a real SQLite file in a temporary directory ([`start`]); both
+//! driven through [`Api`].
 #![allow(dead_code)]
 
-use catapult::service::ServiceConfig;
+use axum::body::Body;
+use catapult::service::{Service, ServiceConfig, SolveFn};
 use serde_json::Value;
+use std::future::Future;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::oneshot;
+use tower::ServiceExt;
+
+/// An answer: status, headers (names lower-case), body.
+pub struct Answer {
+    pub status: u16,
+    pub headers: Vec<(String, String)>,
+    pub body: Vec<u8>,
+}
+
+impl Answer {
+    pub fn json(&self) -> Value {
+        serde_json::from_slice(&self.body).unwrap_or(Value::Null)
+    }
+
+    pub fn header(&self, name: &str) -> Option<&str> {
+        self.headers
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// The API as the tests drive it.
+pub trait Api: Sync {
+    /// One request: `headers` beside a JSON content type when there is a body.
+    fn send(
+        &self,
+        method: &str,
+        path: &str,
+        headers: &[(&str, &str)],
+        body: Option<Vec<u8>>,
+    ) -> impl Future<Output = Answer> + Send;
+
+    fn get_json(&self, path: &str) -> impl Future<Output = (u16, Value)> + Send {
+        async move {
+            let a = self.send("GET", path, &[], None).await;
+            (a.status, a.json())
+        }
+    }
+
+    fn post_json(&self, path: &str, body: &Value) -> impl Future<Output = (u16, Value)> + Send {
+        let bytes = body.to_string().into_bytes();
+        async move {
+            let a = self
+                .send(
+                    "POST",
+                    path,
+                    &[("content-type", "application/json")],
+                    Some(bytes),
+                )
+                .await;
+            (a.status, a.json())
+        }
+    }
+
+    /// Submit a case; panics unless 202. Returns the id.
+    fn submit(&self, case: &Value) -> impl Future<Output = String> + Send {
+        async move {
+            let (status, body) = self.post_json("/api/v1/cases", case).await;
+            assert_eq!(status, 202, "submit: {body}");
+            body["id"].as_str().expect("id").to_string()
+        }
+    }
+
+    /// Poll a case (or study) until `done(status)` holds, up to `timeout`.
+    fn wait_for(
+        &self,
+        path: &str,
+        done: impl Fn(&str) -> bool + Send,
+        timeout: Duration,
+    ) -> impl Future<Output = Value> + Send {
+        async move {
+            let deadline = Instant::now() + timeout;
+            loop {
+                let (code, body) = self.get_json(path).await;
+                assert_eq!(code, 200, "GET {path}: {body}");
+                if done(body["status"].as_str().unwrap_or("")) {
+                    return body;
+                }
+                assert!(
+                    Instant::now() < deadline,
+                    "{path} still {} after {timeout:?}",
+                    body["status"]
+                );
+                tokio::time::sleep(Duration::from_millis(25)).await;
+            }
+        }
+    }
+
+    fn wait_finished(&self, id: &str, timeout: Duration) -> impl Future<Output = Value> + Send {
+        let path = format!("/api/v1/cases/{id}");
+        async move {
+            self.wait_for(
+                &path,
+                |s| matches!(s, "succeeded" | "failed" | "cancelled"),
+                timeout,
+            )
+            .await
+        }
+    }
+
+    /// Total of the case list (optionally by status).
+    fn case_total(&self, status: Option<&str>) -> impl Future<Output = i64> + Send {
+        let q = status.map(|s| format!("?status={s}")).unwrap_or_default();
+        async move {
+            let (_, body) = self.get_json(&format!("/api/v1/cases{q}")).await;
+            body["total"].as_i64().expect("total")
+        }
+    }
+}
+
+/// The app in process: the router over an in-memory SQLite, called with `oneshot`.
+pub struct TestApp {
+    pub service: Option<Service>,
+    router: axum::Router,
+}
+
+/// The address the in-process app believes it is bound to (its `Host`).
+const IN_PROCESS: &str = "127.0.0.1:8080";
+
+/// The app in process on an in-memory database; `configure` adjusts the defaults.
+pub async fn app(configure: impl FnOnce(&mut ServiceConfig)) -> TestApp {
+    app_with(configure, Arc::new(catapult::service::pool::solve)).await
+}
+
+/// [`app`] with the solver threads running cases through `solve` (a wrapper of the
+/// real solver that counts runs, watches a stop, or fails).
+pub async fn app_with(configure: impl FnOnce(&mut ServiceConfig), solve: Arc<SolveFn>) -> TestApp {
+    let mut config = ServiceConfig::with_database("sqlite::memory:");
+    config.workers = Some(2);
+    config.token = None;
+    configure(&mut config);
+    let service = Service::start_with(config, solve)
+        .await
+        .expect("service starts");
+    let state = catapult::http::AppState::new(service.state(), IN_PROCESS.parse().expect("addr"));
+    TestApp {
+        router: catapult::http::app(state),
+        service: Some(service),
+    }
+}
+
+impl TestApp {
+    /// Graceful stop (running jobs go back to the queue).
+    pub async fn stop(mut self) {
+        if let Some(service) = self.service.take() {
+            service.shutdown().await;
+        }
+    }
+}
+
+impl Api for TestApp {
+    async fn send(
+        &self,
+        method: &str,
+        path: &str,
+        headers: &[(&str, &str)],
+        body: Option<Vec<u8>>,
+    ) -> Answer {
+        let mut request = axum::http::Request::builder()
+            .method(method)
+            .uri(path)
+            .header("host", IN_PROCESS);
+        for (name, value) in headers {
+            request = request.header(*name, *value);
+        }
+        let request = request
+            .body(body.map(Body::from).unwrap_or_else(Body::empty))
+            .expect("request");
+        let response = self
+            .router
+            .clone()
+            .oneshot(request)
+            .await
+            .expect("infallible");
+        let status = response.status().as_u16();
+        let headers = response
+            .headers()
+            .iter()
+            .map(|(n, v)| (n.as_str().to_string(), v.to_str().unwrap_or("").to_string()))
+            .collect();
+        let body = axum::body::to_bytes(response.into_body(), usize::MAX)
+            .await
+            .expect("body")
+            .to_vec();
+        Answer {
+            status,
+            headers,
+            body,
+        }
+    }
+}
 
 pub struct TestServer {
     pub base: String,
@@ -80,69 +277,37 @@ impl TestServer {
             task.await.expect("server task");
         }
     }
+}
 
-    pub async fn get_json(&self, path: &str) -> (u16, Value) {
-        let r = self.client.get(self.url(path)).send().await.expect("GET");
-        let status = r.status().as_u16();
-        (status, r.json().await.unwrap_or(Value::Null))
-    }
-
-    pub async fn post_json(&self, path: &str, body: &Value) -> (u16, Value) {
-        let r = self
-            .client
-            .post(self.url(path))
-            .json(body)
-            .send()
-            .await
-            .expect("POST");
-        let status = r.status().as_u16();
-        (status, r.json().await.unwrap_or(Value::Null))
-    }
-
-    /// Submit a case; panics unless 202. Returns the id.
-    pub async fn submit(&self, case: &Value) -> String {
-        let (status, body) = self.post_json("/api/v1/cases", case).await;
-        assert_eq!(status, 202, "submit: {body}");
-        body["id"].as_str().expect("id").to_string()
-    }
-
-    /// Poll a case (or study) until `done(status)` holds, up to `timeout`.
-    pub async fn wait_for(
+impl Api for TestServer {
+    async fn send(
         &self,
+        method: &str,
         path: &str,
-        done: impl Fn(&str) -> bool,
-        timeout: Duration,
-    ) -> Value {
-        let deadline = Instant::now() + timeout;
-        loop {
-            let (code, body) = self.get_json(path).await;
-            assert_eq!(code, 200, "GET {path}: {body}");
-            if done(body["status"].as_str().unwrap_or("")) {
-                return body;
-            }
-            assert!(
-                Instant::now() < deadline,
-                "{path} still {} after {timeout:?}",
-                body["status"]
-            );
-            tokio::time::sleep(Duration::from_millis(25)).await;
+        headers: &[(&str, &str)],
+        body: Option<Vec<u8>>,
+    ) -> Answer {
+        let method = reqwest::Method::from_bytes(method.as_bytes()).expect("method");
+        let mut request = self.client.request(method, self.url(path));
+        for (name, value) in headers {
+            request = request.header(*name, *value);
         }
-    }
-
-    pub async fn wait_finished(&self, id: &str, timeout: Duration) -> Value {
-        self.wait_for(
-            &format!("/api/v1/cases/{id}"),
-            |s| matches!(s, "succeeded" | "failed" | "cancelled"),
-            timeout,
-        )
-        .await
-    }
-
-    /// Total of the case list (optionally by status).
-    pub async fn case_total(&self, status: Option<&str>) -> i64 {
-        let q = status.map(|s| format!("?status={s}")).unwrap_or_default();
-        let (_, body) = self.get_json(&format!("/api/v1/cases{q}")).await;
-        body["total"].as_i64().expect("total")
+        if let Some(body) = body {
+            request = request.body(body);
+        }
+        let r = request.send().await.expect("request");
+        let status = r.status().as_u16();
+        let headers = r
+            .headers()
+            .iter()
+            .map(|(n, v)| (n.as_str().to_string(), v.to_str().unwrap_or("").to_string()))
+            .collect();
+        let body = r.bytes().await.expect("body").to_vec();
+        Answer {
+            status,
+            headers,
+            body,
+        }
     }
 }
 
@@ -176,4 +341,56 @@ pub fn sweep_study(name: &str, case: Value, samples: usize) -> Value {
         "objective": {"metric": "uav_exit_speed", "sense": "maximize"},
         "method": "sweep", "samples": samples, "max_evaluations": samples
     })
+}
+
+/// How one solver run ended, as a [`Watched`] solver saw it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunEnd {
+    Solved,
+    Cancelled,
+    Failed(String),
+}
+
+/// The real solver, watched: every run's case name and how it ended, in order.
+#[derive(Clone, Default)]
+pub struct Watched {
+    pub runs: Arc<std::sync::Mutex<Vec<(String, RunEnd)>>>,
+}
+
+impl Watched {
+    /// The solver the service runs: [`catapult::service::pool::solve`], with each run
+    /// recorded as it ends; a case named `panic` panics inside the solver thread instead.
+    pub fn solver(&self) -> Arc<SolveFn> {
+        let runs = self.runs.clone();
+        Arc::new(move |case, cancel, progress, budget| {
+            if case.name == "panic" {
+                panic!("the test's solver panics on `panic`");
+            }
+            let solved = catapult::service::pool::solve(case, cancel, progress, budget);
+            let end = match &solved {
+                Ok(_) => RunEnd::Solved,
+                Err(catapult::service::pool::RunFailure::Cancelled) => RunEnd::Cancelled,
+                Err(catapult::service::pool::RunFailure::Failed(why)) => {
+                    RunEnd::Failed(why.clone())
+                }
+            };
+            runs.lock().expect("runs").push((case.name.clone(), end));
+            solved
+        })
+    }
+
+    pub fn ends(&self) -> Vec<(String, RunEnd)> {
+        self.runs.lock().expect("runs").clone()
+    }
+
+    pub fn count(&self) -> usize {
+        self.runs.lock().expect("runs").len()
+    }
+}
+
+/// The reference case named `name`.
+pub fn named(name: &str, case: Value) -> Value {
+    let mut case = case;
+    case["name"] = name.into();
+    case
 }

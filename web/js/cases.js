@@ -1,8 +1,9 @@
 // The cases page: the list with live status, and the new-case form (common fields plus a
 // JSON editor for the whole document), with the service's field errors next to fields.
 
-import { api, fieldErrorSummary, problemText } from './api.js';
-import { badge, fmt, getPath, h, num, progressBar, replace, setPath, setProgress, UNITS, when } from './dom.js';
+import { api, problemText } from './api.js';
+import { fmt, getPath, h, num, replace, setPath, UNITS } from './dom.js';
+import { jobList, submitJob } from './jobs.js';
 
 /** The common fields of the form: case path, label, display unit, input kind. */
 const FORM_FIELDS = [
@@ -26,60 +27,21 @@ export function renderCases(root, _param, ctx) {
 // --- list -----------------------------------------------------------------------------
 
 function caseList(ctx) {
-  const body = h('tbody');
-  const total = h('span', { class: 'muted' });
-  const filter = h('select', { id: 'case-filter', onchange: () => load() },
-    ['', 'queued', 'running', 'succeeded', 'failed', 'cancelled'].map((s) => h('option', { value: s }, s || 'all')));
-  const rows = new Map();
-
-  async function load() {
-    const query = filter.value ? `&status=${filter.value}` : '';
-    const res = await api(`/api/v1/cases?limit=50${query}`);
-    if (!res.ok) {
-      replace(body, h('tr', {}, h('td', { colspan: 7, class: 'error' }, problemText(res))));
-      return;
-    }
-    rows.clear();
-    replace(body, res.body.items.map((item) => {
-      const row = caseRow(item);
-      rows.set(item.id, row);
-      return row.tr;
-    }));
-    if (!res.body.items.length) body.append(h('tr', {}, h('td', { colspan: 7, class: 'muted' }, 'No cases yet: submit one.')));
-    total.textContent = `${res.body.total} in all`;
-  }
-
-  let reloadTimer = null;
-  ctx.on('case', (ev) => {
-    const row = rows.get(ev.id);
-    if (row && !['succeeded', 'failed', 'cancelled'].includes(ev.status)) row.update(ev);
-    else if (!reloadTimer) reloadTimer = setTimeout(() => { reloadTimer = null; load(); }, 300);
+  const feasible = (item) => (item.feasible == null ? '–'
+    : item.feasible ? h('span', { class: 'ok' }, 'yes') : h('span', { class: 'bad' }, 'no'));
+  return jobList(ctx, {
+    kind: 'case',
+    collection: '/api/v1/cases',
+    title: 'Cases',
+    id: 'case-list',
+    empty: 'No cases yet: submit one.',
+    filter: true,
+    columns: [
+      { head: 'Fidelity', cell: (item) => item.fidelity || '–' },
+      { head: 'Exit speed', cell: (item) => (item.metrics ? fmt(item.metrics.uav_exit_speed, 'mps') : '–') },
+      { head: 'Feasible', cell: feasible },
+    ],
   });
-  ctx.every(10000, load);
-  load();
-  return h('div', {},
-    h('div', { class: 'panel-head' }, h('h2', {}, 'Cases'), h('span', { class: 'spacer' }), total, filter),
-    h('table', { class: 'table', id: 'case-list' },
-      h('thead', {}, h('tr', {}, ['Name', 'Status', 'Progress', 'Fidelity', 'Exit speed', 'Feasible', 'Created'].map((c) => h('th', {}, c)))),
-      body));
-}
-
-function caseRow(item) {
-  const status = h('td', {}, badge(item.status));
-  const bar = progressBar(item.status === 'succeeded' ? 1 : item.progress);
-  const exit = item.metrics ? fmt(item.metrics.uav_exit_speed, 'mps') : '–';
-  const feasible = item.feasible == null ? '–' : item.feasible ? h('span', { class: 'ok' }, 'yes') : h('span', { class: 'bad' }, 'no');
-  const tr = h('tr', { class: 'clickable', dataset: { id: item.id }, onclick: () => { location.hash = `#/cases/${item.id}`; } },
-    h('td', {}, h('a', { href: `#/cases/${encodeURIComponent(item.id)}` }, item.name || item.id.slice(0, 8))),
-    status, h('td', {}, bar), h('td', {}, item.fidelity || '–'), h('td', {}, exit), h('td', {}, feasible),
-    h('td', { class: 'muted' }, when(item.created_at)));
-  return {
-    tr,
-    update(ev) {
-      replace(status, badge(ev.status));
-      setProgress(bar, ev.progress);
-    },
-  };
 }
 
 // --- new case form ----------------------------------------------------------------------
@@ -158,16 +120,7 @@ function newCaseForm() {
       replace(editorErrors, h('li', {}, `JSON: ${err.message}`));
       return;
     }
-    submit.disabled = true;
-    const res = await api('/api/v1/cases', { method: 'POST', body });
-    submit.disabled = false;
-    if (res.ok) {
-      location.hash = `#/cases/${res.body.id}`;
-      return;
-    }
-    message.className = 'message error';
-    message.textContent = fieldErrorSummary(res);
-    if (res.status === 422 && Array.isArray(res.body?.errors)) showErrors(res.body.errors);
+    await submitJob({ collection: '/api/v1/cases', kind: 'case', body, button: submit, message, showErrors });
   }
 
   async function loadExample() {

@@ -1,10 +1,9 @@
 // The studies page: submit a study (JSON editor prefilled from the reference case and the
 // three damper variables of docs/case-format.md), and the list with live progress.
 
-import { api, fieldErrorSummary, problemText } from './api.js';
-import { badge, fmt, h, progressBar, replace, setProgress, unitOfMetric, when } from './dom.js';
-
-const FINISHED = ['succeeded', 'failed', 'cancelled'];
+import { api, problemText } from './api.js';
+import { fmt, h, replace, unitOfMetric } from './dom.js';
+import { jobList, submitJob } from './jobs.js';
 
 /** The study of docs/case-format.md over a given case, with RV2's re-open time as a fourth
  *  variable: RV2 re-opens `control.rv2_reopen.time` after the reed switch (the `delay`
@@ -114,16 +113,10 @@ function studyForm() {
       replace(errors, h('li', {}, `JSON: ${err.message}`));
       return;
     }
-    submit.disabled = true;
-    const res = await api('/api/v1/studies', { method: 'POST', body });
-    submit.disabled = false;
-    if (res.ok) {
-      location.hash = `#/studies/${res.body.id}`;
-      return;
-    }
-    message.className = 'message error';
-    message.textContent = fieldErrorSummary(res);
-    for (const err of res.body?.errors || []) errors.append(h('li', {}, h('code', {}, err.path || '(document)'), ' ', err.message));
+    const showErrors = (list) => {
+      for (const err of list) errors.append(h('li', {}, h('code', {}, err.path || '(document)'), ' ', err.message));
+    };
+    await submitJob({ collection: '/api/v1/studies', kind: 'study', body, button: submit, message, showErrors });
   }
 
   load();
@@ -139,53 +132,47 @@ function studyForm() {
     editor, errors, message, h('div', { class: 'actions' }, submit));
 }
 
-function studyList(ctx) {
-  const body = h('tbody');
-  const rows = new Map();
-  async function load() {
-    const res = await api('/api/v1/studies?limit=50');
-    if (!res.ok) {
-      replace(body, h('tr', {}, h('td', { colspan: 7, class: 'error' }, problemText(res))));
-      return;
-    }
-    rows.clear();
-    replace(body, res.body.items.map((item) => {
-      const row = studyRow(item);
-      rows.set(item.id, row);
-      return row.tr;
-    }));
-    if (!res.body.items.length) body.append(h('tr', {}, h('td', { colspan: 7, class: 'muted' }, 'No studies yet.')));
+/** The objective's metric of each study, by id (it never changes), for the best
+ *  objective's unit: the summaries carry the value, the study document the metric. */
+const objectiveMetrics = new Map();
+
+async function objectiveMetric(id) {
+  if (!objectiveMetrics.has(id)) {
+    objectiveMetrics.set(id, api(`/api/v1/studies/${encodeURIComponent(id)}`)
+      .then((res) => (res.ok ? res.body.study?.objective?.metric ?? null : null)));
   }
-  let timer = null;
-  ctx.on('study', (ev) => {
-    const row = rows.get(ev.id);
-    if (row && !FINISHED.includes(ev.status)) row.update(ev);
-    else if (!timer) timer = setTimeout(() => { timer = null; load(); }, 300);
-  });
-  ctx.every(10000, load);
-  load();
-  return h('div', {}, h('div', { class: 'panel-head' }, h('h2', {}, 'Studies')),
-    h('table', { class: 'table', id: 'study-list' },
-      h('thead', {}, h('tr', {}, ['Name', 'Status', 'Method', 'Progress', 'Evaluations', 'Best objective', 'Created'].map((c) => h('th', {}, c)))),
-      body));
+  return objectiveMetrics.get(id);
 }
 
-function studyRow(item) {
-  const status = h('td', {}, badge(item.status));
-  const bar = progressBar(item.status === 'succeeded' ? 1 : item.progress);
-  const count = h('td', {}, `${item.evaluations ?? 0} / ${item.max_evaluations ?? '–'}`);
+/** The best objective with its unit (the unit arrives with the study's metric). */
+function bestObjective(item) {
   const best = item.best?.objective;
-  const tr = h('tr', { class: 'clickable', onclick: () => { location.hash = `#/studies/${item.id}`; } },
-    h('td', {}, h('a', { href: `#/studies/${encodeURIComponent(item.id)}` }, item.name || item.id.slice(0, 8))),
-    status, h('td', {}, item.method || '–'), h('td', {}, bar), count,
-    h('td', {}, best == null ? '–' : fmt(best, item.objective_metric ? unitOfMetric(item.objective_metric) : 'none')),
-    h('td', { class: 'muted' }, when(item.created_at)));
-  return {
-    tr,
-    update(ev) {
-      replace(status, badge(ev.status));
-      setProgress(bar, ev.progress);
-      if (ev.evaluations != null) count.textContent = `${ev.evaluations} / ${item.max_evaluations ?? '–'}`;
-    },
-  };
+  if (best == null) return '–';
+  const cell = h('span', {}, fmt(best, 'none'));
+  objectiveMetric(item.id).then((metric) => {
+    if (metric) cell.textContent = fmt(best, unitOfMetric(metric));
+  });
+  return cell;
+}
+
+function studyList(ctx) {
+  const count = (item, done) => `${done ?? item.evaluations ?? 0} / ${item.max_evaluations ?? '–'}`;
+  return jobList(ctx, {
+    kind: 'study',
+    collection: '/api/v1/studies',
+    title: 'Studies',
+    id: 'study-list',
+    empty: 'No studies yet.',
+    columns: [
+      { head: 'Method', cell: (item) => item.method || '–' },
+      {
+        head: 'Evaluations',
+        cell: (item) => h('span', { dataset: { max: item.max_evaluations ?? '–' } }, count(item)),
+        update: (td, ev) => {
+          if (ev.evaluations != null) td.firstChild.textContent = `${ev.evaluations} / ${td.firstChild.dataset.max}`;
+        },
+      },
+      { head: 'Best objective', cell: bestObjective },
+    ],
+  });
 }

@@ -1,7 +1,7 @@
 //! `/api/v1/cases…`: what is a case's own — reading the document, its summary and event,
 //! and its output (series, frames). Submit, list, get and cancel are [`super::jobs`].
 
-use super::jobs::{find, stored_json, HeaderView, Kind};
+use super::jobs::{find, new_job, stored_json, Kind};
 use super::{query, ApiError, AppState};
 use crate::case::{Case, CaseError};
 use crate::solver::{FieldFrames, Series};
@@ -11,26 +11,13 @@ use axum::extract::rejection::QueryRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap};
 use axum::response::{IntoResponse, Response};
-use serde::Serialize;
 use serde_json::Value;
 
 /// Cases as a [`Kind`] of job.
 pub(super) struct Cases;
 
-/// CaseSummary of the contract.
-#[derive(Debug, Serialize)]
-pub(super) struct CaseSummary {
-    #[serde(flatten)]
-    header: HeaderView,
-    fidelity: String,
-    case_hash: String,
-    feasible: Option<bool>,
-    metrics: Value,
-}
-
 impl Kind for Cases {
     type Payload = CasePayload;
-    type Summary = CaseSummary;
     const NOUN: &'static str = "case";
     const COLLECTION: &'static str = "/api/v1/cases";
 
@@ -39,27 +26,11 @@ impl Kind for Cases {
             CaseError::Syntax(s) => ApiError::MalformedJson(s),
             CaseError::Invalid(errors) => ApiError::Invalid(errors),
         })?;
-        Ok(NewJob {
-            id: uuid::Uuid::new_v4().to_string(),
-            name: case.name.clone(),
-            document: serde_json::to_string(&case)
-                .map_err(|e| ApiError::Internal(format!("case not serialisable: {e}")))?,
-            payload: NewPayload::Case {
-                case_hash: case.canonical_hash(),
-                fidelity: case.solver.fidelity.as_str().to_string(),
-            },
-        })
-    }
-
-    fn summary(job: &CaseRow) -> CaseSummary {
-        let p = &job.payload;
-        CaseSummary {
-            header: HeaderView::from(&job.header),
-            fidelity: p.fidelity.clone(),
-            case_hash: p.case_hash.clone(),
-            feasible: p.feasible,
-            metrics: stored_json(p.metrics.as_deref()),
-        }
+        let payload = NewPayload::Case {
+            case_hash: case.canonical_hash(),
+            fidelity: case.solver.fidelity.as_str().to_string(),
+        };
+        new_job(&case.name, &case, payload)
     }
 
     fn announce(state: &AppState, job: &CaseRow) {

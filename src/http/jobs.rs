@@ -17,9 +17,8 @@ use std::future::Future;
 
 /// A kind of job as the API shows it.
 pub(super) trait Kind: Send + Sync + 'static {
+    /// Its own columns; with the header, its summary (`CaseSummary`, `StudySummary`).
     type Payload: Payload;
-    /// Its summary (`CaseSummary`, `StudySummary` of the contract).
-    type Summary: Serialize + Send;
     /// `case`, `study`: in messages, and the detail's document field.
     const NOUN: &'static str;
     /// `/api/v1/cases`, `/api/v1/studies`.
@@ -27,7 +26,6 @@ pub(super) trait Kind: Send + Sync + 'static {
 
     /// Read and validate a submitted document into a job to queue.
     fn parse(state: &AppState, value: Value) -> Result<NewJob, ApiError>;
-    fn summary(job: &Job<Self::Payload>) -> Self::Summary;
     /// Broadcast the job's state.
     fn announce(state: &AppState, job: &Job<Self::Payload>);
     /// The result shown by `GET …/{id}` (null until there is one).
@@ -66,6 +64,23 @@ impl From<&JobHeader> for HeaderView {
     }
 }
 
+/// A job's summary: the header's fields and the kind's own.
+#[derive(Debug, Serialize)]
+pub(super) struct Summary<'a, P> {
+    #[serde(flatten)]
+    header: HeaderView,
+    #[serde(flatten)]
+    payload: &'a P,
+}
+
+/// The summary of `job`.
+pub(super) fn summary<P: Payload>(job: &Job<P>) -> Summary<'_, P> {
+    Summary {
+        header: HeaderView::from(&job.header),
+        payload: &job.payload,
+    }
+}
+
 /// A page of summaries.
 #[derive(Debug, Serialize)]
 struct Page<S> {
@@ -92,6 +107,22 @@ pub(super) struct Accepted {
     status: JobStatus,
     #[serde(skip_serializing_if = "Option::is_none")]
     case_hash: Option<String>,
+}
+
+/// A job to queue: a fresh id, and the validated document as stored.
+pub(super) fn new_job(
+    name: &str,
+    document: &impl Serialize,
+    payload: crate::store::NewPayload,
+) -> Result<NewJob, ApiError> {
+    let kind = payload.kind().as_str();
+    Ok(NewJob {
+        id: uuid::Uuid::new_v4().to_string(),
+        name: name.to_string(),
+        document: serde_json::to_string(document)
+            .map_err(|e| ApiError::Internal(format!("{kind} not serialisable: {e}")))?,
+        payload,
+    })
 }
 
 /// A stored JSON text as a value (null when absent or unreadable).
@@ -186,7 +217,7 @@ pub(super) async fn list<K: Kind>(
         .list::<K::Payload>(status, limit, offset)
         .await?;
     Ok(Json(Page {
-        items: rows.iter().map(K::summary).collect(),
+        items: rows.iter().map(summary).collect(),
         total,
         limit,
         offset,
@@ -203,7 +234,7 @@ pub(super) async fn get_one<K: Kind>(
     let result = K::result(&state, &job).await?;
     let document = stored_json(job.header.document.as_deref());
     Ok(Json(Detail {
-        summary: K::summary(&job),
+        summary: summary(&job),
         document: BTreeMap::from([(K::NOUN, document)]),
         result,
     })
@@ -231,5 +262,5 @@ pub(super) async fn cancel<K: Kind>(
     }
     let job = find::<K>(&state, &id).await?;
     K::announce(&state, &job);
-    Ok(Json(K::summary(&job)).into_response())
+    Ok(Json(summary(&job)).into_response())
 }

@@ -1,39 +1,26 @@
 //! `/api/v1/studies…`: what is a study's own — reading the document, its summary and
 //! event, and its evaluations. Submit, list, get and cancel are [`super::jobs`].
 
-use super::jobs::{find, stored_json, HeaderView, Kind};
+use super::jobs::{find, new_job, stored_json, Kind};
 use super::{query, ApiError, AppState};
 use crate::optimise::parse_study;
 use crate::store::{NewJob, NewPayload, StudyPayload, StudyRow};
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Path, Query, State};
 use axum::Json;
-use serde::Serialize;
 use serde_json::Value;
 
 /// Studies as a [`Kind`] of job.
 pub(super) struct Studies;
 
-/// StudySummary of the contract.
-#[derive(Debug, Serialize)]
-pub(super) struct StudySummary {
-    #[serde(flatten)]
-    header: HeaderView,
-    method: String,
-    evaluations: i64,
-    max_evaluations: i64,
-    best: Value,
-}
-
 /// The page of `GET /api/v1/studies/{id}/evaluations`.
-#[derive(Debug, Serialize)]
+#[derive(Debug, serde::Serialize)]
 pub(super) struct Evaluations {
     items: Vec<Value>,
 }
 
 impl Kind for Studies {
     type Payload = StudyPayload;
-    type Summary = StudySummary;
     const NOUN: &'static str = "study";
     const COLLECTION: &'static str = "/api/v1/studies";
 
@@ -45,27 +32,11 @@ impl Kind for Studies {
             .ok()
             .and_then(|m| m.as_str().map(String::from))
             .unwrap_or_default();
-        Ok(NewJob {
-            id: uuid::Uuid::new_v4().to_string(),
-            name: study.name.clone(),
-            document: serde_json::to_string(&study)
-                .map_err(|e| ApiError::Internal(format!("study not serialisable: {e}")))?,
-            payload: NewPayload::Study {
-                method,
-                max_evaluations: study.max_evaluations as i64,
-            },
-        })
-    }
-
-    fn summary(job: &StudyRow) -> StudySummary {
-        let p = &job.payload;
-        StudySummary {
-            header: HeaderView::from(&job.header),
-            method: p.method.clone(),
-            evaluations: p.evaluations,
-            max_evaluations: p.max_evaluations,
-            best: stored_json(p.best.as_deref()),
-        }
+        let payload = NewPayload::Study {
+            method,
+            max_evaluations: study.max_evaluations as i64,
+        };
+        new_job(&study.name, &study, payload)
     }
 
     fn announce(state: &AppState, job: &StudyRow) {

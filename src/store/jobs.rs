@@ -48,8 +48,11 @@ impl<'r, P: FromRow<'r, SqliteRow>> FromRow<'r, SqliteRow> for Job<P> {
     }
 }
 
-/// A kind's own columns, read beside the header (`jobs j`).
-pub trait Payload: for<'r> FromRow<'r, SqliteRow> + Send + Unpin + 'static {
+/// A kind's own columns, read beside the header (`jobs j`); serialised, they are the
+/// kind's part of its summary (stored JSON texts as the JSON they hold).
+pub trait Payload:
+    for<'r> FromRow<'r, SqliteRow> + serde::Serialize + Send + Sync + Unpin + 'static
+{
     const KIND: JobKind;
     /// The payload's columns in a list.
     const COLUMNS: &'static str;
@@ -59,13 +62,22 @@ pub trait Payload: for<'r> FromRow<'r, SqliteRow> + Send + Unpin + 'static {
     const JOIN: &'static str;
 }
 
+/// A stored JSON text as the JSON it holds (null when absent or unreadable).
+fn json_text<S: serde::Serializer>(text: &Option<String>, s: S) -> Result<S::Ok, S::Error> {
+    use serde::Serialize;
+    let value: Option<serde_json::Value> =
+        text.as_deref().and_then(|t| serde_json::from_str(t).ok());
+    value.serialize(s)
+}
+
 /// A case's own columns, with its result's headline once it succeeded.
-#[derive(Debug, Clone, FromRow)]
+#[derive(Debug, Clone, FromRow, serde::Serialize)]
 pub struct CasePayload {
     pub fidelity: String,
     pub case_hash: String,
     pub feasible: Option<bool>,
     /// `Metrics` JSON.
+    #[serde(serialize_with = "json_text")]
     pub metrics: Option<String>,
 }
 
@@ -78,16 +90,18 @@ impl Payload for CasePayload {
 }
 
 /// A study's own columns.
-#[derive(Debug, Clone, FromRow)]
+#[derive(Debug, Clone, FromRow, serde::Serialize)]
 pub struct StudyPayload {
     pub method: String,
     /// Evaluations stored so far.
     pub evaluations: i64,
     pub max_evaluations: i64,
     /// Best feasible `Evaluation` JSON so far.
+    #[serde(serialize_with = "json_text")]
     pub best: Option<String>,
-    /// `StudyResult` JSON (only from [`Store::get`], once finished).
+    /// `StudyResult` JSON (only from [`Store::get`], once finished; not in a summary).
     #[sqlx(default)]
+    #[serde(skip)]
     pub result: Option<String>,
 }
 

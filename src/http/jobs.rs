@@ -1,6 +1,6 @@
 //! The handlers every kind of job shares — submit, list, get, cancel — written once over
 //! [`Kind`]; what differs (how a document is read, the summary's own fields, the event)
-//! is the kind's ([`super::cases::Cases`], [`super::studies::Studies`]).
+//! is the kind's (`cases::Cases`, `studies::Studies`, which use this module).
 
 use super::{json_body, query, ApiError, AppState, ListQuery};
 use crate::store::{CancelOutcome, Insert, Job, JobHeader, JobKind, JobStatus, NewJob, Payload};

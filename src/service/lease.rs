@@ -1,7 +1,7 @@
 //! Leases, one code path for every kind of job: claim a job from the queue, hold it while
 //! it runs (the heartbeat renews the lease and reports progress), record how it ended,
-//! and take back jobs whose lease lapsed. What a job *does* is its kind's runner
-//! ([`super::case::run`], [`super::study::run`]).
+//! and take back jobs whose lease lapsed. What a job *does* is its kind's [`Runner`]
+//! (`case.rs`, `study.rs`, which use this module).
 
 use super::ServiceState;
 use crate::store::{ClaimedJob, JobKind, JobStatus, StoreError, Suspects};

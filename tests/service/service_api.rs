@@ -1,5 +1,6 @@
-//! The service over loopback with a real SQLite file: a case from submission to result,
-//! the result cache, series and frames, listing, events, health and the bearer token.
+//! The API in process (the router called with `oneshot` over an in-memory SQLite): a
+//! case from submission to result, the result cache, series and frames, listing, the
+//! bearer token; and health and the event stream over loopback (a real server).
 
 use crate::support::{app, reference, start, with_braking_length, Api};
 use futures::StreamExt;
@@ -30,17 +31,18 @@ pub(crate) fn cli_result(case: &Value) -> Value {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn reference_case_succeeds_with_the_clis_metrics() {
-    let server = start(|_| {}).await;
+    let server = app(|_| {}).await;
     let r = server
-        .client
-        .post(server.url("/api/v1/cases"))
-        .json(&reference())
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 202);
-    let location = r.headers()["location"].to_str().unwrap().to_string();
-    let body: Value = r.json().await.unwrap();
+        .send(
+            "POST",
+            "/api/v1/cases",
+            &[("content-type", "application/json")],
+            Some(reference().to_string().into_bytes()),
+        )
+        .await;
+    assert_eq!(r.status, 202);
+    let location = r.header("location").unwrap().to_string();
+    let body: Value = r.json();
     let id = body["id"].as_str().unwrap();
     assert_eq!(location, format!("/api/v1/cases/{id}"));
     assert_eq!(body["status"], "queued");
@@ -62,7 +64,7 @@ async fn reference_case_succeeds_with_the_clis_metrics() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn identical_case_is_computed_once_and_outputs_are_served() {
-    let server = start(|_| {}).await;
+    let server = app(|_| {}).await;
     let first = server.submit(&reference()).await;
     let done = server.wait_finished(&first, RUN).await;
     assert_eq!(done["status"], "succeeded");
@@ -90,41 +92,35 @@ async fn identical_case_is_computed_once_and_outputs_are_served() {
     assert!(n > 100);
     assert_eq!(series["p_cushion"].as_array().unwrap().len(), n);
     let csv = server
-        .client
-        .get(server.url(&format!("/api/v1/cases/{first}/series?format=csv")))
-        .send()
-        .await
-        .unwrap();
-    assert!(csv.headers()["content-type"]
-        .to_str()
-        .unwrap()
-        .starts_with("text/csv"));
-    let csv = csv.text().await.unwrap();
+        .send(
+            "GET",
+            &format!("/api/v1/cases/{first}/series?format=csv"),
+            &[],
+            None,
+        )
+        .await;
+    assert!(csv.header("content-type").unwrap().starts_with("text/csv"));
+    let csv = String::from_utf8(csv.body).unwrap();
     assert!(csv.starts_with(
         "t,x,v,a_cart_g,p_drive,p_cushion,p_receiver,f_supply,f_rv1,f_rv2,T_drive,T_cushion"
     ));
     assert_eq!(csv.lines().count(), n + 1);
     let via_accept = server
-        .client
-        .get(server.url(&format!("/api/v1/cases/{first}/series")))
-        .header("accept", "text/csv")
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
-    assert_eq!(via_accept, csv);
+        .send(
+            "GET",
+            &format!("/api/v1/cases/{first}/series"),
+            &[("accept", "text/csv")],
+            None,
+        )
+        .await;
+    assert_eq!(String::from_utf8(via_accept.body).unwrap(), csv);
 
     // Frames: a lumped run has none.
     let r = server
-        .client
-        .get(server.url(&format!("/api/v1/cases/{first}/frames")))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 404);
-    assert_eq!(r.headers()["content-type"], "application/problem+json");
+        .send("GET", &format!("/api/v1/cases/{first}/frames"), &[], None)
+        .await;
+    assert_eq!(r.status, 404);
+    assert_eq!(r.header("content-type"), Some("application/problem+json"));
     server.stop().await;
 }
 
@@ -222,38 +218,26 @@ async fn health_example_and_events() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bearer_token_guards_every_post_and_reads_stay_open() {
-    let server = start(|c| c.token = Some("tok-123".parse().unwrap())).await;
-    let post = |auth: Option<&'static str>| {
-        let mut req = server
-            .client
-            .post(server.url("/api/v1/cases"))
-            .json(&reference());
-        if let Some(a) = auth {
-            req = req.header("authorization", a);
-        }
-        req.send()
+    let server = app(|c| c.token = Some("tok-123".parse().unwrap())).await;
+    let post = |path: &'static str, auth: Option<&'static str>, body: Option<Value>| {
+        let mut headers = vec![("content-type", "application/json")];
+        headers.extend(auth.map(|a| ("authorization", a)));
+        let body = body.map(|b| b.to_string().into_bytes());
+        let server = &server;
+        async move { server.send("POST", path, &headers, body).await }
     };
-    let r = post(None).await.unwrap();
-    assert_eq!(r.status(), 401);
-    assert_eq!(r.headers()["content-type"], "application/problem+json");
-    assert_eq!(post(Some("Bearer wrong")).await.unwrap().status(), 401);
-    let r = server
-        .client
-        .post(server.url("/api/v1/studies"))
-        .json(&json!({}))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 401);
-    let r = server
-        .client
-        .post(server.url("/api/v1/cases/x/cancel"))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 401);
+    let r = post("/api/v1/cases", None, Some(reference())).await;
+    assert_eq!(r.status, 401);
+    assert_eq!(r.header("content-type"), Some("application/problem+json"));
+    let wrong = post("/api/v1/cases", Some("Bearer wrong"), Some(reference())).await;
+    assert_eq!(wrong.status, 401);
+    let r = post("/api/v1/studies", None, Some(json!({}))).await;
+    assert_eq!(r.status, 401);
+    let r = post("/api/v1/cases/x/cancel", None, None).await;
+    assert_eq!(r.status, 401);
     assert_eq!(server.case_total(None).await, 0);
-    assert_eq!(post(Some("Bearer tok-123")).await.unwrap().status(), 202);
+    let ok = post("/api/v1/cases", Some("Bearer tok-123"), Some(reference())).await;
+    assert_eq!(ok.status, 202);
     let (code, _) = server.get_json("/api/v1/cases").await;
     assert_eq!(code, 200);
     server.stop().await;

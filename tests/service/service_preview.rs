@@ -1,4 +1,5 @@
-//! `POST /api/v1/preview` against the real server (loopback, real SQLite): its metrics
+//! `POST /api/v1/preview`, in process (in-memory SQLite) but for the 429 test, which
+//! holds a real server over loopback busy: its metrics
 //! are `catapult run`'s for the same case (the CLI binary, run beside it), its series is
 //! a thinning of the CLI's, nothing is queued or stored, bad input gets a 422 naming the
 //! field, previews past `--max-previews` get 429 while the API stays responsive, and a
@@ -135,7 +136,7 @@ async fn preview_metrics_are_catapult_runs_and_nothing_is_stored() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_input_gets_422_naming_the_field() {
-    let server = start(|_| {}).await;
+    let server = app(|_| {}).await;
     let mut bad = reference();
     bad["valves"]["rv1"]["diameter"] = json!(-0.01);
     let mut axisym = reference();
@@ -189,14 +190,14 @@ async fn bad_input_gets_422_naming_the_field() {
         );
     }
     let malformed = server
-        .client
-        .post(server.url("/api/v1/preview"))
-        .header("content-type", "application/json")
-        .body("{\"case\":")
-        .send()
-        .await
-        .expect("POST");
-    assert_eq!(malformed.status().as_u16(), 400);
+        .send(
+            "POST",
+            "/api/v1/preview",
+            &[("content-type", "application/json")],
+            Some(b"{\"case\":".to_vec()),
+        )
+        .await;
+    assert_eq!(malformed.status, 400);
     server.stop().await;
 }
 

@@ -4,7 +4,7 @@
 //! nothing, counted by a watched solver and the store; and the verification of the best
 //! design matches a direct run of that case at the verification's fidelity.
 
-use crate::support::{app_with, reference, start, Api, RunEnd, Watched};
+use crate::support::{app_with, reference, Api, RunEnd, Watched};
 use serde_json::{json, Value};
 use std::time::Duration;
 
@@ -22,17 +22,18 @@ fn finished(s: &str) -> bool {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_sweep_stores_every_evaluation_in_the_cache() {
-    let server = start(|_| {}).await;
+    let server = crate::support::app(|_| {}).await;
     let r = server
-        .client
-        .post(server.url("/api/v1/studies"))
-        .json(&sweep(4, 0.8))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 202);
-    let location = r.headers()["location"].to_str().unwrap().to_string();
-    let body: Value = r.json().await.unwrap();
+        .send(
+            "POST",
+            "/api/v1/studies",
+            &[("content-type", "application/json")],
+            Some(sweep(4, 0.8).to_string().into_bytes()),
+        )
+        .await;
+    assert_eq!(r.status, 202);
+    let location = r.header("location").unwrap().to_string();
+    let body: Value = r.json();
     assert_eq!(
         location,
         format!("/api/v1/studies/{}", body["id"].as_str().unwrap())

@@ -1,4 +1,5 @@
-//! Bad input over loopback: malformed JSON (400), wrong types, unknown fields and every
+//! Bad input, in process (the router's `oneshot`) and, for bodies announced or streamed
+//! past the limit and the raw routes, over loopback: malformed JSON (400), wrong types, unknown fields and every
 //! invalid field class of docs/case-format.md (422 naming the path), oversized bodies (413),
 //! unknown routes (404), a full queue (429). Each answer is problem+json, nothing is
 //! stored, and the server keeps serving.

@@ -4,7 +4,6 @@ use crate::case::ValidationErrors;
 use crate::store::StoreError;
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
-use serde_json::json;
 
 /// Everything a request can fail with.
 #[derive(Debug, thiserror::Error)]
@@ -118,22 +117,36 @@ impl ApiError {
     }
 }
 
+/// An RFC 9457 problem document, with the field errors of a 422.
+#[derive(Debug, serde::Serialize)]
+struct Problem<'a> {
+    #[serde(rename = "type")]
+    kind: String,
+    title: &'static str,
+    status: u16,
+    detail: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    errors: Option<&'a Vec<crate::case::FieldError>>,
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let (status, kind, title) = self.status_and_kind();
         if let ApiError::Internal(detail) = &self {
             tracing::error!(%detail, "internal error");
         }
-        let mut body = json!({
-            "type": format!("/problems/{kind}"),
-            "title": title,
-            "status": status.as_u16(),
-            "detail": self.to_string(),
-        });
-        if let ApiError::Invalid(errors) = &self {
-            body["errors"] = json!(errors.0);
-        }
-        let mut response = (status, body.to_string()).into_response();
+        let body = Problem {
+            kind: format!("/problems/{kind}"),
+            title,
+            status: status.as_u16(),
+            detail: self.to_string(),
+            errors: match &self {
+                ApiError::Invalid(errors) => Some(&errors.0),
+                _ => None,
+            },
+        };
+        let text = serde_json::to_string(&body).unwrap_or_default();
+        let mut response = (status, text).into_response();
         let headers = response.headers_mut();
         headers.insert(
             header::CONTENT_TYPE,

@@ -5,18 +5,26 @@ use axum::extract::State;
 use axum::http::header;
 use axum::response::IntoResponse;
 use axum::Json;
-use serde_json::{json, Value};
 
 /// `GET /healthz`: queued and running jobs (cases + studies, counted at most 200 ms
 /// ago) and worker threads. Never waits on the database.
-pub(super) async fn health(State(state): State<AppState>) -> Result<Json<Value>, ApiError> {
+pub(super) async fn health(State(state): State<AppState>) -> Result<Json<Health>, ApiError> {
     use std::sync::atomic::Ordering::Relaxed;
-    Ok(Json(json!({
-        "status": "ok",
-        "queued": state.queue_counts.queued.load(Relaxed),
-        "running": state.queue_counts.running.load(Relaxed),
-        "workers": state.pool.workers(),
-    })))
+    Ok(Json(Health {
+        status: "ok",
+        queued: state.queue_counts.queued.load(Relaxed),
+        running: state.queue_counts.running.load(Relaxed),
+        workers: state.pool.workers(),
+    }))
+}
+
+/// The body of `/healthz`.
+#[derive(Debug, serde::Serialize)]
+pub(super) struct Health {
+    status: &'static str,
+    queued: i64,
+    running: i64,
+    workers: usize,
 }
 
 /// `GET /api/v1/example`: the reference case.

@@ -1,7 +1,8 @@
 //! Server-sent events: state changes and progress of cases and studies, fanned out to
 //! every `/api/v1/events` subscriber.
 
-use serde_json::{json, Value};
+use serde::Serialize;
+use serde_json::Value;
 use tokio::sync::broadcast;
 
 /// One event: its SSE name (`case`, `study`, `evaluation`) and JSON data.
@@ -30,16 +31,22 @@ impl Events {
         self.tx.subscribe()
     }
 
-    fn send(&self, name: &'static str, data: Value) {
-        // No subscriber is not an error.
-        let _ = self.tx.send(ServerEvent { name, data });
+    fn send(&self, name: &'static str, data: impl Serialize) {
+        // No subscriber is not an error (and so neither is one that cannot be written).
+        if let Ok(data) = serde_json::to_value(data) {
+            let _ = self.tx.send(ServerEvent { name, data });
+        }
     }
 
     /// `case` `{"id","status","progress"}`.
     pub fn case(&self, id: &str, status: &str, progress: f64) {
         self.send(
             "case",
-            json!({"id": id, "status": status, "progress": progress}),
+            CaseEvent {
+                id,
+                status,
+                progress,
+            },
         );
     }
 
@@ -54,17 +61,47 @@ impl Events {
     ) {
         self.send(
             "study",
-            json!({"id": id, "status": status, "progress": progress,
-                   "evaluations": evaluations, "best_objective": best_objective}),
+            StudyEvent {
+                id,
+                status,
+                progress,
+                evaluations,
+                best_objective,
+            },
         );
     }
 
     /// `evaluation` `{"study_id", ...Evaluation}`.
     pub fn evaluation(&self, study_id: &str, evaluation: &Value) {
-        let mut data = evaluation.clone();
-        if let Some(obj) = data.as_object_mut() {
-            obj.insert("study_id".into(), json!(study_id));
-        }
-        self.send("evaluation", data);
+        self.send(
+            "evaluation",
+            EvaluationEvent {
+                study_id,
+                evaluation,
+            },
+        );
     }
+}
+
+#[derive(Serialize)]
+struct CaseEvent<'a> {
+    id: &'a str,
+    status: &'a str,
+    progress: f64,
+}
+
+#[derive(Serialize)]
+struct StudyEvent<'a> {
+    id: &'a str,
+    status: &'a str,
+    progress: f64,
+    evaluations: usize,
+    best_objective: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct EvaluationEvent<'a> {
+    study_id: &'a str,
+    #[serde(flatten)]
+    evaluation: &'a Value,
 }

@@ -193,3 +193,32 @@ pub(super) async fn finish(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use futures::FutureExt;
+
+    #[tokio::test]
+    async fn queuing_a_case_wakes_a_case_loop_and_no_study_runner() {
+        let wakes = Wakes::default();
+        let case = wakes.of(JobKind::Case).notified();
+        let study = wakes.of(JobKind::Study).notified();
+        tokio::pin!(case, study);
+        case.as_mut().enable();
+        study.as_mut().enable();
+        wakes.of(JobKind::Case).notify_one();
+        assert!(case.now_or_never().is_some(), "the case loop is woken");
+        assert!(study.now_or_never().is_none(), "the study runner sleeps on");
+        // Jobs back in the queue wake every waiting loop of every kind.
+        let (case, study) = (
+            wakes.of(JobKind::Case).notified(),
+            wakes.of(JobKind::Study).notified(),
+        );
+        tokio::pin!(case, study);
+        case.as_mut().enable();
+        study.as_mut().enable();
+        wakes.all();
+        assert!(case.now_or_never().is_some() && study.now_or_never().is_some());
+    }
+}

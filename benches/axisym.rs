@@ -8,8 +8,8 @@
 //! or split across two threads only).
 
 use catapult::case::{Case, Fidelity};
+use catapult::solver::axisym::chamber::{Chamber, ChamberGeometry, PistonEnd, Scheme};
 use catapult::solver::axisym::euler::{IdealGas, Primitive};
-use catapult::solver::axisym::grid::{Chamber, ChamberGeometry, PistonEnd, Scheme};
 use catapult::solver::{run, RunHooks};
 use std::time::Instant;
 

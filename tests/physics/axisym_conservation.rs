@@ -2,8 +2,8 @@
 //! `FieldChambers` contract the launcher drives.
 
 use catapult::case::Case;
+use catapult::solver::axisym::chamber::{Chamber, ChamberGeometry, PistonEnd, Scheme};
 use catapult::solver::axisym::euler::{IdealGas, Primitive};
-use catapult::solver::axisym::grid::{Chamber, ChamberGeometry, PistonEnd, Scheme};
 use catapult::solver::axisym::AxisymChambers;
 use catapult::solver::chambers::{Delivery, FieldChambers, PistonMotion, PortDeliveries};
 use catapult::solver::SolverError;

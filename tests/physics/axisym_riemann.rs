@@ -1,8 +1,8 @@
 //! Gas-dynamics oracles of the axisymmetric scheme on a single radial ring (with one
 //! radial cell and zero radial velocity the (r, z) scheme is exactly planar in z).
 
+use catapult::solver::axisym::chamber::{Chamber, ChamberGeometry, PistonEnd, Scheme};
 use catapult::solver::axisym::euler::{IdealGas, Primitive};
-use catapult::solver::axisym::grid::{Chamber, ChamberGeometry, PistonEnd, Scheme};
 
 const GAMMA: f64 = 1.4;
 

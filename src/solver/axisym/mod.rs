@@ -8,8 +8,8 @@
 //! z ∈ [−V_d0/A_drive, x], the cushion z ∈ [x, stroke + V_c0/A_cush]. The rod is an
 //! inner wall at r = d/2 in the chamber that holds it, otherwise r = 0 is the axis.
 
+pub mod chamber;
 pub mod euler;
-pub mod grid;
 pub mod muscl;
 pub mod ports;
 pub mod sides;
@@ -20,8 +20,8 @@ use crate::solver::chambers::{
     ChamberTotals, ChambersView, FieldChambers, GasState, PistonMotion, PortDeliveries,
 };
 use crate::solver::{FieldFrame, FieldFrames, SolverError};
+use chamber::{Chamber, ChamberGeometry, PistonEnd, Scheme};
 use euler::{IdealGas, Primitive};
-use grid::{Chamber, ChamberGeometry, PistonEnd, Scheme};
 use ports::PortFootprint;
 
 /// Both chambers of the cylinder and the ports on their covers.
@@ -130,9 +130,9 @@ impl AxisymChambers {
         let (g, r) = (gas.gamma, gas.gas_constant);
         let v = &case.valves;
         Ok(AxisymChambers {
-            supply: PortFootprint::of_valve(&drive, &v.supply, g, r),
-            rv1: PortFootprint::of_valve(&drive, &v.rv1, g, r),
-            rv2: PortFootprint::of_valve(&cushion, &v.rv2, g, r),
+            supply: PortFootprint::of_valve(drive.r_faces(), &v.supply, g, r),
+            rv1: PortFootprint::of_valve(drive.r_faces(), &v.rv1, g, r),
+            rv2: PortFootprint::of_valve(cushion.r_faces(), &v.rv2, g, r),
             drive,
             cushion,
             cfl: s.cfl,

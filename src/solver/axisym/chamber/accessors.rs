@@ -23,7 +23,7 @@ impl Chamber {
         }
     }
 
-    pub(super) fn low_z(&self) -> f64 {
+    fn low_z(&self) -> f64 {
         self.cover_z.min(self.piston_z)
     }
 

@@ -14,7 +14,7 @@ impl Chamber {
     /// The sides a face sees of the cell below it and of the cell above it in the sweep
     /// direction: each cell's own (order 1), or its high and its low face states
     /// (order 2).
-    pub(super) fn sweep_sides(&self) -> (SidesRef<'_>, SidesRef<'_>) {
+    fn sweep_sides(&self) -> (SidesRef<'_>, SidesRef<'_>) {
         if self.scheme.order >= 2 {
             (self.face_hi.view(), self.face_lo.view())
         } else {
@@ -26,7 +26,7 @@ impl Chamber {
     /// 0 < k < nz) into `out`, in +z, [`LANES`] faces at a time across ring and row
     /// boundaries: face `f` lies between cells `f − nr` and `f`. A last partial batch
     /// repeats its last face in the spare lanes.
-    pub(super) fn interior_axial_fluxes(
+    fn interior_axial_fluxes(
         &self,
         faces: Range<usize>,
         piston_velocity: f64,
@@ -132,7 +132,7 @@ impl Chamber {
                     *u = (f64x4::new(*u) * ratio - k_dt * (hi - lo)).to_array();
                 }
             });
-            this.then_rows(&fused, k0 * nr, dz1, dt, out, &mut sides)
+            this.then_rows(&fused, k0 * nr, dz1, out, &mut sides)
         };
         let found = this.over_rows(Rows(&mut cons, nr), sides.view_mut(nr), sweep);
         self.wall_flux = walls;
@@ -153,7 +153,7 @@ impl Chamber {
     /// Order 2, axial sweep: every cell's face states (MUSCL–Hancock, see `muscl.rs`)
     /// into `face_lo` and `face_hi`, four cells at a time where both axial neighbours
     /// exist, one by one in the rows next to the cover and the piston.
-    pub(super) fn reconstruct_axial(&mut self, dt: f64, dz: f64, piston_velocity: f64) {
+    fn reconstruct_axial(&mut self, dt: f64, dz: f64, piston_velocity: f64) {
         let (nr, nz) = (self.nr, self.nz);
         let k = 0.5 * dt / dz;
         let mut face_lo = std::mem::take(&mut self.face_lo);

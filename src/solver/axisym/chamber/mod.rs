@@ -206,6 +206,8 @@ struct Refresh {
 /// refresh them.
 #[derive(Debug, Clone, Copy)]
 struct Then<'a> {
+    /// The sweep's step (s): the deliveries came over it.
+    dt: f64,
     deposits: &'a [(usize, Conserved)],
     refresh: Option<Refresh>,
 }

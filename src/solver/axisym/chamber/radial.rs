@@ -34,7 +34,12 @@ impl Chamber {
         )| {
             let (first, n) = (rows.start * nr, out.len());
             if order2 {
-                this.predict_radial_rows(dt, first, &sides, &mut lo, &mut hi, pressures);
+                let out = RadialFaces {
+                    lo: &mut lo,
+                    hi: &mut hi,
+                    pressures,
+                };
+                this.predict_radial_rows(dt, first, &sides, out);
             }
             // The faces between consecutive cells, flat across the rows (`flux[c + 1]`
             // between cells c and c + 1 from the first row's start), so the batches
@@ -75,7 +80,7 @@ impl Chamber {
                     }
                 }
             });
-            this.then_rows(then, first, dz, dt, out, &mut sides)
+            this.then_rows(then, first, dz, out, &mut sides)
         };
         let found = this.over_rows(
             Rows(&mut cons, nr),
@@ -99,7 +104,7 @@ impl Chamber {
     /// One row's radial update over `dt` from its face fluxes (`nr + 1`) and its cells'
     /// pressures (the geometric source).
     #[inline]
-    pub(super) fn radial_update(
+    fn radial_update(
         &self,
         cells: &mut [Conserved],
         flux: &[Conserved],
@@ -118,20 +123,17 @@ impl Chamber {
     }
 
     /// Order 2, radial sweep: the face states (MUSCL–Hancock, see `muscl.rs`) of the
-    /// rows from flat cell `first` (`sides` and the outputs from there) into
-    /// `lo` and `hi`, and each cell's half-step pressure into `pressures`: four cells
+    /// rows from flat cell `first` (`sides` and `out` from there) into `out`: four cells
     /// at a time along the rings (the rings next to the walls get no slope), the first
     /// and the last few one by one.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn predict_radial_rows(
+    fn predict_radial_rows(
         &self,
         dt: f64,
         first: usize,
         sides: &SidesMut,
-        lo: &mut SidesMut,
-        hi: &mut SidesMut,
-        pressures: &mut [f64],
+        out: RadialFaces,
     ) {
+        let RadialFaces { lo, hi, pressures } = out;
         let (nr, n) = (self.nr, pressures.len());
         let half_dt = 0.5 * dt;
         let (gas, sides) = (&self.gas, sides.view());
@@ -182,4 +184,12 @@ impl Chamber {
             pressures[g] = p;
         }
     }
+}
+
+/// Where the order-2 radial prediction of some rows goes: each cell's low and high face
+/// states and its half-step pressure.
+struct RadialFaces<'r, 's> {
+    lo: &'r mut SidesMut<'s>,
+    hi: &'r mut SidesMut<'s>,
+    pressures: &'r mut [f64],
 }

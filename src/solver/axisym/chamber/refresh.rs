@@ -10,19 +10,18 @@ use wide::f64x4;
 
 impl Chamber {
     /// Deposit `then`'s deliveries that fall in the rows from flat cell `first`
-    /// (`cons`, `sides` from there; cell length `dz`, m, over `dt`, s), then
-    /// refresh the rows as `then` says. Returns the largest port source rate, and when
-    /// refreshed fully the rows' largest signal rate and pressure.
-    #[allow(clippy::too_many_arguments)]
+    /// (`cons`, `sides` from there; cell length `dz`, m), then refresh the rows as
+    /// `then` says. Returns the largest port source rate, and when refreshed fully the
+    /// rows' largest signal rate and pressure.
     pub(super) fn then_rows(
         &self,
         then: &Then,
         first: usize,
         dz: f64,
-        dt: f64,
         cons: &mut [Conserved],
         sides: &mut SidesMut,
     ) -> Result<Found, SolverError> {
+        let dt = then.dt;
         let mut found = Found::default();
         let cells = first..first + cons.len();
         for (cell, delta) in then.deposits.iter().filter(|(c, _)| cells.contains(c)) {
@@ -34,7 +33,8 @@ impl Chamber {
             }
         }
         if let Some(r) = then.refresh {
-            (found.rate, found.peak) = self.refresh_rows(r, first, cons, sides, 1.0 / dz)?;
+            let cells = RowCells { first, cons, sides };
+            (found.rate, found.peak) = self.refresh_rows(r, cells, 1.0 / dz)?;
         }
         Ok(found)
     }
@@ -59,7 +59,12 @@ impl Chamber {
         let found = this.over_rows((), sides.view_mut(nr), |rows, (), mut sides| {
             let (first, end) = (rows.start * nr, rows.end * nr);
             let cons = &this.cons[first..end];
-            let (rate, peak) = this.refresh_rows(r, first, cons, &mut sides, inv_dz)?;
+            let cells = RowCells {
+                first,
+                cons,
+                sides: &mut sides,
+            };
+            let (rate, peak) = this.refresh_rows(r, cells, inv_dz)?;
             Ok(Found {
                 rate,
                 peak,
@@ -76,36 +81,32 @@ impl Chamber {
     }
 
     /// [`Chamber::refresh_cells`] as `r` says, fully or not.
-    pub(super) fn refresh_rows(
+    fn refresh_rows(
         &self,
         r: Refresh,
-        first: usize,
-        cons: &[Conserved],
-        sides: &mut SidesMut<'_>,
+        cells: RowCells,
         inv_dz: f64,
     ) -> Result<(f64, f64), SolverError> {
         if r.full {
-            self.refresh_cells::<true>(r.t, first, cons, sides, r.piston_speed, inv_dz)
+            self.refresh_cells::<true>(r.t, r.piston_speed, cells, inv_dz)
         } else {
-            self.refresh_cells::<false>(r.t, first, cons, sides, r.piston_speed, inv_dz)
+            self.refresh_cells::<false>(r.t, r.piston_speed, cells, inv_dz)
         }
     }
 
-    /// [`Chamber::refresh`] of the cells from flat index `first` (whole rows): their
-    /// conserved states `cons` into `sides` (both from `first`), [`LANES`]
+    /// [`Chamber::refresh`] of `cells` (whole rows): their conserved states into their
+    /// sides, [`LANES`]
     /// cells at a time across the rows. When `FULL`, returns their largest signal rate
     /// ([`IdealGas::signal_rate`], with the grid speeds of `piston_speed`, m/s, and the
     /// axial cell length `1/inv_dz`) and pressure (zeros otherwise).
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn refresh_cells<const FULL: bool>(
+    fn refresh_cells<const FULL: bool>(
         &self,
         t: f64,
-        first: usize,
-        cons: &[Conserved],
-        sides: &mut SidesMut<'_>,
         piston_speed: f64,
+        cells: RowCells,
         inv_dz: f64,
     ) -> Result<(f64, f64), SolverError> {
+        let RowCells { first, cons, sides } = cells;
         let n = cons.len();
         // Order 2 reads only its cells' primitive states from the sides (its face states
         // are predicted from them), so it keeps no more, and forms the sound speed only
@@ -161,7 +162,7 @@ impl Chamber {
     }
 
     #[cold]
-    pub(super) fn non_physical(
+    fn non_physical(
         &self,
         t: f64,
         iz: usize,
@@ -181,4 +182,12 @@ impl Chamber {
             ),
         }
     }
+}
+
+/// Whole rows of a chamber's cells from flat cell `first`: their conserved states and
+/// their sides (both from `first`).
+struct RowCells<'r, 's> {
+    first: usize,
+    cons: &'r [Conserved],
+    sides: &'r mut SidesMut<'s>,
 }

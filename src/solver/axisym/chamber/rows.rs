@@ -9,7 +9,7 @@ use std::ops::Range;
 impl Chamber {
     /// Where to split the rows between the two threads of the chamber's team: a
     /// chamber with a team and at least [`PARALLEL_MIN_CELLS`] cells.
-    pub(super) fn halves(&self) -> Option<(&Team, usize)> {
+    fn halves(&self) -> Option<(&Team, usize)> {
         let team = self.team.as_deref()?;
         (self.nz >= 2 && self.cells() >= PARALLEL_MIN_CELLS).then_some((team, self.nz / 2))
     }

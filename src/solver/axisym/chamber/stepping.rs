@@ -20,7 +20,15 @@ impl Chamber {
         piston_speed0: f64,
     ) -> Result<(), SolverError> {
         self.source_rate = 0.0;
-        self.transport_with(t, dt, piston_z1, piston_speed0, false, &[], None)
+        self.split_step(&SplitStep {
+            t,
+            dt,
+            piston_z1,
+            piston_speed0,
+            frozen: false,
+            deliveries: &[],
+            finish: None,
+        })
     }
 
     /// Advance over one coupling step of `dt` (s) in `substeps` equal substeps: the
@@ -71,32 +79,37 @@ impl Chamber {
             let v_start = piston.v0 + (piston.v1 - piston.v0) * (j as f64 / k as f64);
             let t_start = t + j as f64 * h;
             updates += self.cells() as u64;
-            self.transport_with(t_start, h, z1, v_start, true, &shares, Some(v1))?;
+            self.split_step(&SplitStep {
+                t: t_start,
+                dt: h,
+                piston_z1: z1,
+                piston_speed0: v_start,
+                frozen: true,
+                deliveries: &shares,
+                finish: Some(v1),
+            })?;
             self.finish(t_start + h, v1)?;
         }
         Ok(updates)
     }
 
-    /// One split step: the axial and the radial sweep, in alternating order from step
-    /// to step (Strang's second-order pairing over two steps), with the ports'
-    /// deliveries deposited between them (mid-step) and the primitives recomputed
-    /// before the second sweep. `frozen` takes the piston's energy flux from
-    /// `frozen_piston` (see [`Chamber::advance`]). Each sweep deposits and refreshes
+    /// One split step (see [`SplitStep`]): the axial and the radial sweep, in
+    /// alternating order from step to step (Strang's second-order pairing over two
+    /// steps), with the ports' deliveries deposited between them (mid-step) and the
+    /// primitives recomputed before the second sweep. Each sweep deposits and refreshes
     /// its rows in the same pass as their update (fewer joins of the two threads, and
-    /// the rows still in cache); with `finish` (the piston speed at the step's end,
-    /// m/s) the second sweep also does [`Chamber::finish`]'s full refresh when no remap
-    /// comes between.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn transport_with(
-        &mut self,
-        t: f64,
-        dt: f64,
-        piston_z1: f64,
-        piston_speed0: f64,
-        frozen: bool,
-        deliveries: &[(&PortFootprint, Delivery)],
-        finish: Option<f64>,
-    ) -> Result<(), SolverError> {
+    /// the rows still in cache); with `finish` the second sweep also does
+    /// [`Chamber::finish`]'s full refresh when no remap comes between.
+    fn split_step(&mut self, step: &SplitStep) -> Result<(), SolverError> {
+        let &SplitStep {
+            t,
+            dt,
+            piston_z1,
+            piston_speed0,
+            frozen,
+            deliveries,
+            finish,
+        } = step;
         let length1 = self.length_at(piston_z1);
         if length1.is_nan() || length1 <= 0.0 {
             return Err(SolverError::NonPhysical {
@@ -123,6 +136,7 @@ impl Chamber {
         }
         // A cell that fails here failed within the step ending at t + dt.
         let mid = Then {
+            dt,
             deposits: &deposits,
             refresh: Some(Refresh {
                 t: t + dt,
@@ -131,6 +145,7 @@ impl Chamber {
             }),
         };
         let last = Then {
+            dt,
             deposits: &[],
             refresh: finish
                 .filter(|_| !self.remap_due(length1))
@@ -173,4 +188,20 @@ impl Chamber {
         }
         self.refresh::<true>(t_end)
     }
+}
+
+/// One split step of [`Chamber::split_step`]: from `t` over `dt` (s), the piston moving
+/// to `piston_z1` (m) from the speed `piston_speed0` (m/s) at the step's start.
+struct SplitStep<'a> {
+    t: f64,
+    dt: f64,
+    piston_z1: f64,
+    piston_speed0: f64,
+    /// Take the piston's energy flux from `frozen_piston` (see [`Chamber::advance`]).
+    frozen: bool,
+    /// The ports' deliveries over the step.
+    deliveries: &'a [(&'a PortFootprint, Delivery)],
+    /// The piston speed at the step's end (m/s), when the step ends a substep of
+    /// [`Chamber::advance`].
+    finish: Option<f64>,
 }

@@ -6,7 +6,7 @@ use crate::solver::axisym::muscl::{HI, LO};
 
 impl Chamber {
     /// Gas speed into the piston relative to it (m/s), for the wall problem.
-    pub(super) fn speed_into_piston(&self, w: &Primitive, piston_speed: f64) -> f64 {
+    fn speed_into_piston(&self, w: &Primitive, piston_speed: f64) -> f64 {
         match self.piston_end {
             PistonEnd::High => w.u_z - piston_speed,
             PistonEnd::Low => piston_speed - w.u_z,
@@ -35,7 +35,7 @@ impl Chamber {
     /// The state cell `idx` presents at its low (`LO`) or high (`HI`) face in the
     /// current sweep direction.
     #[inline(always)]
-    pub(super) fn face_state(&self, idx: usize, slot: usize) -> Primitive {
+    fn face_state(&self, idx: usize, slot: usize) -> Primitive {
         if self.scheme.order >= 2 {
             let faces = if slot == LO {
                 &self.face_lo
@@ -49,7 +49,7 @@ impl Chamber {
     }
 
     /// The flux through the cover (a fixed wall) in ring `ir`, in +z.
-    pub(super) fn cover_flux(&self, ir: usize) -> Conserved {
+    fn cover_flux(&self, ir: usize) -> Conserved {
         let cover_low = self.piston_end == PistonEnd::High;
         let idx = self.cover_row() * self.nr + ir;
         let w = self.face_state(idx, if cover_low { LO } else { HI });
@@ -60,7 +60,7 @@ impl Chamber {
     /// The ALE flux through the piston face (a wall moving at `piston_velocity`) in
     /// ring `ir`, in +z: momentum from the wall problem now, energy from the frozen
     /// pressure when `frozen`.
-    pub(super) fn piston_flux(&self, ir: usize, piston_velocity: f64, frozen: bool) -> Conserved {
+    fn piston_flux(&self, ir: usize, piston_velocity: f64, frozen: bool) -> Conserved {
         let p = self.piston_ring_pressure(ir, self.piston_speed);
         let p_work = if frozen { self.frozen_piston[ir] } else { p };
         [0.0, p, 0.0, p_work * piston_velocity]

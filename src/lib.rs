@@ -2,7 +2,6 @@
 //! (lumped and axisymmetric gas models), optimisation studies, and the service.
 
 pub mod case;
-pub mod converge;
 pub mod dashboard;
 pub mod http;
 pub mod optimise;

@@ -11,6 +11,7 @@ pub mod batch;
 pub mod budget;
 pub mod chambers;
 pub mod control;
+pub mod converge;
 pub mod driver;
 pub mod integrate;
 pub mod launcher;

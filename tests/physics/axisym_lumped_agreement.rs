@@ -180,12 +180,12 @@ fn coarse_grid_sequence_converges_on_the_lumped_damper() {
     )
     .expect("valid case");
     case.solver.t_end = 0.45;
-    let grids = catapult::converge::grids(&case, 3, 0).expect("grids");
+    let grids = catapult::solver::converge::grids(&case, 3, 0).expect("grids");
     assert_eq!(
         grids.iter().map(|g| g.cells_radial).collect::<Vec<_>>(),
         [5, 10, 20]
     );
-    let study = catapult::converge::run_study(
+    let study = catapult::solver::converge::run_study(
         &case,
         &grids,
         &["uav_exit_speed", "peak_cushion_pressure"],

@@ -126,13 +126,7 @@ impl Chamber {
     /// rows from flat cell `first` (`sides` and `out` from there) into `out`: four cells
     /// at a time along the rings (the rings next to the walls get no slope), the first
     /// and the last few one by one.
-    fn predict_radial_rows(
-        &self,
-        dt: f64,
-        first: usize,
-        sides: &SidesMut,
-        out: RadialFaces,
-    ) {
+    fn predict_radial_rows(&self, dt: f64, first: usize, sides: &SidesMut, out: RadialFaces) {
         let RadialFaces { lo, hi, pressures } = out;
         let (nr, n) = (self.nr, pressures.len());
         let half_dt = 0.5 * dt;

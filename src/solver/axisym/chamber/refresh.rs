@@ -162,13 +162,7 @@ impl Chamber {
     }
 
     #[cold]
-    fn non_physical(
-        &self,
-        t: f64,
-        iz: usize,
-        ir: usize,
-        e: &NonPhysicalCell,
-    ) -> SolverError {
+    fn non_physical(&self, t: f64, iz: usize, ir: usize, e: &NonPhysicalCell) -> SolverError {
         SolverError::NonPhysical {
             t,
             location: format!("{} cell ({iz}, {ir})", self.name),

@@ -1,47 +1,40 @@
-//! The CLI's robustness and benchmark commands: `run --robustness`, `robustness-price`,
+//! The study commands beside `optimise`: `run --robustness`, `robustness-price`,
 //! `bench-problems`.
 
-use crate::{load_study, read_input, valid_case};
+use super::error::{CliError, CliResult};
+use super::input::{read_input, valid_case, valid_study};
 use anyhow::Context;
 use catapult::case::{Budget, Fidelity};
 use catapult::optimise::benchmark::{self, Reference};
-use catapult::optimise::{price, robust, LocalEvaluator, Method, Robustness, Study, StudyError};
-use std::path::PathBuf;
-use std::process::ExitCode;
+use catapult::optimise::{price, robust, LocalEvaluator, Method, Robustness, StudyError};
+use clap::Args;
+use std::path::{Path, PathBuf};
 
 /// `catapult run CASE --robustness ROB.json`.
 pub fn check_robustness(
-    case_path: &PathBuf,
+    case_path: &Path,
     fidelity: Option<Fidelity>,
-    robustness_path: &PathBuf,
-) -> anyhow::Result<ExitCode> {
-    let case = match valid_case(case_path, fidelity)? {
-        Ok(c) => c,
-        Err(code) => return Ok(code),
-    };
+    robustness_path: &Path,
+) -> CliResult {
+    let case = valid_case(case_path, fidelity)?;
     let text = read_input(robustness_path)?;
     let parsed = serde_json::from_str::<serde_json::Value>(&text)
         .map_err(|e| catapult::case::CaseError::Syntax(e.to_string()))
         .and_then(catapult::case::deserialize_document::<Robustness>);
-    let block = match parsed {
-        Ok(b) => b,
-        Err(e) => {
-            eprintln!(
-                "invalid robustness block {}:\n{e}",
-                robustness_path.display()
-            );
-            return Ok(ExitCode::from(2));
-        }
-    };
+    let block = parsed.map_err(|e| {
+        CliError::Invalid(format!(
+            "invalid robustness block {}:\n{e}",
+            robustness_path.display()
+        ))
+    })?;
     let budget = Budget::default();
     let errors = block.validate("robustness", &case, &[], &budget);
     if !errors.is_empty() {
-        eprintln!(
+        return Err(CliError::Invalid(format!(
             "invalid robustness block {}:\n{}",
             robustness_path.display(),
             catapult::case::ValidationErrors(errors)
-        );
-        return Ok(ExitCode::from(2));
+        )));
     }
     let evaluator = LocalEvaluator::new(0).context("starting the solver threads")?;
     let constraints = robust::limit_constraints(&case.limits);
@@ -67,47 +60,92 @@ pub fn check_robustness(
         );
     }
     println!("{}", serde_json::to_string_pretty(&check)?);
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
-fn study_or_exit(path: &PathBuf, max_evaluations: Option<usize>) -> anyhow::Result<Option<Study>> {
-    match load_study(path, max_evaluations)? {
-        Ok(s) => Ok(Some(s)),
-        Err(e) => {
-            eprintln!("invalid study {}:\n{e}", path.display());
-            Ok(None)
-        }
-    }
+// The arguments of `catapult robustness-price` (documented on `Command::RobustnessPrice`).
+#[derive(Debug, Args)]
+pub struct PriceArgs {
+    /// Study document with a `robustness` block.
+    pub study: PathBuf,
+    /// Width factors (1 = the block's own ranges, 0 = no uncertainty).
+    #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2")]
+    pub widths: Vec<f64>,
+    /// Write the plot (SVG) here.
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
+    /// Write the rows as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Override the study's `max_evaluations`.
+    #[arg(long)]
+    pub max_evaluations: Option<usize>,
+    /// Solver threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
 }
 
-fn study_failed(e: StudyError) -> anyhow::Result<ExitCode> {
+// The arguments of `catapult bench-problems` (documented on `Command::BenchProblems`).
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Directory of the problems.
+    #[arg(default_value = "benches/problems")]
+    pub dir: PathBuf,
+    /// Recompute the references (Latin hypercube + refinement) and write them.
+    #[arg(long)]
+    pub reference: bool,
+    /// Reference samples.
+    #[arg(long, default_value_t = 20_000)]
+    pub samples: usize,
+    /// Reference refinements (local runs from the best distinct samples).
+    #[arg(long, default_value_t = 8)]
+    pub refine: usize,
+    /// Seeds of the method trials.
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    pub seeds: Vec<u64>,
+    /// Only the references: no method trials.
+    #[arg(long, requires = "reference")]
+    pub no_trials: bool,
+    /// Methods tried.
+    #[arg(long, value_delimiter = ',', default_value = "nelder-mead,gradient")]
+    pub methods: Vec<String>,
+    /// Trials without the global search (`"global": false`, the local method alone).
+    #[arg(long)]
+    pub local_only: bool,
+    /// Designs per trial.
+    #[arg(long, default_value_t = 600)]
+    pub max_evaluations: usize,
+    /// Only the problems whose name contains this.
+    #[arg(long)]
+    pub only: Option<String>,
+    /// Solver threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+}
+
+/// A study that could not run: invalid (status 2) or failed (1).
+fn study_failed(e: StudyError) -> CliError {
     match e {
-        StudyError::Invalid(errors) => {
-            eprintln!("invalid study:\n{errors}");
-            Ok(ExitCode::from(2))
-        }
-        e => {
-            eprintln!("study failed: {e}");
-            Ok(ExitCode::from(1))
-        }
+        StudyError::Invalid(errors) => CliError::Invalid(format!("invalid study:\n{errors}")),
+        e => CliError::Failed(format!("study failed: {e}")),
     }
 }
 
 /// `catapult robustness-price STUDY --widths 0,0.5,1,2 [--svg PLOT.svg]`.
-pub fn robustness_price(
-    study_path: &PathBuf,
-    widths: &[f64],
-    svg: Option<PathBuf>,
-    json: Option<PathBuf>,
-    max_evaluations: Option<usize>,
-    threads: usize,
-) -> anyhow::Result<ExitCode> {
-    let Some(study) = study_or_exit(study_path, max_evaluations)? else {
-        return Ok(ExitCode::from(2));
-    };
+pub fn robustness_price(args: PriceArgs) -> CliResult {
+    let PriceArgs {
+        study,
+        widths,
+        svg,
+        json,
+        max_evaluations,
+        threads,
+    } = args;
+    let study = valid_study(&study, max_evaluations)?;
     if let Some(w) = widths.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
-        eprintln!("--widths: each width must be a finite number ≥ 0, got {w}");
-        return Ok(ExitCode::from(2));
+        return Err(CliError::Invalid(format!(
+            "--widths: each width must be a finite number ≥ 0, got {w}"
+        )));
     }
     let evaluator = LocalEvaluator::new(threads).context("starting the solver threads")?;
     let on_row = |r: &price::PriceRow| {
@@ -118,10 +156,7 @@ pub fn robustness_price(
             r.evaluations
         )
     };
-    let rows = match price::price(&study, widths, &evaluator, &on_row) {
-        Ok(rows) => rows,
-        Err(e) => return study_failed(e),
-    };
+    let rows = price::price(&study, &widths, &evaluator, &on_row).map_err(study_failed)?;
     print!("{}", price::table(&study, &rows));
     if let Some(path) = svg {
         std::fs::write(&path, price::svg(&study, &rows))
@@ -131,25 +166,13 @@ pub fn robustness_price(
         std::fs::write(&path, serde_json::to_string_pretty(&rows)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    Ok(ExitCode::SUCCESS)
-}
-
-/// Arguments of `catapult bench-problems`.
-pub struct BenchArgs {
-    pub dir: PathBuf,
-    pub reference: bool,
-    pub samples: usize,
-    pub refine: usize,
-    pub seeds: Vec<u64>,
-    pub methods: Vec<String>,
-    pub local_only: bool,
-    pub max_evaluations: usize,
-    pub only: Option<String>,
-    pub threads: usize,
+    Ok(())
 }
 
 /// `catapult bench-problems [DIR] [--reference]`.
-pub fn bench_problems(args: BenchArgs) -> anyhow::Result<ExitCode> {
+pub fn bench_problems(args: BenchArgs) -> CliResult {
+    // Only the references: no seeds to try.
+    let seeds = if args.no_trials { &[][..] } else { &args.seeds };
     let mut names: Vec<String> = std::fs::read_dir(&args.dir)
         .with_context(|| format!("reading {}", args.dir.display()))?
         .filter_map(|e| e.ok())
@@ -173,12 +196,10 @@ pub fn bench_problems(args: BenchArgs) -> anyhow::Result<ExitCode> {
         })
         .collect::<anyhow::Result<Vec<Method>>>()?;
     let mut trials = Vec::new();
-    let mut all_pass = true;
+    let mut missed = 0;
     for name in &names {
         let path = args.dir.join(format!("{name}.json"));
-        let Some(study) = study_or_exit(&path, None)? else {
-            return Ok(ExitCode::from(2));
-        };
+        let study = valid_study(&path, None)?;
         let reference_path = args.dir.join(format!("{name}.reference.json"));
         let reference: Reference = if args.reference {
             let evaluator = LocalEvaluator::new(args.threads).context("solver threads")?;
@@ -189,7 +210,7 @@ pub fn bench_problems(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 args.samples,
                 args.refine
             );
-            let r = match benchmark::reference(
+            let r = benchmark::reference(
                 name,
                 &study,
                 args.samples,
@@ -197,10 +218,8 @@ pub fn bench_problems(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 args.refine,
                 &evaluator,
                 &command,
-            ) {
-                Ok(r) => r,
-                Err(e) => return study_failed(e),
-            };
+            )
+            .map_err(study_failed)?;
             eprintln!(
                 "{name}: reference {:.4} ({} of {} samples feasible, best sample {:?}; {} refinements, {} evaluations; {:.0} s)",
                 r.best_objective,
@@ -225,10 +244,10 @@ pub fn bench_problems(args: BenchArgs) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("parsing {}", reference_path.display()))?
         };
         for &method in &methods {
-            for &seed in &args.seeds {
+            for &seed in seeds {
                 // A fresh evaluator per trial: no trial profits from another's cache.
                 let evaluator = LocalEvaluator::new(args.threads).context("solver threads")?;
-                let t = match benchmark::trial(
+                let t = benchmark::trial(
                     name,
                     &study,
                     method,
@@ -238,15 +257,13 @@ pub fn bench_problems(args: BenchArgs) -> anyhow::Result<ExitCode> {
                     reference.best_objective,
                     0.01,
                     &evaluator,
-                ) {
-                    Ok(t) => t,
-                    Err(e) => return study_failed(e),
-                };
+                )
+                .map_err(study_failed)?;
                 eprintln!(
                     "{name} {:?} seed {seed}: {:?} (ratio {:?}) at {:?}",
                     method, t.best, t.ratio, t.best_at
                 );
-                all_pass &= t.pass;
+                missed += usize::from(!t.pass);
                 trials.push(t);
             }
         }
@@ -254,9 +271,11 @@ pub fn bench_problems(args: BenchArgs) -> anyhow::Result<ExitCode> {
     if !trials.is_empty() {
         print!("{}", benchmark::table(&trials));
     }
-    Ok(if all_pass {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    match missed {
+        0 => Ok(()),
+        _ => Err(CliError::Failed(format!(
+            "{missed} of {} trials missed the reference",
+            trials.len()
+        ))),
+    }
 }

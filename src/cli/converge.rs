@@ -1,0 +1,70 @@
+//! `catapult converge`: the grid-convergence study of a case at the axisymmetric
+//! fidelity (the engine: `catapult::solver::converge`).
+
+use super::error::{CliError, CliResult};
+use super::input::valid_case;
+use anyhow::Context;
+use catapult::case::Fidelity;
+use catapult::solver::converge::{self, GridRun, DEFAULT_METRICS};
+use catapult::solver::{Metrics, RunHooks};
+use clap::Args;
+use std::path::PathBuf;
+
+// The arguments of `catapult converge` (documented on `Command::Converge`).
+#[derive(Debug, Args)]
+pub struct ConvergeArgs {
+    /// Case document (JSON); `-` reads stdin.
+    pub case: PathBuf,
+    /// Number of grids (at least 3).
+    #[arg(long, default_value_t = 3)]
+    pub grids: usize,
+    /// How many times the finest grid refines the case's own grid by 2 (the default
+    /// 1 makes the case's grid the middle one of three).
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
+    pub finest: i32,
+    /// Metrics to analyse (docs/model.md names), comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = DEFAULT_METRICS.map(String::from))]
+    pub metrics: Vec<String>,
+    /// Write the study as JSON to this file.
+    #[arg(long, default_value = "converge.json")]
+    pub json: PathBuf,
+}
+
+/// The grids one after another (each on 2 threads), a line per finished run on
+/// stderr, the table on stdout, the JSON to `--json`.
+pub fn converge(args: ConvergeArgs) -> CliResult {
+    let case = valid_case(&args.case, Some(Fidelity::Axisymmetric))?;
+    if let Some(bad) = args
+        .metrics
+        .iter()
+        .find(|m| !Metrics::NAMES.contains(&m.as_str()))
+    {
+        return Err(CliError::Invalid(format!(
+            "--metrics: unknown metric `{bad}`; known: {}",
+            Metrics::NAMES.join(", ")
+        )));
+    }
+    let grids = converge::grids(&case, args.grids, args.finest)
+        .map_err(|e| CliError::Invalid(e.to_string()))?;
+    let hooks = RunHooks {
+        parallel: true,
+        ..Default::default()
+    };
+    let names: Vec<&str> = args.metrics.iter().map(String::as_str).collect();
+    let mut on_run = |r: &GridRun| {
+        eprintln!(
+            "grid {} × {:.3} mm: {} steps, {:.3e} cell updates, {:.1} s",
+            r.grid.cells_radial,
+            r.grid.cell_size * 1e3,
+            r.steps,
+            r.cell_updates as f64,
+            r.wall_time_s
+        );
+    };
+    let study = converge::run_study(&case, &grids, &names, &hooks, &mut on_run)
+        .map_err(|e| CliError::Failed(format!("convergence study failed: {e}")))?;
+    print!("{}", study.table());
+    std::fs::write(&args.json, serde_json::to_vec_pretty(&study)?)
+        .with_context(|| format!("writing {}", args.json.display()))?;
+    Ok(())
+}

@@ -5,9 +5,11 @@
 //! then returns every offending value with its dot path at once.
 
 mod path;
+mod run_budget;
 mod validate;
 
 pub use path::{PathError, StudyPath};
+pub use run_budget::{RunBudget, FRAME_CELL_BYTES, SERIES_ROW_BYTES};
 pub use validate::{check_name_length, Budget, FieldError, ValidationErrors, MAX_NAME_CHARS};
 
 use serde::{Deserialize, Serialize};

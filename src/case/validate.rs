@@ -1,7 +1,7 @@
 //! Field-by-field validation of a case: every offending value is reported with its path.
 
+use super::RunBudget;
 use super::{Case, DriveSide, Fidelity, Gas, Rv2Reopen, Valve};
-use crate::solver::RunBudget;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 

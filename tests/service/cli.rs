@@ -71,6 +71,55 @@ fn fidelity_flag_overrides_the_case() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("sideways"));
 }
 
+/// `--fidelity lumped` on a case written for the axisymmetric model: the run is the
+/// lumped run of the same case, as the library computes it from the document with
+/// `solver.fidelity` set to `lumped`, and as the CLI runs that document.
+#[test]
+fn fidelity_lumped_runs_an_axisymmetric_case_as_the_lumped_model() {
+    let axisym = format!(
+        "{}/examples/damper-issue-14.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&axisym).unwrap();
+    let mut doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(doc["solver"]["fidelity"], "axisymmetric");
+    let out = catapult()
+        .args(["run", &axisym, "--fidelity", "lumped"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut overridden: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(overridden["fidelity"], "lumped");
+    assert_eq!(overridden["stats"]["cell_updates"], 0);
+
+    // The same case with the fidelity written into the document.
+    doc["solver"]["fidelity"] = serde_json::json!("lumped");
+    let dir = tempfile::tempdir().unwrap();
+    let lumped = dir.path().join("lumped.json");
+    std::fs::write(&lumped, doc.to_string()).unwrap();
+    let out = catapult().arg("run").arg(&lumped).output().unwrap();
+    assert!(out.status.success());
+    let mut written: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let case = catapult::case::Case::from_json(&doc.to_string()).unwrap();
+    let library = catapult::solver::run(&case, &Default::default()).unwrap();
+    let mut library = serde_json::to_value(&library.result).unwrap();
+    // Everything but the wall time: hash, metrics, constraints, events, steps.
+    for result in [&mut overridden, &mut written, &mut library] {
+        result["stats"]
+            .as_object_mut()
+            .unwrap()
+            .remove("wall_time_s")
+            .unwrap();
+    }
+    assert_eq!(overridden, written);
+    assert_eq!(overridden, library);
+    assert!(overridden["metrics"]["uav_exit_speed"].as_f64().unwrap() > 0.0);
+}
+
 #[test]
 fn bad_case_exits_non_zero_naming_every_field() {
     let dir = tempfile::tempdir().unwrap();

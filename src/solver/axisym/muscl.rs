@@ -1,5 +1,5 @@
 //! Second order: MUSCL–Hancock along one sweep direction. The scheme is dimensionally
-//! split (see `grid.rs`), so each sweep reconstructs limited slopes of the primitive
+//! split (see `chamber/`), so each sweep reconstructs limited slopes of the primitive
 //! variables in its own direction, predicts the cell over half a step from the
 //! one-dimensional quasi-linear equations (the axial sweep with the grid speed in the
 //! advection, the radial sweep with the `u_r/r` divergence of the axisymmetric

@@ -149,8 +149,8 @@ impl Chamber {
     }
 
     /// Split each sweep's rows between the two threads of `team` when the chamber has
-    /// at least [`PARALLEL_MIN_CELLS`] cells (`None`: one thread). The results do not
-    /// depend on it.
+    /// at least [`PARALLEL_MIN_CELLS`](super::PARALLEL_MIN_CELLS) cells (`None`: one
+    /// thread). The results do not depend on it.
     pub fn set_team(&mut self, team: Option<Arc<Team>>) {
         self.team = team;
     }

@@ -11,15 +11,13 @@
 //! the step is bounded by the larger of the two directions' Courant rates instead of
 //! their sum (Toro, *Riemann Solvers and Numerical Methods for Fluid Dynamics*, §16.2).
 //!
-//! The files, one concern each: [`construction`](self::construction) (a new chamber,
-//! its per-cell tables), [`accessors`](self::accessors) (sizes, states, totals, the
-//! stable step, frames), [`stepping`](self::stepping) (a coupling step and its split
-//! substeps), [`walls`](self::walls) (the cover, the piston, the rod and the bore),
-//! [`axial`](self::axial) and [`radial`](self::radial) (the two sweeps),
-//! [`refresh`](self::refresh) (primitives, rates and the ports' deposits after a sweep),
-//! [`remap`](self::remap) (a new axial cell count), [`approach`](self::approach) (the
-//! ports' approach regions), [`batch`](self::batch) (the SIMD face batches) and
-//! [`rows`](self::rows) (the split of rows between two threads).
+//! The files, one concern each: `construction` (a new chamber, its per-cell tables),
+//! `accessors` (sizes, states, totals, the stable step, frames), `stepping` (a coupling
+//! step and its split substeps), `walls` (the cover, the piston, the rod and the bore),
+//! `axial` and `radial` (the two sweeps), `refresh` (primitives, rates and the ports'
+//! deposits after a sweep), `remap` (a new axial cell count), `approach` (the ports'
+//! approach regions), `batch` (the SIMD face batches) and `rows` (the split of rows
+//! between two threads).
 
 mod accessors;
 mod approach;

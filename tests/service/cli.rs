@@ -6,6 +6,16 @@ fn catapult() -> Command {
     Command::new(env!("CARGO_BIN_EXE_catapult"))
 }
 
+/// The result JSON a successful run printed (its stderr in the failure message).
+fn result_of(out: std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 fn reference_path() -> String {
     format!("{}/examples/reference.json", env!("CARGO_MANIFEST_DIR"))
 }
@@ -19,12 +29,7 @@ fn run_prints_the_result_and_writes_the_series() {
         .arg(&csv)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let result: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let result = result_of(out);
     assert_eq!(result["fidelity"], "lumped");
     assert_eq!(result["feasible"], false);
     let exit = result["metrics"]["uav_exit_speed"].as_f64().unwrap();
@@ -87,12 +92,7 @@ fn fidelity_lumped_runs_an_axisymmetric_case_as_the_lumped_model() {
         .args(["run", &axisym, "--fidelity", "lumped"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let mut overridden: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut overridden = result_of(out);
     assert_eq!(overridden["fidelity"], "lumped");
     assert_eq!(overridden["stats"]["cell_updates"], 0);
 
@@ -101,9 +101,7 @@ fn fidelity_lumped_runs_an_axisymmetric_case_as_the_lumped_model() {
     let dir = tempfile::tempdir().unwrap();
     let lumped = dir.path().join("lumped.json");
     std::fs::write(&lumped, doc.to_string()).unwrap();
-    let out = catapult().arg("run").arg(&lumped).output().unwrap();
-    assert!(out.status.success());
-    let mut written: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut written = result_of(catapult().arg("run").arg(&lumped).output().unwrap());
     let case = catapult::case::Case::from_json(&doc.to_string()).unwrap();
     let library = catapult::solver::run(&case, &Default::default()).unwrap();
     let mut library = serde_json::to_value(&library.result).unwrap();

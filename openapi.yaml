@@ -1002,6 +1002,7 @@ components:
             steps: { type: integer }
             cell_updates: { type: integer }
             wall_time_s: { type: number }
+            rhs_evaluations: { type: integer }
     Constraints:
       type: object
       required: [impact_speed, bounce_back]

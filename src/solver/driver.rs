@@ -51,6 +51,7 @@ pub struct RunOptions {
 pub struct Scratch {
     breakpoints: Vec<f64>,
     triggers: Vec<Trigger>,
+    located: Vec<(f64, Trigger)>,
 }
 
 struct Run<'a> {
@@ -68,10 +69,18 @@ struct Run<'a> {
     next_sample: f64,
     breakpoints: Vec<f64>,
     triggers: Vec<Trigger>,
+    /// The state events located inside the current step, and those of them that fire
+    /// together (within [`EVENT_TOLERANCE`] of the earliest), in the triggers' order.
+    located: Vec<(f64, Trigger)>,
+    due: Vec<Trigger>,
     initial_mass: f64,
     initial_energy: f64,
     cell_updates: u64,
     meter: Meter<'a>,
+    /// The step limit while a cover is within reach (half an end-stop contact period),
+    /// and elsewhere.
+    near_step: f64,
+    far_step: f64,
 }
 
 fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N]) -> Tolerances {
@@ -118,7 +127,15 @@ fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N]) -> Tolerances {
         atol,
         max_step: (0.5 * contact).min(5e-3).min(case.solver.t_end / 20.0),
         min_step: 1e-13,
+        beta: env_f64("CATAPULT_PI_BETA", 0.0),
     }
+}
+
+fn env_f64(name: &str, default: f64) -> f64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 fn sample(s: &Snapshot, t: f64, tackle_ratio: f64) -> Sample {
@@ -175,6 +192,25 @@ impl<'a> Run<'a> {
         Ok(())
     }
 
+    /// The largest step from state `y` (derivative `dy`): half a contact period while a
+    /// cover is within reach of the next step (a contact must not start and end inside
+    /// one step unseen), the far limit when the piston cannot reach a cover within it
+    /// even at twice its present speed and acceleration.
+    fn step_limit(&self, y: &[f64; N], dy: &[f64; N]) -> f64 {
+        if self.far_step <= self.near_step {
+            return self.near_step;
+        }
+        let (x, v, a) = (y[ix::X], y[ix::V], dy[ix::V]);
+        let gap = x.min(self.case.cylinder.stroke - x);
+        let h = self.far_step;
+        let reach = v.abs() * h + 0.5 * a.abs() * h * h;
+        if gap > 2.0 * reach {
+            self.far_step
+        } else {
+            self.near_step
+        }
+    }
+
     /// The time the next step must not pass: the next valve kink, time event, or `t_end`.
     fn next_stop(&mut self, t: f64) -> f64 {
         self.breakpoints.clear();
@@ -213,21 +249,25 @@ impl<'a> Run<'a> {
         Ok(())
     }
 
-    /// The earliest state event inside the step, if any: (time, trigger). Each event
-    /// function is sampled at the step's ends and midpoint (`ym`, `y1`: the states
-    /// there), so a crossing that goes and comes back within the second half of a step
-    /// is still seen.
+    /// The earliest state event inside the step, if any: its time; `self.due` holds the
+    /// triggers that fire then. Each event function is sampled at the step's ends and
+    /// midpoint (`ym`, `y1`: the states there), so a crossing that goes and comes back
+    /// within the second half of a step is still seen. Events located within
+    /// [`EVENT_TOLERANCE`] of the earliest fire with it, at its time, in the triggers'
+    /// fixed order: two events that coincide by design (the release and the reed switch
+    /// of the reference case) then fire together whatever the last digits of their
+    /// located times, and the step sequence after them does not depend on those digits.
     fn earliest_event(
         &mut self,
         dense: &Dense<N>,
         y0: &[f64; N],
         ym: &[f64; N],
         y1: &[f64; N],
-    ) -> Option<(f64, Trigger)> {
+    ) -> Option<f64> {
         self.control.active(&self.launcher, &mut self.triggers);
+        self.located.clear();
         let (t0, t1) = (dense.t0, dense.t1());
         let tm = 0.5 * (t0 + t1);
-        let mut best: Option<(f64, Trigger)> = None;
         for &trig in &self.triggers {
             let g = |t: f64, y: &[f64; N]| self.control.g(trig, &self.launcher, t, y);
             let g0 = g(t0, y0);
@@ -256,23 +296,28 @@ impl<'a> Run<'a> {
                 bracket.3,
                 EVENT_TOLERANCE,
             );
-            if best.is_none_or(|(tb, _)| te < tb) {
-                best = Some((te, trig));
-            }
+            self.located.push((te, trig));
         }
-        best
+        let first = self.located.iter().map(|&(te, _)| te).reduce(f64::min)?;
+        self.due.clear();
+        self.due.extend(
+            self.located
+                .iter()
+                .filter(|&&(te, _)| te <= first + EVENT_TOLERANCE)
+                .map(|&(_, trig)| trig),
+        );
+        Some(first)
     }
 
-    /// Fire `first` and every other trigger already positive at (t, y); log a series row.
-    fn fire_events(
-        &mut self,
-        first: Option<Trigger>,
-        t: f64,
-        y: &[f64; N],
-    ) -> Result<(), SolverError> {
+    /// Fire the located triggers (`self.due`, when `located`) and every other trigger
+    /// already positive at (t, y); log a series row.
+    fn fire_events(&mut self, located: bool, t: f64, y: &[f64; N]) -> Result<(), SolverError> {
         let logged_before = self.control.events.len();
-        if let Some(trig) = first {
-            self.control.fire(trig, &mut self.launcher, t, y);
+        if located {
+            for i in 0..self.due.len() {
+                let trig = self.due[i];
+                self.control.fire(trig, &mut self.launcher, t, y);
+            }
         }
         self.control.fire_time_events(&mut self.launcher, t, y);
         // Cascades: an event may arm another that already holds (switch ⇒ stop).
@@ -325,6 +370,7 @@ impl<'a> Run<'a> {
                 return Err(SolverError::Cancelled { t: it.t });
             }
             self.meter.step(it.t)?;
+            it.tol.max_step = self.step_limit(&it.y, it.derivative());
             let y0 = it.y;
             let dense = it.step(&self.launcher, until).map_err(|e| match e {
                 StepError::Underflow { t, h } => SolverError::StepUnderflow { t, dt: h },
@@ -343,7 +389,7 @@ impl<'a> Run<'a> {
             dense.at(0.5 * (t0 + t1), &mut ym);
             dense.at(t1, &mut y);
             let event = self.earliest_event(&dense, &y0, &ym, &y);
-            let end = event.map_or(t1, |(te, _)| te);
+            let end = event.unwrap_or(t1);
             if end != t1 {
                 dense.at(0.5 * (t0 + end), &mut ym);
                 dense.at(end, &mut y);
@@ -355,8 +401,8 @@ impl<'a> Run<'a> {
             self.emit_samples(&dense, end)?;
             let receiver = self.launcher.receiver_state(y[ix::RECEIVER_MASS]);
             self.check_physical(end, &last, receiver)?;
-            if let Some((te, trig)) = event {
-                self.fire_events(Some(trig), te, &y)?;
+            if let Some(te) = event {
+                self.fire_events(true, te, &y)?;
                 it.restart(&self.launcher, te, y);
                 return Ok(true);
             }
@@ -366,7 +412,7 @@ impl<'a> Run<'a> {
                 .is_some_and(|te| te <= it.t + 1e-12)
             {
                 let y = it.y;
-                self.fire_events(None, it.t, &y)?;
+                self.fire_events(false, it.t, &y)?;
                 it.restart(&self.launcher, it.t, y);
                 return Ok(true);
             }
@@ -419,6 +465,9 @@ pub fn simulate_with(
     let mut control = Controller::new(case);
     control.start(&mut launcher, &y);
     let tol = tolerances(case, &launcher, &y);
+    let far_step = env_f64("CATAPULT_FAR_STEP", 0.0)
+        .min(case.solver.t_end / 20.0)
+        .max(tol.max_step);
     let recording = !options.metrics_only;
     // The regular rows, counted up front so the columns never reallocate.
     let rows = if recording {
@@ -437,11 +486,15 @@ pub fn simulate_with(
         next_sample: 0.0,
         breakpoints: std::mem::take(&mut scratch.breakpoints),
         triggers: std::mem::take(&mut scratch.triggers),
+        located: std::mem::take(&mut scratch.located),
+        due: Vec::with_capacity(4),
         initial_mass: 0.0,
         initial_energy: 0.0,
         cell_updates: 0,
         meter: Meter::new(budget),
         launcher,
+        near_step: tol.max_step,
+        far_step,
     };
     if let Chambers::Field(field) = &chambers {
         run.launcher.field = Some(field.view());
@@ -543,11 +596,13 @@ pub fn simulate_with(
         stats: Stats {
             steps: it.steps,
             cell_updates: run.cell_updates,
+            rhs_evaluations: it.evaluations,
             wall_time_s: started.elapsed().as_secs_f64(),
         },
     };
     scratch.breakpoints = std::mem::take(&mut run.breakpoints);
     scratch.triggers = std::mem::take(&mut run.triggers);
+    scratch.located = std::mem::take(&mut run.located);
     Ok(RunOutput {
         result,
         series: run.series,

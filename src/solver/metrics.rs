@@ -37,6 +37,10 @@ const ALL: [Quantity; COUNT] = [
     Quantity::BounceBack,
 ];
 
+/// Where the ends of a span are probed for a peak next to them (fraction of the span): a
+/// peak closer to an end than this is missed by at most ½|f''|(0.01 h)².
+const NEAR_END: f64 = 0.01;
+
 /// What the quantities depend on beyond the state: the phase of the sequence.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Phase {
@@ -105,12 +109,22 @@ impl Recorder {
         let (t0, t1) = (dense.t0, end);
         let mid = values(mid, phase, self.tackle_ratio);
         let end = values(last, phase, self.tackle_ratio);
+        // The values just inside the span's ends, taken once a quantity may set a new
+        // extremum: a quantity that still falls toward the start or rises toward the
+        // end (its peak is near an end, on the far side of the midpoint) is searched
+        // too, so its peak is found wherever it falls in the step, not missed when it
+        // lies between the midpoint and an end.
+        let mut inner: Option<([f64; COUNT], [f64; COUNT])> = None;
+        let edge = NEAR_END * (t1 - t0);
         for q in ALL {
             let k = q as usize;
             let (a, m, b) = (self.last[k], mid[k], end[k]);
             let top = a.max(m).max(b);
             if top > self.best[k] {
-                self.best[k] = if m >= a && m >= b {
+                let (near0, near1) =
+                    *inner.get_or_insert_with(|| (eval(t0 + edge), eval(t1 - edge)));
+                let interior = (m >= a && m >= b) || near0[k] > a || near1[k] > b;
+                self.best[k] = if interior {
                     golden_max(|t| eval(t)[k], t0, t1).max(top)
                 } else {
                     top

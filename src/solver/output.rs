@@ -161,6 +161,9 @@ pub struct Stats {
     pub cell_updates: u64,
     /// Wall-clock time of the solve (s).
     pub wall_time_s: f64,
+    /// Right-hand-side evaluations of the launcher's ODE (rejected steps included).
+    #[serde(default)]
+    pub rhs_evaluations: u64,
 }
 
 /// The result summary of a finished case (docs/case-format.md).

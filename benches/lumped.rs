@@ -59,94 +59,9 @@ fn report(what: &str, n: usize, unit: &str, (wall, cpu): (f64, f64)) {
     );
 }
 
-/// The reference case with JSON patches applied (`("a.b.c", value)`), validated.
-fn case_with(patches: &[(&str, serde_json::Value)]) -> Case {
-    let mut doc: serde_json::Value =
-        serde_json::from_str(catapult::case::REFERENCE_CASE_JSON).expect("reference JSON");
-    for (path, value) in patches {
-        let mut slot = &mut doc;
-        for part in path.split('.') {
-            slot = slot
-                .as_object_mut()
-                .expect("patch path through objects")
-                .entry(part)
-                .or_insert(serde_json::json!({}));
-        }
-        *slot = value.clone();
-    }
-    Case::from_value(doc, &Budget::default()).expect("patched case is valid")
-}
-
-/// The reference case and the variants that cover the lumped oracle tests.
-fn oracle_cases() -> Vec<(&'static str, Case)> {
-    use serde_json::json;
-    let iso = |d: f64, port: f64| {
-        let area = 0.8 * std::f64::consts::PI * d * d / 4.0;
-        let psi = (2.0f64 / 2.4).powf(2.4 / 0.8);
-        json!({"sonic_conductance": area * (1.4f64 / (287.05 * 293.15)).sqrt() * psi / 1.185,
-               "critical_ratio": 0.528, "delay": 0.015, "stroke_time": 0.005, "port_radius": port})
-    };
-    vec![
-        ("reference", Case::reference()),
-        (
-            "reopen delay",
-            case_with(&[(
-                "control.rv2_reopen",
-                json!({"trigger": "delay", "time": 0.004}),
-            )]),
-        ),
-        (
-            "reopen position",
-            case_with(&[(
-                "control.rv2_reopen",
-                json!({"trigger": "position", "braking_length": 0.2}),
-            )]),
-        ),
-        (
-            "reopen never",
-            case_with(&[("control.rv2_reopen", json!({"trigger": "never"}))]),
-        ),
-        (
-            "lock",
-            case_with(&[("control.lock_release_pressure", json!(3.0e5))]),
-        ),
-        (
-            "cap side",
-            case_with(&[
-                ("cylinder.drive_side", json!("cap")),
-                ("valves.rv2.port_radius", json!(0.1)),
-            ]),
-        ),
-        (
-            "iso 6358",
-            case_with(&[
-                ("valves.supply", iso(0.05, 0.1)),
-                ("valves.rv1", iso(0.03, 0.1)),
-                ("valves.rv2", iso(0.06, 0.0)),
-            ]),
-        ),
-        (
-            "rail losses",
-            case_with(&[
-                ("mechanics.rail_friction", json!(0.05)),
-                ("mechanics.tackle_efficiency", json!(0.9)),
-                ("mechanics.rail_angle_deg", json!(10.0)),
-            ]),
-        ),
-        (
-            "wall heat",
-            case_with(&[("cylinder.heat_transfer_coefficient", json!(50.0))]),
-        ),
-        (
-            "braking 0.35",
-            case_with(&[("control.braking_length", json!(0.35))]),
-        ),
-        (
-            "braking 2.0",
-            case_with(&[("control.braking_length", json!(2.0))]),
-        ),
-    ]
-}
+#[path = "../tests/physics/oracle_cases.rs"]
+mod oracle_cases;
+use oracle_cases::oracle_cases;
 
 const METRICS: [&str; 15] = [
     "uav_exit_speed",

@@ -77,10 +77,6 @@ struct Run<'a> {
     initial_energy: f64,
     cell_updates: u64,
     meter: Meter<'a>,
-    /// The step limit while a cover is within reach (half an end-stop contact period),
-    /// and elsewhere.
-    near_step: f64,
-    far_step: f64,
 }
 
 fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N]) -> Tolerances {
@@ -127,15 +123,7 @@ fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N]) -> Tolerances {
         atol,
         max_step: (0.5 * contact).min(5e-3).min(case.solver.t_end / 20.0),
         min_step: 1e-13,
-        beta: env_f64("CATAPULT_PI_BETA", 0.0),
     }
-}
-
-fn env_f64(name: &str, default: f64) -> f64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
 }
 
 fn sample(s: &Snapshot, t: f64, tackle_ratio: f64) -> Sample {
@@ -190,25 +178,6 @@ impl<'a> Run<'a> {
             return Err(bad("piston", "position (m)", s.x));
         }
         Ok(())
-    }
-
-    /// The largest step from state `y` (derivative `dy`): half a contact period while a
-    /// cover is within reach of the next step (a contact must not start and end inside
-    /// one step unseen), the far limit when the piston cannot reach a cover within it
-    /// even at twice its present speed and acceleration.
-    fn step_limit(&self, y: &[f64; N], dy: &[f64; N]) -> f64 {
-        if self.far_step <= self.near_step {
-            return self.near_step;
-        }
-        let (x, v, a) = (y[ix::X], y[ix::V], dy[ix::V]);
-        let gap = x.min(self.case.cylinder.stroke - x);
-        let h = self.far_step;
-        let reach = v.abs() * h + 0.5 * a.abs() * h * h;
-        if gap > 2.0 * reach {
-            self.far_step
-        } else {
-            self.near_step
-        }
     }
 
     /// The time the next step must not pass: the next valve kink, time event, or `t_end`.
@@ -370,7 +339,6 @@ impl<'a> Run<'a> {
                 return Err(SolverError::Cancelled { t: it.t });
             }
             self.meter.step(it.t)?;
-            it.tol.max_step = self.step_limit(&it.y, it.derivative());
             let y0 = it.y;
             let dense = it.step(&self.launcher, until).map_err(|e| match e {
                 StepError::Underflow { t, h } => SolverError::StepUnderflow { t, dt: h },
@@ -465,9 +433,6 @@ pub fn simulate_with(
     let mut control = Controller::new(case);
     control.start(&mut launcher, &y);
     let tol = tolerances(case, &launcher, &y);
-    let far_step = env_f64("CATAPULT_FAR_STEP", 0.0)
-        .min(case.solver.t_end / 20.0)
-        .max(tol.max_step);
     let recording = !options.metrics_only;
     // The regular rows, counted up front so the columns never reallocate.
     let rows = if recording {
@@ -493,8 +458,6 @@ pub fn simulate_with(
         cell_updates: 0,
         meter: Meter::new(budget),
         launcher,
-        near_step: tol.max_step,
-        far_step,
     };
     if let Chambers::Field(field) = &chambers {
         run.launcher.field = Some(field.view());

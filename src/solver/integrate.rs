@@ -24,9 +24,6 @@ pub struct Tolerances {
     pub max_step: f64,
     /// Smallest step before giving up (s).
     pub min_step: f64,
-    /// The step controller's memory (Hairer's PI controller, β; 0 for the plain I
-    /// controller).
-    pub beta: f64,
 }
 
 // Dormand–Prince coefficients.
@@ -125,8 +122,6 @@ pub struct Integrator<const N: usize> {
     pub evaluations: u64,
     /// Rejected step attempts so far.
     pub rejected: u64,
-    /// The error norm of the last accepted step (the PI controller's memory).
-    err_prev: f64,
 }
 
 impl<const N: usize> Integrator<N> {
@@ -140,7 +135,6 @@ impl<const N: usize> Integrator<N> {
             steps: 0,
             evaluations: 0,
             rejected: 0,
-            err_prev: 1e-4,
         };
         me.restart(sys, t, y);
         me
@@ -154,12 +148,6 @@ impl<const N: usize> Integrator<N> {
         sys.rhs(t, &self.y, &mut self.dy);
         self.evaluations += 1;
         self.h = self.initial_step(sys);
-        self.err_prev = 1e-4;
-    }
-
-    /// The derivative at the current state.
-    pub fn derivative(&self) -> &[f64; N] {
-        &self.dy
     }
 
     fn scale(&self, i: usize, a: f64, b: f64) -> f64 {
@@ -277,17 +265,12 @@ impl<const N: usize> Integrator<N> {
                 }
                 continue;
             }
-            let beta = self.tol.beta;
             let factor = if err == 0.0 {
                 5.0
-            } else if beta > 0.0 {
-                let alpha = 0.2 - 0.75 * beta;
-                (0.9 * err.powf(-alpha) * self.err_prev.powf(beta)).clamp(0.2, 5.0)
             } else {
                 (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
             };
             if err <= 1.0 {
-                self.err_prev = err.max(1e-4);
                 let mut r = [[0.0; N]; 5];
                 for i in 0..N {
                     let dy = y_new[i] - y[i];
@@ -379,7 +362,6 @@ mod tests {
             atol: [rtol; 32],
             max_step: 1.0,
             min_step: 1e-14,
-            beta: 0.0,
         }
     }
 

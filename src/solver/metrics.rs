@@ -120,7 +120,9 @@ impl Recorder {
             let k = q as usize;
             let (a, m, b) = (self.last[k], mid[k], end[k]);
             let top = a.max(m).max(b);
-            if top > self.best[k] {
+            // A quantity whose extremum so far is the start of this span may rise above
+            // it inside the span even if the three samples do not.
+            if top > self.best[k] || a >= self.best[k] {
                 let (near0, near1) =
                     *inner.get_or_insert_with(|| (eval(t0 + edge), eval(t1 - edge)));
                 let interior = (m >= a && m >= b) || near0[k] > a || near1[k] > b;

@@ -2,28 +2,14 @@
 //! tolerance. The reference metrics come from an independent implementation of
 //! docs/model.md (`tests/data/reference.expected.json`).
 
-use catapult::case::{Budget, Case};
+use catapult::case::Case;
+use catapult::solver::batch;
 use catapult::solver::{self, EventKind, RunOutput, SolverError};
 use serde_json::{json, Value};
 
 const GAMMA: f64 = 1.4;
 
-/// The reference case with JSON patches applied (`("a.b.c", value)`), validated.
-fn case_with(patches: &[(&str, Value)]) -> Case {
-    let mut doc: Value = serde_json::from_str(catapult::case::REFERENCE_CASE_JSON).unwrap();
-    for (path, value) in patches {
-        let mut slot = &mut doc;
-        for part in path.split('.') {
-            slot = slot
-                .as_object_mut()
-                .expect("patch path through objects")
-                .entry(part)
-                .or_insert(json!({}));
-        }
-        *slot = value.clone();
-    }
-    Case::from_value(doc, &Budget::default()).expect("patched case is valid")
-}
+use super::oracle_cases::{case_with, iso6358_equivalent, oracle_cases};
 
 fn run(case: &Case) -> RunOutput {
     solver::run(case, &Default::default()).expect("run succeeds")
@@ -37,34 +23,87 @@ fn event_time(out: &RunOutput, kind: EventKind) -> Option<f64> {
         .map(|e| e.t)
 }
 
-/// Source: reference.expected.json ("exit speed and times within 1%, pressures and impact
-/// speed within a few %"): 1% on speeds and times, 3% on the rest.
+/// Source: reference.expected.json, an independent implementation (LSODA, rtol 1e-8).
+/// Measured agreement (relative): exit speed 1.8e-7, release and switch time 7.0e-6 (the
+/// file gives 6 digits: 0.401228 against 0.4012308), peak rod and impact speed 9.9e-8,
+/// bounce-back 3.5e-6, after-release overload 7.8e-8, peak cushion pressure 1.4e-6,
+/// minimum drive pressure 9.9e-6, final position 4.2e-6, air used 2.8e-7: 2e-5 on these;
+/// the launch overload 2.0e-4 (its peak is at the supply valve's opening, where the two
+/// implementations' valve start differs most): 3e-4 on it. Both far inside the 0.1% that
+/// issue 16 asks for.
 #[test]
 fn reference_agrees_with_independent_implementation() {
     let expected: Value =
         serde_json::from_str(include_str!("../data/reference.expected.json")).unwrap();
     let got = run(&Case::reference()).result.metrics;
-    let one_percent = [
-        "uav_exit_speed",
-        "release_time",
-        "switch_time",
-        "peak_rod_speed",
-    ];
     for (name, want) in expected["metrics"].as_object().unwrap() {
         let want = want.as_f64().unwrap();
         let value = got
             .get(name)
             .unwrap_or_else(|| panic!("metric {name} missing"));
-        let tol = if one_percent.contains(&name.as_str()) {
-            0.01
+        let tol = if name == "peak_overload_launch_g" {
+            3e-4
         } else {
-            0.03
+            2e-5
         };
         let err = (value - want).abs() / want.abs();
         assert!(
             err <= tol,
             "{name}: got {value}, expected {want} (rel. error {err:.2e} > {tol})"
         );
+    }
+}
+
+/// Issue 12's "the answers are unchanged", restated against converged values: each
+/// metric of the reference case and of the ten oracle variants (`oracle_cases`) at the
+/// default tolerance (rtol 1e-8) agrees with the same case at rtol 1e-11 (converged: it
+/// differs from rtol 1e-12 by at most 4e-9 relative, `cargo bench --bench lumped --
+/// --converge`) to 1e-6 relative, or, where the integration error at rtol 1e-8 was
+/// already larger before this change, to that error (the worst over the cases,
+/// docs/performance.md): bounce-back 1.1e-5 (1.0e-5 before), minimum drive pressure
+/// after the switch 1.4e-5 (1.3e-5), final position 1.0e-5 (9.9e-6), peak cushion
+/// pressure 5e-5 (4.7e-5 now; 1.4e-3 before, when a peak between a step's midpoint and
+/// its end was missed). These four are set in the rebound after the stop, where the
+/// step sequence at rtol 1e-8 leaves errors of 1e-6–1e-5.
+#[test]
+fn metrics_agree_with_their_converged_values() {
+    let tolerance = |name: &str| match name {
+        "bounce_back" => 1.1e-5,
+        "min_drive_pressure_after_switch" => 1.4e-5,
+        "final_position" => 1.0e-5,
+        "peak_cushion_pressure" => 5e-5,
+        _ => 1e-6,
+    };
+    let names = [
+        "uav_exit_speed",
+        "release_time",
+        "switch_time",
+        "peak_rod_speed",
+        "impact_speed",
+        "bounce_back",
+        "peak_overload_launch_g",
+        "peak_overload_after_release_g",
+        "min_overload_g",
+        "peak_cushion_pressure",
+        "min_drive_pressure_after_switch",
+        "final_position",
+        "air_used",
+    ];
+    let mut workspace = batch::Workspace::default();
+    for (case_name, case) in oracle_cases() {
+        assert_eq!(case.solver.rtol, 1e-8, "the default tolerance");
+        let got = batch::run_metrics(&case, &mut workspace).unwrap().metrics;
+        let mut tight = case.clone();
+        tight.solver.rtol = 1e-11;
+        let want = batch::run_metrics(&tight, &mut workspace).unwrap().metrics;
+        for name in names {
+            let (g, w) = (got.get(name).unwrap(), want.get(name).unwrap());
+            let err = (g - w).abs() / w.abs();
+            assert!(
+                err <= tolerance(name),
+                "{case_name}: {name} = {g} at rtol 1e-8, {w} converged: rel. error {err:.2e}"
+            );
+        }
     }
 }
 
@@ -372,18 +411,10 @@ fn cap_side_drive_launches_faster() {
 /// the nozzle valves (the laws differ only in the subsonic shape).
 #[test]
 fn iso6358_valves_match_equivalent_nozzles() {
-    let equiv = |d: f64| {
-        let area = 0.8 * std::f64::consts::PI * d * d / 4.0;
-        let psi = (2.0 / (GAMMA + 1.0)).powf((GAMMA + 1.0) / (2.0 * (GAMMA - 1.0)));
-        json!({"sonic_conductance": area * (GAMMA / (287.05 * 293.15)).sqrt() * psi / 1.185,
-               "critical_ratio": 0.528, "delay": 0.015, "stroke_time": 0.005, "port_radius": 0.1})
-    };
-    let mut rv2 = equiv(0.06);
-    rv2["port_radius"] = json!(0.0);
     let case = case_with(&[
-        ("valves.supply", equiv(0.05)),
-        ("valves.rv1", equiv(0.03)),
-        ("valves.rv2", rv2),
+        ("valves.supply", iso6358_equivalent(0.05, 0.1)),
+        ("valves.rv1", iso6358_equivalent(0.03, 0.1)),
+        ("valves.rv2", iso6358_equivalent(0.06, 0.0)),
     ]);
     let iso = run(&case).result.metrics.uav_exit_speed.unwrap();
     let nozzle = run(&Case::reference())

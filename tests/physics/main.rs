@@ -10,3 +10,4 @@ mod axisym_lumped_agreement;
 mod axisym_riemann;
 mod field_driver;
 mod lumped_oracles;
+mod oracle_cases;

@@ -110,22 +110,23 @@ impl Recorder {
         let mid = values(mid, phase, self.tackle_ratio);
         let end = values(last, phase, self.tackle_ratio);
         // The values just inside the span's ends, taken once a quantity may set a new
-        // extremum: a quantity that still falls toward the start or rises toward the
-        // end (its peak is near an end, on the far side of the midpoint) is searched
-        // too, so its peak is found wherever it falls in the step, not missed when it
-        // lies between the midpoint and an end.
-        let mut inner: Option<([f64; COUNT], [f64; COUNT])> = None;
+        // extremum: a quantity that rises from the start and falls toward the end has
+        // its peak inside the span even when the midpoint is below an end (the peak lies
+        // between the midpoint and that end), and is searched too, so its peak is found
+        // wherever it falls in the step.
         let edge = NEAR_END * (t1 - t0);
+        let (mut near0, mut near1) = (None, None);
         for q in ALL {
             let k = q as usize;
             let (a, m, b) = (self.last[k], mid[k], end[k]);
             let top = a.max(m).max(b);
             // A quantity whose extremum so far is the start of this span may rise above
             // it inside the span even if the three samples do not.
-            if top > self.best[k] || a >= self.best[k] {
-                let (near0, near1) =
-                    *inner.get_or_insert_with(|| (eval(t0 + edge), eval(t1 - edge)));
-                let interior = (m >= a && m >= b) || near0[k] > a || near1[k] > b;
+            let best = self.best[k];
+            if top > best || (a == best && a > f64::NEG_INFINITY) {
+                let interior = (m >= a && m >= b && (top > best || m > a))
+                    || (near1.get_or_insert_with(|| eval(t1 - edge))[k] > b
+                        && near0.get_or_insert_with(|| eval(t0 + edge))[k] > a);
                 self.best[k] = if interior {
                     golden_max(|t| eval(t)[k], t0, t1).max(top)
                 } else {

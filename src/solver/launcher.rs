@@ -7,7 +7,7 @@ use super::chambers::{ChambersView, GasState};
 use super::integrate::System;
 use super::lumped::LumpedChamber;
 use super::mechanics::{Forces, Mechanics, MechanicsMode};
-use super::valves::{Actuator, GasProps, Orifice};
+use super::valves::{Actuator, GasProps, Orifice, Power};
 use crate::case::Case;
 
 /// Length of the state vector.
@@ -151,6 +151,17 @@ pub struct Launcher {
     receiver_temperature0: f64,
     /// Frozen chamber states of a field model; `None` for lumped chambers.
     pub field: Option<ChambersView>,
+    /// The right-hand side's powers (the valves' r^(1/γ), the receiver's (m/m₀)^(γ−1)),
+    /// each from the last exact one by a series while its argument stays near it.
+    powers: Powers,
+}
+
+#[derive(Debug, Clone)]
+struct Powers {
+    supply: Power,
+    rv1: Power,
+    rv2: Power,
+    receiver: Power,
 }
 
 impl Launcher {
@@ -190,6 +201,12 @@ impl Launcher {
             receiver_mass0: rec.pressure * rec.volume / (gas.r * t_rec),
             receiver_temperature0: t_rec,
             field: None,
+            powers: Powers {
+                supply: Power::new(1.0 / gas.gamma),
+                rv1: Power::new(1.0 / gas.gamma),
+                rv2: Power::new(1.0 / gas.gamma),
+                receiver: Power::new(gas.gamma - 1.0),
+            },
         }
     }
 
@@ -220,8 +237,14 @@ impl Launcher {
 
     /// Receiver state from its mass: isentropic blowdown T = T₀ (m/m₀)^(γ−1).
     pub fn receiver_state(&self, mass: f64) -> GasState {
+        self.receiver_state_with(mass, None)
+    }
+
+    /// [`Launcher::receiver_state`] with the power from `power` (exponent γ − 1).
+    fn receiver_state_with(&self, mass: f64, power: Option<&Power>) -> GasState {
+        let ratio = mass.max(0.0) / self.receiver_mass0;
         let t = self.receiver_temperature0
-            * (mass.max(0.0) / self.receiver_mass0).powf(self.gas.gamma - 1.0);
+            * power.map_or_else(|| ratio.powf(self.gas.gamma - 1.0), |p| p.pow(ratio));
         GasState {
             p: mass * self.gas.r * t / self.receiver_volume,
             t,
@@ -319,16 +342,29 @@ impl Launcher {
         let f_supply = supply_act.fraction(t);
         let f_rv1 = rv1_act.fraction(t);
         let f_rv2 = rv2_act.fraction(t);
+        // The right-hand side (`receiver` false) takes its powers from the series; the
+        // series rows (`receiver` true) from `powf`, so recording a series does not
+        // change the run.
+        let powers = (!receiver).then_some(&self.powers);
         let receiver = if receiver || f_supply > 0.0 {
-            self.receiver_state(y[ix::RECEIVER_MASS])
+            self.receiver_state_with(y[ix::RECEIVER_MASS], powers.map(|p| &p.receiver))
         } else {
             GasState::default()
         };
         // The check valve makes the supply one-way: receiver → drive only.
-        let mdot_supply = supply.mass_flow(g, f_supply, receiver.p, receiver.t, ch.port_supply.p);
+        let mdot_supply = supply.mass_flow_with(
+            g,
+            powers.map(|p| &p.supply),
+            f_supply,
+            receiver.p,
+            receiver.t,
+            ch.port_supply.p,
+        );
         let (p1, p2) = (ch.port_rv1, ch.port_rv2);
-        let mdot_rv1 = rv1.exchange(g, f_rv1, atm.p, atm.t, p1.p, p1.t);
-        let mdot_rv2 = rv2.exchange(g, f_rv2, atm.p, atm.t, p2.p, p2.t);
+        let mdot_rv1 =
+            rv1.exchange_with(g, powers.map(|p| &p.rv1), f_rv1, atm.p, atm.t, p1.p, p1.t);
+        let mdot_rv2 =
+            rv2.exchange_with(g, powers.map(|p| &p.rv2), f_rv2, atm.p, atm.t, p2.p, p2.t);
         let enthalpy = |mdot: f64, inside: GasState| {
             let t_up = if mdot > 0.0 { atm.t } else { inside.t };
             mdot * g.cp * t_up

@@ -50,20 +50,77 @@ impl GasProps {
     }
 
     /// ψ(max(r, r*)): the choked value and the laminar edge are precomputed, so only a
-    /// subsonic ratio strictly inside (r*, 1) costs its one `powf`.
-    fn psi(&self, ratio: f64) -> f64 {
+    /// subsonic ratio strictly inside (r*, 1) costs its power r^(1/γ), from `power`
+    /// (a [`Power`] of exponent 1/γ) when given, else from one `powf`.
+    fn psi(&self, ratio: f64, power: Option<&Power>) -> f64 {
         if ratio <= self.critical_ratio {
             self.psi_critical
         } else {
-            psi_at(self.gamma, ratio)
+            let s = power.map_or_else(|| ratio.powf(1.0 / self.gamma), |p| p.pow(ratio));
+            psi_from(ratio, s)
         }
+    }
+}
+
+/// Terms of [`Power`]'s binomial series.
+const POWER_TERMS: usize = 8;
+/// How far (relative) [`Power`] takes an argument from its last exact power.
+const POWER_RADIUS: f64 = 1e-2;
+
+/// x^a for a fixed exponent a and x > 0, without `powf` while x stays within 1% of the
+/// last argument it computed exactly: x^a = x₀^a (1 + d)^a with d = x/x₀ − 1, the
+/// binomial series to d⁸ (truncation below C(a, 9)·1e-18, far under an ulp; the result
+/// is within a few ulp of `powf`). A right-hand side evaluates its valves' ratios and
+/// the receiver's mass at nearby states, so most of its powers come from the series.
+#[derive(Debug, Clone)]
+pub struct Power {
+    exponent: f64,
+    /// C(a, k) for k = 1..=POWER_TERMS.
+    coefficients: [f64; POWER_TERMS],
+    /// (x₀, x₀^a) of the last exact power (NaN before the first).
+    last: std::cell::Cell<(f64, f64)>,
+}
+
+impl Power {
+    pub fn new(exponent: f64) -> Power {
+        let mut coefficients = [0.0; POWER_TERMS];
+        let mut c = 1.0;
+        for (k, slot) in coefficients.iter_mut().enumerate() {
+            c *= (exponent - k as f64) / (k + 1) as f64;
+            *slot = c;
+        }
+        Power {
+            exponent,
+            coefficients,
+            last: std::cell::Cell::new((f64::NAN, f64::NAN)),
+        }
+    }
+
+    pub fn pow(&self, x: f64) -> f64 {
+        let (x0, y0) = self.last.get();
+        let d = x / x0 - 1.0;
+        if d.abs() <= POWER_RADIUS {
+            let c = &self.coefficients;
+            let mut sum = c[POWER_TERMS - 1];
+            for k in (0..POWER_TERMS - 1).rev() {
+                sum = c[k] + d * sum;
+            }
+            return y0 + y0 * (d * sum);
+        }
+        let y = x.powf(self.exponent);
+        self.last.set((x, y));
+        y
     }
 }
 
 /// ψ(r) = sqrt(r^(2/γ) − r^((γ+1)/γ)) for r* ≤ r ≤ 1: both powers from one `powf`
 /// (r^(2/γ) = s², r^((γ+1)/γ) = r·s with s = r^(1/γ)).
 fn psi_at(gamma: f64, ratio: f64) -> f64 {
-    let s = ratio.powf(1.0 / gamma);
+    psi_from(ratio, ratio.powf(1.0 / gamma))
+}
+
+/// ψ(r) from s = r^(1/γ).
+fn psi_from(ratio: f64, s: f64) -> f64 {
     (s * s - ratio * s).max(0.0).sqrt()
 }
 
@@ -98,23 +155,38 @@ impl Orifice {
     /// Mass flow (kg/s, ≥ 0) from upstream (`p_up` Pa, `t_up` K) to downstream `p_down`
     /// at open fraction `f`. Zero when `p_down ≥ p_up`.
     pub fn mass_flow(&self, gas: &GasProps, f: f64, p_up: f64, t_up: f64, p_down: f64) -> f64 {
+        self.mass_flow_with(gas, None, f, p_up, t_up, p_down)
+    }
+
+    /// [`Orifice::mass_flow`] with the nozzle's power r^(1/γ) from `power` (exponent 1/γ).
+    pub fn mass_flow_with(
+        &self,
+        gas: &GasProps,
+        power: Option<&Power>,
+        f: f64,
+        p_up: f64,
+        t_up: f64,
+        p_down: f64,
+    ) -> f64 {
         if f <= 0.0 || p_up <= 0.0 || p_down >= p_up {
             return 0.0;
         }
         let ratio = (p_down / p_up).max(0.0);
         if ratio > LAMINAR_RATIO {
             // Linear in (1 − r) from the value at the laminar-zone edge.
-            let edge = self.turbulent_flow(gas, f, p_up, t_up, LAMINAR_RATIO, true);
+            let edge = self.turbulent_flow(gas, None, f, p_up, t_up, LAMINAR_RATIO, true);
             return edge * (1.0 - ratio) / (1.0 - LAMINAR_RATIO);
         }
-        self.turbulent_flow(gas, f, p_up, t_up, ratio, false)
+        self.turbulent_flow(gas, power, f, p_up, t_up, ratio, false)
     }
 
     /// The turbulent law at `ratio`; `edge` says `ratio` is the laminar-zone edge (whose
     /// ψ is precomputed).
+    #[allow(clippy::too_many_arguments)]
     fn turbulent_flow(
         &self,
         gas: &GasProps,
+        power: Option<&Power>,
         f: f64,
         p_up: f64,
         t_up: f64,
@@ -126,7 +198,7 @@ impl Orifice {
                 let psi = if edge {
                     gas.psi_laminar
                 } else {
-                    gas.psi(ratio)
+                    gas.psi(ratio, power)
                 };
                 f * area * p_up * gas.nozzle_coef / t_up.sqrt() * psi
             }
@@ -147,10 +219,25 @@ impl Orifice {
 
     /// Signed mass flow (kg/s) from side a to side b, either way (a valve to atmosphere).
     pub fn exchange(&self, gas: &GasProps, f: f64, p_a: f64, t_a: f64, p_b: f64, t_b: f64) -> f64 {
+        self.exchange_with(gas, None, f, p_a, t_a, p_b, t_b)
+    }
+
+    /// [`Orifice::exchange`] with the nozzle's power from `power` (exponent 1/γ).
+    #[allow(clippy::too_many_arguments)]
+    pub fn exchange_with(
+        &self,
+        gas: &GasProps,
+        power: Option<&Power>,
+        f: f64,
+        p_a: f64,
+        t_a: f64,
+        p_b: f64,
+        t_b: f64,
+    ) -> f64 {
         if p_a >= p_b {
-            self.mass_flow(gas, f, p_a, t_a, p_b)
+            self.mass_flow_with(gas, power, f, p_a, t_a, p_b)
         } else {
-            -self.mass_flow(gas, f, p_b, t_b, p_a)
+            -self.mass_flow_with(gas, power, f, p_b, t_b, p_a)
         }
     }
 }

@@ -63,24 +63,6 @@ fn report(what: &str, n: usize, unit: &str, (wall, cpu): (f64, f64)) {
 mod oracle_cases;
 use oracle_cases::oracle_cases;
 
-const METRICS: [&str; 15] = [
-    "uav_exit_speed",
-    "release_time",
-    "switch_time",
-    "peak_rod_speed",
-    "impact_speed",
-    "bounce_back",
-    "peak_overload_launch_g",
-    "peak_overload_after_release_g",
-    "min_overload_g",
-    "peak_cushion_pressure",
-    "min_drive_pressure_after_switch",
-    "final_position",
-    "air_used",
-    "mass_balance_error",
-    "energy_balance_error",
-];
-
 /// `--converge`: each oracle case's metrics at the default tolerance and at tighter
 /// ones, as relative differences from the tightest (the converged value).
 fn converge() {
@@ -101,7 +83,7 @@ fn converge() {
             .collect();
         println!("## {name}: steps/rhs {}", stats.join(" "));
         let best = results.last().expect("a tolerance");
-        for metric in METRICS {
+        for metric in catapult::solver::Metrics::NAMES {
             let Some(want) = best.metrics.get(metric) else {
                 continue;
             };

@@ -314,6 +314,21 @@ impl Actuator {
 mod tests {
     use super::*;
 
+    #[test]
+    fn power_series_agrees_with_powf() {
+        // Arguments that drift slowly (as a right-hand side's do), jump, and come back:
+        // every power within 1e-15 relative of powf, from the series or exact.
+        for a in [1.0 / 1.4, 0.4, 1.0 / 1.67] {
+            let p = Power::new(a);
+            let mut x: f64 = 0.6;
+            for i in 0..2000 {
+                x *= if i % 500 == 499 { 1.7 } else { 1.0 - 3e-4 };
+                let want = x.powf(a);
+                assert!((p.pow(x) / want - 1.0).abs() < 1e-15, "{x}^{a}");
+            }
+        }
+    }
+
     fn air() -> GasProps {
         GasProps::new(&Gas::default())
     }

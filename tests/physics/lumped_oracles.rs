@@ -74,21 +74,6 @@ fn metrics_agree_with_their_converged_values() {
         "peak_cushion_pressure" => 5e-5,
         _ => 1e-6,
     };
-    let names = [
-        "uav_exit_speed",
-        "release_time",
-        "switch_time",
-        "peak_rod_speed",
-        "impact_speed",
-        "bounce_back",
-        "peak_overload_launch_g",
-        "peak_overload_after_release_g",
-        "min_overload_g",
-        "peak_cushion_pressure",
-        "min_drive_pressure_after_switch",
-        "final_position",
-        "air_used",
-    ];
     let mut workspace = batch::Workspace::default();
     for (case_name, case) in oracle_cases() {
         assert_eq!(case.solver.rtol, 1e-8, "the default tolerance");
@@ -96,7 +81,11 @@ fn metrics_agree_with_their_converged_values() {
         let mut tight = case.clone();
         tight.solver.rtol = 1e-11;
         let want = batch::run_metrics(&tight, &mut workspace).unwrap().metrics;
-        for name in names {
+        // The balance errors are round-off measures, checked on their own above.
+        for name in catapult::solver::Metrics::NAMES
+            .into_iter()
+            .filter(|n| !n.ends_with("balance_error"))
+        {
             let (g, w) = (got.get(name).unwrap(), want.get(name).unwrap());
             let err = (g - w).abs() / w.abs();
             assert!(

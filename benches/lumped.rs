@@ -10,6 +10,10 @@
 //! - `catapult run examples/reference.json` as whole processes, in a loop.
 //!
 //! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N]`.
+//!
+//! `cargo bench --bench lumped -- --converge` instead tabulates the metrics of the
+//! reference case and of the lumped oracle variants at rtol 1e-8 … 1e-12, as relative
+//! distances from the value at 1e-12 (docs/performance.md, "The converged reference").
 
 use catapult::case::{Budget, Case};
 use catapult::optimise::{run_study, LocalEvaluator, Study, StudyHooks};

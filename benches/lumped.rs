@@ -10,6 +10,10 @@
 //! - `catapult run examples/reference.json` as whole processes, in a loop.
 //!
 //! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N]`.
+//!
+//! `cargo bench --bench lumped -- --converge` instead tabulates the metrics of the
+//! reference case and of the lumped oracle variants at rtol 1e-8 … 1e-12, as relative
+//! distances from the value at 1e-12 (docs/performance.md, "The converged reference").
 
 use catapult::case::{Budget, Case};
 use catapult::optimise::{run_study, LocalEvaluator, Study, StudyHooks};
@@ -59,7 +63,51 @@ fn report(what: &str, n: usize, unit: &str, (wall, cpu): (f64, f64)) {
     );
 }
 
+#[path = "../tests/physics/oracle_cases.rs"]
+mod oracle_cases;
+use oracle_cases::oracle_cases;
+
+/// `--converge`: each oracle case's metrics at the default tolerance and at tighter
+/// ones, as relative differences from the tightest (the converged value).
+fn converge() {
+    let tolerances = [1e-8, 1e-9, 1e-10, 1e-11, 1e-12];
+    let mut workspace = batch::Workspace::default();
+    for (name, case) in oracle_cases() {
+        let results: Vec<_> = tolerances
+            .iter()
+            .map(|&rtol| {
+                let mut c = case.clone();
+                c.solver.rtol = rtol;
+                batch::run_metrics(&c, &mut workspace).expect("run")
+            })
+            .collect();
+        let stats: Vec<String> = results
+            .iter()
+            .map(|r| format!("{}/{}", r.stats.steps, r.stats.rhs_evaluations))
+            .collect();
+        println!("## {name}: steps/rhs {}", stats.join(" "));
+        let best = results.last().expect("a tolerance");
+        for metric in catapult::solver::Metrics::NAMES {
+            let Some(want) = best.metrics.get(metric) else {
+                continue;
+            };
+            let errs: Vec<String> = results
+                .iter()
+                .map(|r| {
+                    let got = r.metrics.get(metric).unwrap_or(f64::NAN);
+                    format!("{:9.1e}", (got - want).abs() / want.abs().max(1e-300))
+                })
+                .collect();
+            println!("{metric:32} {want:>22.15e} {}", errs.join(" "));
+        }
+    }
+}
+
 fn main() {
+    if std::env::args().any(|a| a == "--converge") {
+        converge();
+        return;
+    }
     let case = Case::reference();
     let runs = arg("--runs").unwrap_or(3000);
 

@@ -120,6 +120,8 @@ pub struct Integrator<const N: usize> {
     pub steps: u64,
     /// Right-hand-side evaluations so far.
     pub evaluations: u64,
+    /// Rejected step attempts so far.
+    pub rejected: u64,
 }
 
 impl<const N: usize> Integrator<N> {
@@ -132,6 +134,7 @@ impl<const N: usize> Integrator<N> {
             tol,
             steps: 0,
             evaluations: 0,
+            rejected: 0,
         };
         me.restart(sys, t, y);
         me
@@ -291,6 +294,7 @@ impl<const N: usize> Integrator<N> {
                 self.steps += 1;
                 return Ok(Dense { t0: t, h, r });
             }
+            self.rejected += 1;
             self.h = h * factor.min(1.0);
         }
     }

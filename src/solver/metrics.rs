@@ -37,6 +37,10 @@ const ALL: [Quantity; COUNT] = [
     Quantity::BounceBack,
 ];
 
+/// Where the ends of a span are probed for a peak next to them (fraction of the span): a
+/// peak closer to an end than this is missed by at most ½|f''|(0.01 h)².
+const NEAR_END: f64 = 0.01;
+
 /// What the quantities depend on beyond the state: the phase of the sequence.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Phase {
@@ -105,12 +109,25 @@ impl Recorder {
         let (t0, t1) = (dense.t0, end);
         let mid = values(mid, phase, self.tackle_ratio);
         let end = values(last, phase, self.tackle_ratio);
+        // The values just inside the span's ends, taken once a quantity may set a new
+        // extremum: a quantity that rises from the start and falls toward the end has
+        // its peak inside the span even when the midpoint is below an end (the peak lies
+        // between the midpoint and that end), and is searched too, so its peak is found
+        // wherever it falls in the step.
+        let edge = NEAR_END * (t1 - t0);
+        let (mut near0, mut near1) = (None, None);
         for q in ALL {
             let k = q as usize;
             let (a, m, b) = (self.last[k], mid[k], end[k]);
             let top = a.max(m).max(b);
-            if top > self.best[k] {
-                self.best[k] = if m >= a && m >= b {
+            // A quantity whose extremum so far is the start of this span may rise above
+            // it inside the span even if the three samples do not.
+            let best = self.best[k];
+            if top > best || (a == best && a > f64::NEG_INFINITY) {
+                let interior = (m >= a && m >= b && (top > best || m > a))
+                    || (near1.get_or_insert_with(|| eval(t1 - edge))[k] > b
+                        && near0.get_or_insert_with(|| eval(t0 + edge))[k] > a);
+                self.best[k] = if interior {
                     golden_max(|t| eval(t)[k], t0, t1).max(top)
                 } else {
                     top

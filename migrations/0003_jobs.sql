@@ -19,6 +19,9 @@ CREATE TABLE jobs (
     attempts         INTEGER NOT NULL DEFAULT 0,
     crashes          INTEGER NOT NULL DEFAULT 0
 );
+-- The claim's order (priority, then arrival), the counts by status, and a kind's list
+-- (newest first) and its records of the last hour: each an index walk, never a sort.
+CREATE INDEX jobs_by_claim ON jobs (kind, status, priority DESC, created_at);
 CREATE INDEX jobs_by_status ON jobs (status, kind);
 CREATE INDEX jobs_by_kind_created ON jobs (kind, created_at);
 

@@ -38,6 +38,15 @@ impl Kind for Cases {
         state.events.case(&h.id, h.status.as_str(), h.progress);
     }
 
+    fn announce_new(state: &AppState, id: &str, status: JobStatus) {
+        let progress = if status == JobStatus::Succeeded {
+            1.0
+        } else {
+            0.0
+        };
+        state.events.case(id, status.as_str(), progress);
+    }
+
     async fn result(state: &AppState, job: &CaseRow) -> Result<Value, ApiError> {
         if job.header.status != JobStatus::Succeeded {
             return Ok(Value::Null);

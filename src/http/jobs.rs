@@ -28,6 +28,8 @@ pub(super) trait Kind: Send + Sync + 'static {
     fn parse(state: &AppState, value: Value) -> Result<NewJob, ApiError>;
     /// Broadcast the job's state.
     fn announce(state: &AppState, job: &Job<Self::Payload>);
+    /// Broadcast a job just recorded with `status` (nothing read back).
+    fn announce_new(state: &AppState, id: &str, status: JobStatus);
     /// The result shown by `GET …/{id}` (null until there is one).
     fn result(
         state: &AppState,
@@ -159,9 +161,7 @@ pub(super) async fn submit<K: Kind>(
     if status == JobStatus::Queued {
         state.job_queued(K::Payload::KIND);
     }
-    if let Some(job) = state.store.get::<K::Payload>(&new.id).await? {
-        K::announce(&state, &job);
-    }
+    K::announce_new(&state, &new.id, status);
     let case_hash = match new.payload {
         crate::store::NewPayload::Case { case_hash, .. } => Some(case_hash),
         crate::store::NewPayload::Study { .. } => None,

@@ -4,7 +4,7 @@
 use super::jobs::{find, new_job, stored_json, Kind};
 use super::{query, ApiError, AppState};
 use crate::optimise::parse_study;
-use crate::store::{NewJob, NewPayload, StudyPayload, StudyRow};
+use crate::store::{JobStatus, NewJob, NewPayload, StudyPayload, StudyRow};
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Path, Query, State};
 use axum::Json;
@@ -49,6 +49,10 @@ impl Kind for Studies {
             p.evaluations.max(0) as usize,
             best["objective"].as_f64(),
         );
+    }
+
+    fn announce_new(state: &AppState, id: &str, status: JobStatus) {
+        state.events.study(id, status.as_str(), 0.0, 0, None);
     }
 
     async fn result(_: &AppState, job: &StudyRow) -> Result<Value, ApiError> {

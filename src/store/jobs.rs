@@ -285,7 +285,7 @@ impl Store {
         let rows = sqlx::query_as(&format!(
             "SELECT {HEADER_COLUMNS}, {} FROM jobs j {}
              WHERE j.kind = ?1 AND (?2 IS NULL OR j.status = ?2)
-             ORDER BY j.rowid DESC LIMIT ?3 OFFSET ?4",
+             ORDER BY j.created_at DESC, j.rowid DESC LIMIT ?3 OFFSET ?4",
             P::COLUMNS,
             P::JOIN
         ))

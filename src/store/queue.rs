@@ -109,7 +109,8 @@ impl Store {
             "UPDATE jobs SET status = 'running', lease_owner = ?1, lease_expires_at = ?2,
                  started_at = COALESCE(started_at, ?3), attempts = attempts + 1
              WHERE id = (SELECT id FROM jobs WHERE kind = ?5 AND status = 'queued'
-                             AND (crashes > 0) = ?4 ORDER BY priority DESC, rowid LIMIT 1)
+                             AND (crashes > 0) = ?4
+                             ORDER BY priority DESC, created_at, rowid LIMIT 1)
                AND status = 'queued'
              RETURNING id, document, crashes",
         )

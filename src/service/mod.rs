@@ -34,8 +34,6 @@ pub enum ServiceError {
     Pool(#[from] rayon::ThreadPoolBuildError),
     #[error("listener: {0}")]
     Io(#[from] std::io::Error),
-    #[error("serving: {0}")]
-    Serve(String),
     #[error("configuration: {0}")]
     Config(String),
 }

@@ -598,12 +598,13 @@ components:
         offset: { type: integer }
     StudySummary:
       type: object
-      required: [id, name, status, method, progress, evaluations, max_evaluations, created_at, started_at, finished_at, error, best]
+      required: [id, name, status, method, objective_metric, progress, evaluations, max_evaluations, created_at, started_at, finished_at, error, best]
       properties:
         id: { type: string }
         name: { type: string }
         status: { $ref: "#/components/schemas/Status" }
         method: { $ref: "#/components/schemas/Method" }
+        objective_metric: { type: string, description: "The metric the study optimises (its objective's `metric`)." }
         progress: { type: number, minimum: 0, maximum: 1 }
         evaluations: { type: integer, minimum: 0 }
         max_evaluations: { type: integer, minimum: 1 }

@@ -93,6 +93,8 @@ impl Payload for CasePayload {
 #[derive(Debug, Clone, FromRow, serde::Serialize)]
 pub struct StudyPayload {
     pub method: String,
+    /// The metric the study optimises (from its document), for the objective's unit.
+    pub objective_metric: String,
     /// Evaluations stored so far.
     pub evaluations: i64,
     pub max_evaluations: i64,
@@ -108,6 +110,7 @@ pub struct StudyPayload {
 impl Payload for StudyPayload {
     const KIND: JobKind = JobKind::Study;
     const COLUMNS: &'static str = "s.method, s.max_evaluations, s.best,
+        json_extract(j.document, '$.objective.metric') AS objective_metric,
         (SELECT COUNT(*) FROM evaluations e WHERE e.study_id = j.id) AS evaluations";
     const DETAIL: &'static str = ", s.result";
     const JOIN: &'static str = "JOIN studies s ON s.id = j.id";

@@ -132,27 +132,11 @@ function studyForm() {
     editor, errors, message, h('div', { class: 'actions' }, submit));
 }
 
-/** The objective's metric of each study, by id (it never changes), for the best
- *  objective's unit: the summaries carry the value, the study document the metric. */
-const objectiveMetrics = new Map();
-
-async function objectiveMetric(id) {
-  if (!objectiveMetrics.has(id)) {
-    objectiveMetrics.set(id, api(`/api/v1/studies/${encodeURIComponent(id)}`)
-      .then((res) => (res.ok ? res.body.study?.objective?.metric ?? null : null)));
-  }
-  return objectiveMetrics.get(id);
-}
-
-/** The best objective with its unit (the unit arrives with the study's metric). */
+/** The best objective with its unit (the summary carries the objective's metric). */
 function bestObjective(item) {
   const best = item.best?.objective;
   if (best == null) return '–';
-  const cell = h('span', {}, fmt(best, 'none'));
-  objectiveMetric(item.id).then((metric) => {
-    if (metric) cell.textContent = fmt(best, unitOfMetric(metric));
-  });
-  return cell;
+  return fmt(best, item.objective_metric ? unitOfMetric(item.objective_metric) : 'none');
 }
 
 function studyList(ctx) {

@@ -47,7 +47,7 @@ impl Plan {
     pub fn new(session: &Session, samples: usize, seed: u64, stall: usize) -> Plan {
         let budget = session.max_evaluations();
         let samples = if samples == 0 {
-            (budget / 5)
+            ((budget as f64 * envf("SAMPLES", 0.2)) as usize)
                 .max(2 * session.dimension())
                 .min(budget.saturating_sub(1))
         } else {
@@ -59,9 +59,16 @@ impl Plan {
             stall,
             room: (budget / 3).max(stall),
             radius: 0.1,
-            polish: budget / 4,
+            polish: (budget as f64 * envf("POLISH", 0.25)) as usize,
         }
     }
+}
+
+fn envf(name: &str, default: f64) -> f64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 /// Smallest radius tried before the search gives up looking for new starts.
@@ -108,6 +115,24 @@ pub fn run(
     if session.score_unit(&points).is_err() {
         return Ok(());
     }
+    if envf("CMA", 0.0) > 0.5 {
+        let begin = session
+            .best_unit()
+            .map_or_else(|| session.initial_unit(), |(z, _)| z);
+        super::cmaes::run(
+            session,
+            begin,
+            plan.polish,
+            &super::cmaes::CmaOptions {
+                seed: plan.seed,
+                sigma: envf("CMA_SIGMA", 0.3),
+                stagnation: envf("CMA_STAG", 30.0) as usize,
+                tolerance: envf("CMA_TOL", 1e-5),
+                population: envf("CMA_POP", 0.0) as usize,
+                restart_random: envf("CMA_RANDOM", 0.0) > 0.5,
+            },
+        );
+    }
     let mut taken: Vec<Vec<f64>> = Vec::new();
     let explore_until = session.max_evaluations().saturating_sub(plan.polish);
     while !session.finished() && session.evaluations() < explore_until {
@@ -122,6 +147,13 @@ pub fn run(
             taken.push(end);
         }
         outcome?;
+    }
+    if std::env::var("CMA_DEBUG").is_ok() {
+        eprintln!(
+            "after cma {} evals: {:?}",
+            session.evaluations(),
+            session.best_unit()
+        );
     }
     // The polish: a run from the best design found to its convergence or the budget.
     if let (false, Some((best, _))) = (session.finished(), session.best_unit()) {

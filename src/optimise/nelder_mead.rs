@@ -117,6 +117,10 @@ pub fn minimise(session: &Session, options: &NelderMeadOptions) -> Result<(), St
             super::global::Plan::new(session, options.start_samples, options.seed, 10 * (n + 1));
         let local_options = NelderMeadOptions {
             global: false,
+            initial_step: std::env::var("NM_STEP")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(options.initial_step),
             start_samples: 0,
             ..options.clone()
         };

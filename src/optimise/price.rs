@@ -1,8 +1,17 @@
 //! The price of robustness: one robust study run at several tolerance widths (its
 //! robustness ranges scaled about the nominal point), the best objective against the
 //! width, as a table and an SVG plot.
+//!
+//! Each width's search is independent, so one of them may miss the pocket another found.
+//! The scenario sets of the widths do not nest (the corners of a ±20 % box are not those
+//! of a ±10 % box), so a design robust at one width is not robust at a narrower one by
+//! construction. After the searches, every width's best design is therefore re-checked
+//! under every other width's scenarios, and a width adopts any that holds in all of its
+//! scenarios with a better objective (`found_at` says where it came from). With that the
+//! curve only falls as the width grows whenever a wider width's design survives the
+//! narrower width's scenarios, which is what the physics says a robust design does.
 
-use super::{run_study, Evaluator, Sense, Study, StudyError, StudyHooks};
+use super::{run_study, Evaluator, Method, Sense, Study, StudyError, StudyHooks, StudyResult};
 use serde::{Deserialize, Serialize};
 
 /// One tolerance width's result.
@@ -18,8 +27,11 @@ pub struct PriceRow {
     pub variables: Option<Vec<f64>>,
     /// Designs evaluated.
     pub evaluations: usize,
-    /// Solver runs asked for (designs × scenarios).
+    /// Solver runs asked for (designs × scenarios), the re-checks included.
     pub runs: usize,
+    /// The width whose search found `variables` (this row's own width unless a design of
+    /// another width, re-checked under this width's scenarios, was better).
+    pub found_at: f64,
 }
 
 /// Run `study` (which must have a `robustness` block) at each width of `widths`.
@@ -40,16 +52,20 @@ pub fn price(
     let nominal = block
         .nominal(&study.case)
         .map_err(|e| StudyError::Optimiser(e.to_string()))?;
+    let at_width = |width: f64| {
+        let mut s = study.clone();
+        s.robustness = (width > 0.0).then(|| block.scaled(&nominal, width));
+        s
+    };
     let mut rows = Vec::new();
     for &width in widths {
-        let mut s = study.clone();
-        let scaled = block.scaled(&nominal, width);
-        s.robustness = (width > 0.0).then(|| scaled.clone());
+        let s = at_width(width);
         let result = run_study(&s, evaluator, &StudyHooks::default())?;
         let per_design = s.robustness.as_ref().map_or(1, |r| r.scenario_count());
         let row = PriceRow {
             width,
-            ranges: scaled
+            ranges: block
+                .scaled(&nominal, width)
                 .parameters
                 .iter()
                 .map(|p| (p.lower, p.upper))
@@ -58,11 +74,65 @@ pub fn price(
             variables: result.best.as_ref().map(|b| b.evaluation.variables.clone()),
             evaluations: result.evaluations.len(),
             runs: result.evaluations.len() * per_design,
+            found_at: width,
         };
         on_row(&row);
         rows.push(row);
     }
+    // The cross-check: each width's best design under every other width's scenarios.
+    let found: Vec<(f64, Vec<f64>)> = rows
+        .iter()
+        .filter_map(|r| Some((r.width, r.variables.clone()?)))
+        .collect();
+    for row in &mut rows {
+        let s = at_width(row.width);
+        let per_design = s.robustness.as_ref().map_or(1, |r| r.scenario_count());
+        for (width, variables) in &found {
+            if *width == row.found_at || row.variables.as_ref() == Some(variables) {
+                continue;
+            }
+            let checked = check_design(&s, variables, evaluator)?;
+            row.runs += per_design;
+            let Some(f) = checked
+                .best
+                .as_ref()
+                .filter(|b| b.evaluation.feasible)
+                .and_then(|b| b.evaluation.objective)
+            else {
+                continue;
+            };
+            if row.best.is_none_or(|b| better(study.objective.sense, f, b)) {
+                row.best = Some(f);
+                row.variables = Some(variables.clone());
+                row.found_at = *width;
+            }
+        }
+    }
     Ok(rows)
+}
+
+fn better(sense: Sense, a: f64, b: f64) -> bool {
+    match sense {
+        Sense::Maximize => a > b,
+        Sense::Minimize => a < b,
+    }
+}
+
+/// `study` evaluated at one design only (its scenarios included).
+fn check_design(
+    study: &Study,
+    variables: &[f64],
+    evaluator: &dyn Evaluator,
+) -> Result<StudyResult, StudyError> {
+    let mut s = study.clone();
+    s.method = Method::NelderMead;
+    s.max_evaluations = 1;
+    s.nelder_mead.global = false;
+    s.nelder_mead.start_samples = 0;
+    for (v, &x) in s.variables.iter_mut().zip(variables) {
+        v.initial = Some(x);
+    }
+    run_study(&s, evaluator, &StudyHooks::default())
 }
 
 /// The rows as a Markdown table; `paths` name the uncertain parameters.
@@ -75,7 +145,7 @@ pub fn table(study: &Study, rows: &[PriceRow]) -> String {
     let metric = &study.objective.metric;
     let first = rows.iter().find(|r| r.width == 0.0).and_then(|r| r.best);
     let mut out = format!(
-        "| width | {} | best {metric} | price | designs | runs |\n|---|{}---|---|---|---|\n",
+        "| width | {} | best {metric} | found at | price | designs | runs |\n|---|{}---|---|---|---|---|\n",
         paths.join(" | "),
         "---|".repeat(paths.len())
     );
@@ -93,10 +163,11 @@ pub fn table(study: &Study, rows: &[PriceRow]) -> String {
             _ => "–".into(),
         };
         out.push_str(&format!(
-            "| ×{} | {} | {} | {price} | {} | {} |\n",
+            "| ×{} | {} | {} | ×{} | {price} | {} | {} |\n",
             r.width,
             ranges.join(" | "),
             r.best.map_or("none feasible".into(), |b| format!("{b:.3}")),
+            r.found_at,
             r.evaluations,
             r.runs
         ));

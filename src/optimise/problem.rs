@@ -70,6 +70,16 @@ impl Score {
         if self.failed {
             return f64::INFINITY;
         }
+        if std::env::var("VIOL").is_ok_and(|v| v == "log") {
+            return self.constraints.iter().map(|g| g.max(0.0).ln_1p()).sum();
+        }
+        if std::env::var("VIOL").is_ok_and(|v| v == "max") {
+            return self
+                .constraints
+                .iter()
+                .map(|g| g.max(0.0))
+                .fold(0.0, f64::max);
+        }
         self.constraints.iter().map(|g| g.max(0.0)).sum()
     }
 

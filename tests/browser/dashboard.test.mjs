@@ -6,9 +6,13 @@
 // reference case and wait for it; the charts are drawn with data; moving the cursor
 // changes the readout; an axisymmetric case's field changes with the cursor and plays;
 // a 20-sample sweep study shows its evaluations as they arrive. Screenshots go to
-// tests/browser/screenshots/.
+// tests/browser/screenshots/. A robust 6-design sweep (RV2's delay ±10 %, the receiver
+// ±2 %, corners) draws, per constraint metric, the band of the best to the worst scenario
+// with the values the API reports; its screenshot is docs/screenshot-robust-study.png.
 
 import assert from 'node:assert/strict';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
 import { BASE, drawnPixels, runInChromium, shot, step } from './support.mjs';
 
 const CASE_TIMEOUT = 180_000;
@@ -212,5 +216,96 @@ async function testStudy(page) {
   await shot(page, 'study');
 }
 
+/** Metric values in the units the study page shows (m → mm for the bounce-back). */
+const SHOWN_SCALE = { impact_speed: 1, bounce_back: 1000 };
+
+/** Pixels of a canvas in the band's translucent red (rgba(220, 38, 38, 0.12) on the
+ *  transparent canvas; the lines are opaque). */
+function bandPixels(page, selector) {
+  return page.$eval(selector, (c) => {
+    const data = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let i = 0; i < data.length; i += 4) {
+      const [r, g, b, a] = [data[i], data[i + 1], data[i + 2], data[i + 3]];
+      if (a > 10 && a < 80 && r > 150 && g < 110 && b < 110) n += 1;
+    }
+    return n;
+  });
+}
+
+async function testRobustStudy(page) {
+  await page.goto(`${BASE}/?load=${Date.now()}#/studies`);
+  await page.waitForFunction(() => document.querySelector('#study-json')?.value.includes('"variables"'));
+  const doc = JSON.parse(await page.locator('#study-json').inputValue());
+  const delay = doc.case.valves.rv2.delay;
+  const pressure = doc.case.receiver.pressure;
+  Object.assign(doc, {
+    name: 'browser-robust', method: 'sweep', samples: 6, max_evaluations: 6,
+    constraints: [{ metric: 'impact_speed', max: 1.1 }, { metric: 'bounce_back', max: 0.005 }],
+    robustness: {
+      parameters: [
+        { path: 'valves.rv2.delay', lower: delay * 0.9, upper: delay * 1.1 },
+        { path: 'receiver.pressure', lower: pressure * 0.98, upper: pressure * 1.02 },
+      ],
+      scenarios: 'corners',
+      objective: 'nominal',
+    },
+  });
+  await page.locator('#study-json').fill(JSON.stringify(doc, null, 2));
+  await page.locator('#submit-study').click();
+  await page.waitForURL(/#\/studies\/[^/]+$/);
+  const id = decodeURIComponent(page.url().split('#/studies/')[1]);
+  step(`robust study submitted: ${id}`);
+  const finished = () => ['succeeded', 'failed', 'cancelled'].includes(document.querySelector('#study-title + .badge')?.dataset.status);
+  await page.waitForFunction(finished, null, { timeout: STUDY_TIMEOUT, polling: 500 });
+  assert.equal(await page.locator('#study-title + .badge').getAttribute('data-status'), 'succeeded', 'the robust sweep finishes');
+  await page.waitForFunction(() => document.querySelectorAll('#evaluations tbody tr').length === 6, null, { timeout: 30_000 });
+
+  const res = await page.evaluate(async (id) => (await fetch(`/api/v1/studies/${encodeURIComponent(id)}/evaluations`)).json(), id);
+  const evaluations = (Array.isArray(res) ? res : (res.items ?? res.evaluations)).slice().sort((a, b) => a.index - b.index);
+  assert.equal(evaluations.length, 6, 'the API lists the 6 evaluations');
+  for (const e of evaluations) assert.equal(e.scenarios?.length, 5, `evaluation ${e.index} ran the nominal point and 4 corners`);
+  for (const metric of ['impact_speed', 'bounce_back']) {
+    const selector = `#scatters .spread[data-metric="${metric}"]`;
+    assert.equal(await page.locator(selector).count(), 1, `a band chart of ${metric}`);
+    const drawn = await page.$eval(selector, (el) => el.spreadRows);
+    const scale = SHOWN_SCALE[metric];
+    const expected = evaluations.filter((e) => e.spread?.[metric]);
+    assert.equal(drawn.length, expected.length, `${metric}: one band point per evaluation with a spread`);
+    expected.forEach((e, k) => {
+      // The API's spread against the scenario runs themselves: worst and best of the metric.
+      const values = e.scenarios.map((s) => s.metrics?.[metric]).filter((v) => v != null);
+      assert.ok(Math.abs(e.spread[metric].max - Math.max(...values)) <= 1e-12 * Math.max(1, Math.abs(e.spread[metric].max)), `${metric} #${e.index}: the spread's max is the worst scenario's`);
+      assert.ok(Math.abs(e.spread[metric].min - Math.min(...values)) <= 1e-12 * Math.max(1, Math.abs(e.spread[metric].min)), `${metric} #${e.index}: the spread's min is the best scenario's`);
+      const row = drawn[k];
+      assert.equal(row.x, e.index, `${metric}: band point ${k} is evaluation ${e.index}`);
+      const close = (a, b) => Math.abs(a - b) <= 1e-9 * Math.max(1, Math.abs(b));
+      assert.ok(close(row.max, e.spread[metric].max * scale), `${metric} #${e.index}: band top ${row.max} = worst scenario ${e.spread[metric].max * scale}`);
+      assert.ok(close(row.min, e.spread[metric].min * scale), `${metric} #${e.index}: band bottom ${row.min} = best scenario ${e.spread[metric].min * scale}`);
+      assert.ok(close(row.nominal, e.metrics[metric] * scale), `${metric} #${e.index}: the line is the nominal value`);
+    });
+    // How wide the widest band is against the chart's span of values: a band of a quarter
+    // of the span or more must show as filled pixels.
+    const all = drawn.flatMap((r) => [r.min, r.max, r.nominal]).filter((v) => v != null);
+    const span = Math.max(...all) - Math.min(...all);
+    const widest = Math.max(...drawn.map((r) => r.max - r.min));
+    step(`${metric}: ${drawn.length} band points, widest band ${(widest / span).toFixed(2)} of the span`);
+    const band = await bandPixels(page, `${selector} canvas`);
+    const [ink] = await drawnPixels(page, `${selector} canvas`);
+    step(`${metric}: ${band} band pixels, ${ink} drawn`);
+    assert.ok(ink > 300, `the ${metric} chart is drawn (${ink} pixels)`);
+    if (widest >= 0.25 * span) assert.ok(band > 50, `the ${metric} band is filled between worst and best (${band} pixels)`);
+    for (const e of expected) {
+      const text = await page.locator(`#evaluations tbody tr[data-index="${e.index}"] .spread-cell[data-metric="${metric}"]`).textContent();
+      const [lo, hi] = text.split('–').map((t) => Number(t.trim()));
+      // The table shows 3 significant digits.
+      assert.ok(Math.abs(lo - e.spread[metric].min * scale) <= 6e-3 * Math.abs(lo) + 1e-9, `${metric} #${e.index}: table best ${text}`);
+      assert.ok(Math.abs(hi - e.spread[metric].max * scale) <= 6e-3 * Math.abs(hi) + 1e-9, `${metric} #${e.index}: table worst ${text}`);
+    }
+  }
+  const docs = path.join(path.dirname(fileURLToPath(import.meta.url)), '../../docs/screenshot-robust-study.png');
+  await shot(page, 'robust-study', { path: docs });
+}
+
 runInChromium('dashboard browser test', [['validation', testValidation], ['lumped case', testLumpedCase],
-  ['axisymmetric case', testAxisymmetricCase], ['study', testStudy]]);
+  ['axisymmetric case', testAxisymmetricCase], ['study', testStudy], ['robust study', testRobustStudy]]);

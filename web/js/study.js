@@ -179,6 +179,8 @@ function spreadChart(container, { title, yLabel, width, limit }) {
   return {
     chart,
     setRows(rows) {
+      // What is drawn, for the browser test to compare with the API's spreads.
+      container.spreadRows = rows;
       chart.setData([rows.map((r) => r.x), rows.map((r) => r.max), rows.map((r) => r.min), rows.map((r) => r.nominal), rows.map(() => limit ?? null)]);
     },
   };

@@ -7,11 +7,15 @@
 //!    then infeasible by violation). The best one farther than `radius` (unit
 //!    coordinates, Euclidean) from every earlier start and every earlier run's end starts
 //!    the next local run.
-//! 3. A local run ends when its method converges, or when it stalls: `stall` fresh
+//! 3. The local runs of this phase are Nelder–Mead runs whatever the method (a simplex of
+//!    a fifth of the method's default edge, so it fits a thin feasible sheet at once): on
+//!    the damper's thin sheets a finite-difference model crawls, the simplex does not.
+//!    A local run ends when it converges, or when it stalls: `stall` fresh
 //!    evaluations without a significant gain (objective by 10⁻⁴ relative, violation by
 //!    1%), or `room` fresh evaluations in all. The search goes back to 2 until the budget
 //!    is used up but for a quarter; when no candidate is far enough, the radius halves.
-//! 4. The polish: a last local run from the best design found, to its own convergence
+//! 4. The polish: a last run of the study's own method from the best design found, to its
+//!    own convergence
 //!    or the end of the budget (no stall window: an augmented-Lagrangian run approaches
 //!    the constraint from outside, which Deb's rules do not count as progress).
 //!
@@ -47,7 +51,7 @@ impl Plan {
     pub fn new(session: &Session, samples: usize, seed: u64, stall: usize) -> Plan {
         let budget = session.max_evaluations();
         let samples = if samples == 0 {
-            ((budget as f64 * envf("SAMPLES", 0.2)) as usize)
+            (budget / 5)
                 .max(2 * session.dimension())
                 .min(budget.saturating_sub(1))
         } else {
@@ -59,16 +63,9 @@ impl Plan {
             stall,
             room: (budget / 3).max(stall),
             radius: 0.1,
-            polish: (budget as f64 * envf("POLISH", 0.25)) as usize,
+            polish: budget / 4,
         }
     }
-}
-
-fn envf(name: &str, default: f64) -> f64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
 }
 
 /// Smallest radius tried before the search gives up looking for new starts.
@@ -99,11 +96,13 @@ fn next_start(session: &Session, taken: &[Vec<f64>], mut radius: f64) -> Option<
     None
 }
 
-/// Run `local` from successive starts until the budget is used up (or a cancel).
+/// Run `explore` from successive starts until the budget is used up but for the polish
+/// (or a cancel), then `polish` from the best design found.
 pub fn run(
     session: &Session,
     plan: &Plan,
-    local: &dyn Fn(&Session) -> Result<(), String>,
+    explore: &dyn Fn(&Session) -> Result<(), String>,
+    polish: &dyn Fn(&Session) -> Result<(), String>,
 ) -> Result<(), String> {
     let mut points = vec![session.initial_unit()];
     points.extend(unit_points(
@@ -115,24 +114,6 @@ pub fn run(
     if session.score_unit(&points).is_err() {
         return Ok(());
     }
-    if envf("CMA", 0.0) > 0.5 {
-        let begin = session
-            .best_unit()
-            .map_or_else(|| session.initial_unit(), |(z, _)| z);
-        super::cmaes::run(
-            session,
-            begin,
-            plan.polish,
-            &super::cmaes::CmaOptions {
-                seed: plan.seed,
-                sigma: envf("CMA_SIGMA", 0.3),
-                stagnation: envf("CMA_STAG", 30.0) as usize,
-                tolerance: envf("CMA_TOL", 1e-5),
-                population: envf("CMA_POP", 0.0) as usize,
-                restart_random: envf("CMA_RANDOM", 0.0) > 0.5,
-            },
-        );
-    }
     let mut taken: Vec<Vec<f64>> = Vec::new();
     let explore_until = session.max_evaluations().saturating_sub(plan.polish);
     while !session.finished() && session.evaluations() < explore_until {
@@ -142,18 +123,11 @@ pub fn run(
         taken.push(start.clone());
         let room = plan.room.min(explore_until - session.evaluations());
         session.begin_local(start, plan.stall, room);
-        let outcome = local(session);
+        let outcome = explore(session);
         if let Some(end) = session.end_local() {
             taken.push(end);
         }
         outcome?;
-    }
-    if std::env::var("CMA_DEBUG").is_ok() {
-        eprintln!(
-            "after cma {} evals: {:?}",
-            session.evaluations(),
-            session.best_unit()
-        );
     }
     // The polish: a run from the best design found to its convergence or the budget.
     if let (false, Some((best, _))) = (session.finished(), session.best_unit()) {
@@ -161,7 +135,7 @@ pub fn run(
             .max_evaluations()
             .saturating_sub(session.evaluations());
         session.begin_local(best, usize::MAX, room);
-        let outcome = local(session);
+        let outcome = polish(session);
         session.end_local();
         outcome?;
     }

@@ -337,7 +337,17 @@ pub fn minimise(session: &Session, options: &GradientOptions) -> Result<(), Stri
             start_samples: 0,
             ..options.clone()
         };
-        return super::global::run(session, &plan, &|s| local(s, &local_options));
+        // The exploring runs are Nelder–Mead's (see [`super::global`]); the polish is ours.
+        let explore = super::nelder_mead::explore_options(&super::NelderMeadOptions {
+            seed: options.seed,
+            ..Default::default()
+        });
+        return super::global::run(
+            session,
+            &plan,
+            &|s| super::nelder_mead::local(s, &explore),
+            &|s| local(s, &local_options),
+        );
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)

@@ -16,7 +16,6 @@
 //! - [`LocalEvaluator`]: the CLI's evaluator (rayon pool, in-memory cache by hash).
 
 pub mod benchmark;
-pub mod cmaes;
 pub mod global;
 pub mod gradient;
 pub mod local;

@@ -5,7 +5,7 @@
 //! Constraints by feasibility-first comparison: argmin's Nelder–Mead only ever compares
 //! costs, so any strictly monotone encoding of Deb's total order is exact. A feasible
 //! design costs `atan(f/s)/π − ½ ∈ (−1, 0)` (s = the objective's scale), an infeasible one
-//! its violation (> 0, +∞ for a failed run): every feasible design beats every infeasible
+//! its largest violation (> 0, +∞ for a failed run): every feasible design beats every infeasible
 //! one, feasible ones rank by objective, infeasible ones by violation.
 //!
 //! The initial simplex (the start and one step along each axis) is scored as one batch,
@@ -72,7 +72,7 @@ fn encode(score: &Score, scale: f64) -> f64 {
     if score.feasible() {
         (score.objective / scale).atan() / PI - 0.5
     } else {
-        score.violation()
+        score.worst_violation()
     }
 }
 
@@ -115,23 +115,31 @@ pub fn minimise(session: &Session, options: &NelderMeadOptions) -> Result<(), St
         let n = session.dimension();
         let plan =
             super::global::Plan::new(session, options.start_samples, options.seed, 10 * (n + 1));
-        let local_options = NelderMeadOptions {
-            global: false,
-            initial_step: std::env::var("NM_STEP")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(options.initial_step),
-            start_samples: 0,
-            ..options.clone()
-        };
-        return super::global::run(session, &plan, &|s| local(s, &local_options));
+        let local_options = explore_options(options);
+        let run = |s: &Session| local(s, &local_options);
+        return super::global::run(session, &plan, &run, &run);
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)
 }
 
+/// Fraction of the simplex edge the global search's exploring runs use.
+const EXPLORE_STEP: f64 = 0.2;
+
+/// The options of the global search's local runs (the polish too): `options`' own with a
+/// simplex [`EXPLORE_STEP`] times as large (they start from designs already scored, often
+/// on or near a thin feasible sheet that a larger simplex steps over).
+pub fn explore_options(options: &NelderMeadOptions) -> NelderMeadOptions {
+    NelderMeadOptions {
+        global: false,
+        start_samples: 0,
+        initial_step: options.initial_step * EXPLORE_STEP,
+        ..options.clone()
+    }
+}
+
 /// Nelder–Mead rounds from the session's start.
-fn local(session: &Session, options: &NelderMeadOptions) -> Result<(), String> {
+pub fn local(session: &Session, options: &NelderMeadOptions) -> Result<(), String> {
     let mut start = session.initial_unit();
     let scale = match session.score_one(&start) {
         Ok(s) if s.objective.is_finite() && s.objective != 0.0 => s.objective.abs(),

@@ -70,17 +70,20 @@ impl Score {
         if self.failed {
             return f64::INFINITY;
         }
-        if std::env::var("VIOL").is_ok_and(|v| v == "log") {
-            return self.constraints.iter().map(|g| g.max(0.0).ln_1p()).sum();
-        }
-        if std::env::var("VIOL").is_ok_and(|v| v == "max") {
-            return self
-                .constraints
-                .iter()
-                .map(|g| g.max(0.0))
-                .fold(0.0, f64::max);
-        }
         self.constraints.iter().map(|g| g.max(0.0)).sum()
+    }
+
+    /// maxᵢ max(0, gᵢ): the largest normalised violation (0 when feasible, +∞ for a
+    /// failed evaluation). Deb's rules rank infeasible designs by it rather than by the
+    /// sum: with one constraint scaled far larger than another (a bounce-back of 0.3 m
+    /// against a 5 mm limit is 59, an impact of 4.8 m/s against 1.1 m/s is 3.4) the sum
+    /// follows the large one alone and leads a search away from designs that nearly meet
+    /// both.
+    pub fn worst_violation(&self) -> f64 {
+        if self.failed {
+            return f64::INFINITY;
+        }
+        self.constraints.iter().map(|g| g.max(0.0)).fold(0.0, f64::max)
     }
 
     pub fn feasible(&self) -> bool {
@@ -89,13 +92,16 @@ impl Score {
 
     /// Deb's feasibility rules as a total order (smaller is better): a feasible design
     /// beats an infeasible one; two feasible ones compare by objective; two infeasible
-    /// ones by violation.
+    /// ones by their largest violation ([`Score::worst_violation`]), then by the sum.
     pub fn deb_cmp(&self, other: &Score) -> Ordering {
         match (self.feasible(), other.feasible()) {
             (true, false) => Ordering::Less,
             (false, true) => Ordering::Greater,
             (true, true) => self.objective.total_cmp(&other.objective),
-            (false, false) => self.violation().total_cmp(&other.violation()),
+            (false, false) => self
+                .worst_violation()
+                .total_cmp(&other.worst_violation())
+                .then(self.violation().total_cmp(&other.violation())),
         }
     }
 }
@@ -165,7 +171,9 @@ fn significant(new: &Score, old: &Score) -> bool {
         (true, true) => {
             new.objective < old.objective - SIGNIFICANT * old.objective.abs().max(1e-12)
         }
-        (false, false) => new.violation() < old.violation() * (1.0 - SIGNIFICANT * 100.0),
+        (false, false) => {
+            new.worst_violation() < old.worst_violation() * (1.0 - SIGNIFICANT * 100.0)
+        }
     }
 }
 

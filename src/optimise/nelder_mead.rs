@@ -42,6 +42,10 @@ pub struct NelderMeadOptions {
     /// Seed of the space-filling start: the study's `seed`.
     #[serde(skip)]
     pub seed: u64,
+    /// The simplex edge of a run that starts from a feasible design, when it differs from
+    /// `initial_step` (the global search's runs: [`explore_options`]).
+    #[serde(skip)]
+    pub feasible_step: Option<f64>,
 }
 
 impl Default for NelderMeadOptions {
@@ -53,6 +57,7 @@ impl Default for NelderMeadOptions {
             start_samples: 0,
             global: true,
             seed: 0,
+            feasible_step: None,
         }
     }
 }
@@ -126,14 +131,15 @@ pub fn minimise(session: &Session, options: &NelderMeadOptions) -> Result<(), St
 /// Fraction of the simplex edge the global search's exploring runs use.
 const EXPLORE_STEP: f64 = 0.2;
 
-/// The options of the global search's local runs (the polish too): `options`' own with a
-/// simplex [`EXPLORE_STEP`] times as large (they start from designs already scored, often
-/// on or near a thin feasible sheet that a larger simplex steps over).
+/// The options of the global search's local runs (the polish too): `options`' own, but a
+/// run that starts from a feasible design uses a simplex [`EXPLORE_STEP`] times as large:
+/// such a start lies on a thin feasible sheet that the full simplex steps over, while a
+/// run from an infeasible start has far to go to reach one.
 pub fn explore_options(options: &NelderMeadOptions) -> NelderMeadOptions {
     NelderMeadOptions {
         global: false,
         start_samples: 0,
-        initial_step: options.initial_step * EXPLORE_STEP,
+        feasible_step: Some(options.initial_step * EXPLORE_STEP),
         ..options.clone()
     }
 }
@@ -141,12 +147,20 @@ pub fn explore_options(options: &NelderMeadOptions) -> NelderMeadOptions {
 /// Nelder–Mead rounds from the session's start.
 pub fn local(session: &Session, options: &NelderMeadOptions) -> Result<(), String> {
     let mut start = session.initial_unit();
-    let scale = match session.score_one(&start) {
-        Ok(s) if s.objective.is_finite() && s.objective != 0.0 => s.objective.abs(),
-        Ok(_) => 1.0,
+    let first = match session.score_one(&start) {
+        Ok(s) => s,
         Err(_) => return Ok(()),
     };
-    let mut step = options.initial_step.clamp(1e-6, 0.5);
+    let scale = if first.objective.is_finite() && first.objective != 0.0 {
+        first.objective.abs()
+    } else {
+        1.0
+    };
+    let initial_step = match options.feasible_step {
+        Some(step) if first.feasible() => step,
+        _ => options.initial_step,
+    };
+    let mut step = initial_step.clamp(1e-6, 0.5);
     for _round in 0..=options.restarts {
         let vertices: Vec<DVector<f64>> = initial_simplex(&start, step)
             .iter()
@@ -179,7 +193,7 @@ pub fn local(session: &Session, options: &NelderMeadOptions) -> Result<(), Strin
         };
         if best == start {
             // No progress from this start: look closer once more, then stop.
-            if step < options.initial_step * 0.2 {
+            if step < initial_step * 0.2 {
                 return Ok(());
             }
             step *= 0.1;

@@ -336,9 +336,8 @@ fn the_thousand_sample_sweep_finishes_and_reports_every_evaluation() {
 
 /// The reference case with RV2 re-opening 50 ms after the reed switch instead of at the
 /// first stop: here the box does hold feasible designs (near braking 3 m, large valves).
-/// Nelder–Mead, started from the best of a 100-design Latin hypercube and the paper's
-/// 0.72 m, ends with a feasible design within 300 evaluations, feasible again when re-run
-/// through `solver::run` with the same metrics.
+/// Nelder–Mead with its defaults (the global search) ends with a feasible design within
+/// 300 evaluations, feasible again when re-run through `solver::run` with the same metrics.
 #[test]
 fn nelder_mead_finds_a_feasible_design_when_rv2_reopens_after_a_delay() {
     let (study, result) = reference_study("nelder-mead-rv2-delay");

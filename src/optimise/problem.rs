@@ -83,7 +83,10 @@ impl Score {
         if self.failed {
             return f64::INFINITY;
         }
-        self.constraints.iter().map(|g| g.max(0.0)).fold(0.0, f64::max)
+        self.constraints
+            .iter()
+            .map(|g| g.max(0.0))
+            .fold(0.0, f64::max)
     }
 
     pub fn feasible(&self) -> bool {

@@ -14,10 +14,13 @@
 //!    evaluations without a significant gain (objective by 10⁻⁴ relative, violation by
 //!    1%), or `room` fresh evaluations in all. The search goes back to 2 until the budget
 //!    is used up but for a quarter; when no candidate is far enough, the radius halves.
-//! 4. The polish: a last run of the study's own method from the best design found, to its
-//!    own convergence
-//!    or the end of the budget (no stall window: an augmented-Lagrangian run approaches
-//!    the constraint from outside, which Deb's rules do not count as progress).
+//! 4. The polish: a run of the study's own method from the best design found, to its
+//!    own convergence or the end of the budget (no stall window: an augmented-Lagrangian
+//!    run approaches the constraint from outside, which Deb's rules do not count as
+//!    progress).
+//! 5. A polish that converges before the budget ends hands the rest back: back to 2 with
+//!    a quarter of what is left kept for the next polish, until the budget is used up or
+//!    a round asks for no new design.
 //!
 //! Each run's share and stall window are small against the budget, so a budget of a few
 //! hundred designs tries several basins; the first run starts from the best sample, so a
@@ -115,29 +118,42 @@ pub fn run(
         return Ok(());
     }
     let mut taken: Vec<Vec<f64>> = Vec::new();
-    let explore_until = session.max_evaluations().saturating_sub(plan.polish);
-    while !session.finished() && session.evaluations() < explore_until {
-        let Some(start) = next_start(session, &taken, plan.radius) else {
-            break;
-        };
-        taken.push(start.clone());
-        let room = plan.room.min(explore_until - session.evaluations());
-        session.begin_local(start, plan.stall, room);
-        let outcome = explore(session);
-        if let Some(end) = session.end_local() {
-            taken.push(end);
+    // A polish that converges before the budget ends leaves designs over: they go to
+    // another round of exploring runs (from starts not taken yet) and another polish.
+    let mut polish_share = plan.polish;
+    loop {
+        let before = session.evaluations();
+        let explore_until = session.max_evaluations().saturating_sub(polish_share);
+        while !session.finished() && session.evaluations() < explore_until {
+            let Some(start) = next_start(session, &taken, plan.radius) else {
+                break;
+            };
+            taken.push(start.clone());
+            let room = plan.room.min(explore_until - session.evaluations());
+            session.begin_local(start, plan.stall, room);
+            let outcome = explore(session);
+            if let Some(end) = session.end_local() {
+                taken.push(end);
+            }
+            outcome?;
         }
-        outcome?;
-    }
-    // The polish: a run from the best design found to its convergence or the budget.
-    if let (false, Some((best, _))) = (session.finished(), session.best_unit()) {
-        let room = session
+        // The polish: a run from the best design found to its convergence or the budget.
+        if let (false, Some((best, _))) = (session.finished(), session.best_unit()) {
+            let room = session
+                .max_evaluations()
+                .saturating_sub(session.evaluations());
+            session.begin_local(best, usize::MAX, room);
+            let outcome = polish(session);
+            session.end_local();
+            outcome?;
+        }
+        if session.finished() || session.evaluations() == before {
+            break;
+        }
+        polish_share = session
             .max_evaluations()
-            .saturating_sub(session.evaluations());
-        session.begin_local(best, usize::MAX, room);
-        let outcome = polish(session);
-        session.end_local();
-        outcome?;
+            .saturating_sub(session.evaluations())
+            / 4;
     }
     Ok(())
 }

@@ -480,6 +480,36 @@ fn a_robust_quadratic_reaches_its_closed_form_optimum() {
     assert!((x - 1.1).abs() < 2e-3, "nominal optimum {x}");
 }
 
+// The price of robustness on the same quadratic: at width w the mass ranges over
+// 45 ± 5w, so the robust optimum is x = 1.1·45/(45 + 5w): 1.1, 1.0421, 0.99, 0.9 at
+// w = 0, 0.5, 1, 2, and the best exit speed falls with the width. Each width's best
+// design is re-checked under every other width's scenarios (3 scenarios a design, one
+// at w = 0): the wider widths' designs hold at the narrower ones but are worse, so no
+// width adopts another's.
+#[test]
+fn the_price_of_robustness_follows_the_closed_form_and_falls_with_the_width() {
+    let study = closed_form_study("nelder-mead", "nominal");
+    let evaluator = ClosedForm::new(false);
+    let widths = [0.0, 0.5, 1.0, 2.0];
+    let rows = catapult::optimise::price::price(&study, &widths, &evaluator, &|_| {}).unwrap();
+    assert_eq!(rows.len(), 4);
+    for (row, &w) in rows.iter().zip(&widths) {
+        let expected = 1.1 * 45.0 / (45.0 + 5.0 * w);
+        let best = row.best.expect("a robust design at every width");
+        assert!(
+            (best - expected).abs() < 2e-3,
+            "×{w}: {best} against {expected}"
+        );
+        assert_eq!(row.found_at, w, "×{w}: its own search's design is the best");
+        assert_eq!(row.ranges, vec![(45.0 - 5.0 * w, 45.0 + 5.0 * w)]);
+        let per_design = if w == 0.0 { 1 } else { 3 };
+        assert_eq!(row.runs, per_design * (row.evaluations + 3), "×{w}");
+    }
+    for pair in rows.windows(2) {
+        assert!(pair[1].best.unwrap() < pair[0].best.unwrap(), "{pair:?}");
+    }
+}
+
 #[test]
 fn robustness_errors_name_their_fields() {
     let mut case = serde_json::to_value(Case::reference()).unwrap();

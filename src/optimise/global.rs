@@ -7,13 +7,20 @@
 //!    then infeasible by violation). The best one farther than `radius` (unit
 //!    coordinates, Euclidean) from every earlier start and every earlier run's end starts
 //!    the next local run.
-//! 3. A local run ends when its method converges, or when it stalls: `stall` fresh
+//! 3. The local runs of this phase are Nelder–Mead runs whatever the method (a simplex of
+//!    a fifth of the method's default edge, so it fits a thin feasible sheet at once): on
+//!    the damper's thin sheets a finite-difference model crawls, the simplex does not.
+//!    A local run ends when it converges, or when it stalls: `stall` fresh
 //!    evaluations without a significant gain (objective by 10⁻⁴ relative, violation by
 //!    1%), or `room` fresh evaluations in all. The search goes back to 2 until the budget
 //!    is used up but for a quarter; when no candidate is far enough, the radius halves.
-//! 4. The polish: a last local run from the best design found, to its own convergence
-//!    or the end of the budget (no stall window: an augmented-Lagrangian run approaches
-//!    the constraint from outside, which Deb's rules do not count as progress).
+//! 4. The polish: a run of the study's own method from the best design found, to its
+//!    own convergence or the end of the budget (no stall window: an augmented-Lagrangian
+//!    run approaches the constraint from outside, which Deb's rules do not count as
+//!    progress).
+//! 5. A polish that converges before the budget ends hands the rest back: back to 2 with
+//!    a quarter of what is left kept for the next polish, until the budget is used up or
+//!    a round asks for no new design.
 //!
 //! Each run's share and stall window are small against the budget, so a budget of a few
 //! hundred designs tries several basins; the first run starts from the best sample, so a
@@ -92,11 +99,13 @@ fn next_start(session: &Session, taken: &[Vec<f64>], mut radius: f64) -> Option<
     None
 }
 
-/// Run `local` from successive starts until the budget is used up (or a cancel).
+/// Run `explore` from successive starts until the budget is used up but for the polish
+/// (or a cancel), then `polish` from the best design found.
 pub fn run(
     session: &Session,
     plan: &Plan,
-    local: &dyn Fn(&Session) -> Result<(), String>,
+    explore: &dyn Fn(&Session) -> Result<(), String>,
+    polish: &dyn Fn(&Session) -> Result<(), String>,
 ) -> Result<(), String> {
     let mut points = vec![session.initial_unit()];
     points.extend(unit_points(
@@ -109,29 +118,42 @@ pub fn run(
         return Ok(());
     }
     let mut taken: Vec<Vec<f64>> = Vec::new();
-    let explore_until = session.max_evaluations().saturating_sub(plan.polish);
-    while !session.finished() && session.evaluations() < explore_until {
-        let Some(start) = next_start(session, &taken, plan.radius) else {
-            break;
-        };
-        taken.push(start.clone());
-        let room = plan.room.min(explore_until - session.evaluations());
-        session.begin_local(start, plan.stall, room);
-        let outcome = local(session);
-        if let Some(end) = session.end_local() {
-            taken.push(end);
+    // A polish that converges before the budget ends leaves designs over: they go to
+    // another round of exploring runs (from starts not taken yet) and another polish.
+    let mut polish_share = plan.polish;
+    loop {
+        let before = session.evaluations();
+        let explore_until = session.max_evaluations().saturating_sub(polish_share);
+        while !session.finished() && session.evaluations() < explore_until {
+            let Some(start) = next_start(session, &taken, plan.radius) else {
+                break;
+            };
+            taken.push(start.clone());
+            let room = plan.room.min(explore_until - session.evaluations());
+            session.begin_local(start, plan.stall, room);
+            let outcome = explore(session);
+            if let Some(end) = session.end_local() {
+                taken.push(end);
+            }
+            outcome?;
         }
-        outcome?;
-    }
-    // The polish: a run from the best design found to its convergence or the budget.
-    if let (false, Some((best, _))) = (session.finished(), session.best_unit()) {
-        let room = session
+        // The polish: a run from the best design found to its convergence or the budget.
+        if let (false, Some((best, _))) = (session.finished(), session.best_unit()) {
+            let room = session
+                .max_evaluations()
+                .saturating_sub(session.evaluations());
+            session.begin_local(best, usize::MAX, room);
+            let outcome = polish(session);
+            session.end_local();
+            outcome?;
+        }
+        if session.finished() || session.evaluations() == before {
+            break;
+        }
+        polish_share = session
             .max_evaluations()
-            .saturating_sub(session.evaluations());
-        session.begin_local(best, usize::MAX, room);
-        let outcome = local(session);
-        session.end_local();
-        outcome?;
+            .saturating_sub(session.evaluations())
+            / 4;
     }
     Ok(())
 }

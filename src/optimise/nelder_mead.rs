@@ -5,7 +5,7 @@
 //! Constraints by feasibility-first comparison: argmin's Nelder–Mead only ever compares
 //! costs, so any strictly monotone encoding of Deb's total order is exact. A feasible
 //! design costs `atan(f/s)/π − ½ ∈ (−1, 0)` (s = the objective's scale), an infeasible one
-//! its violation (> 0, +∞ for a failed run): every feasible design beats every infeasible
+//! its largest violation (> 0, +∞ for a failed run): every feasible design beats every infeasible
 //! one, feasible ones rank by objective, infeasible ones by violation.
 //!
 //! The initial simplex (the start and one step along each axis) is scored as one batch,
@@ -42,6 +42,10 @@ pub struct NelderMeadOptions {
     /// Seed of the space-filling start: the study's `seed`.
     #[serde(skip)]
     pub seed: u64,
+    /// The simplex edge of a run that starts from a feasible design, when it differs from
+    /// `initial_step` (the global search's runs: [`explore_options`]).
+    #[serde(skip)]
+    pub feasible_step: Option<f64>,
 }
 
 impl Default for NelderMeadOptions {
@@ -53,6 +57,7 @@ impl Default for NelderMeadOptions {
             start_samples: 0,
             global: true,
             seed: 0,
+            feasible_step: None,
         }
     }
 }
@@ -72,7 +77,7 @@ fn encode(score: &Score, scale: f64) -> f64 {
     if score.feasible() {
         (score.objective / scale).atan() / PI - 0.5
     } else {
-        score.violation()
+        score.worst_violation()
     }
 }
 
@@ -115,26 +120,47 @@ pub fn minimise(session: &Session, options: &NelderMeadOptions) -> Result<(), St
         let n = session.dimension();
         let plan =
             super::global::Plan::new(session, options.start_samples, options.seed, 10 * (n + 1));
-        let local_options = NelderMeadOptions {
-            global: false,
-            start_samples: 0,
-            ..options.clone()
-        };
-        return super::global::run(session, &plan, &|s| local(s, &local_options));
+        let local_options = explore_options(options);
+        let run = |s: &Session| local(s, &local_options);
+        return super::global::run(session, &plan, &run, &run);
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)
 }
 
+/// Fraction of the simplex edge the global search's exploring runs use.
+const EXPLORE_STEP: f64 = 0.2;
+
+/// The options of the global search's local runs (the polish too): `options`' own, but a
+/// run that starts from a feasible design uses a simplex [`EXPLORE_STEP`] times as large:
+/// such a start lies on a thin feasible sheet that the full simplex steps over, while a
+/// run from an infeasible start has far to go to reach one.
+pub fn explore_options(options: &NelderMeadOptions) -> NelderMeadOptions {
+    NelderMeadOptions {
+        global: false,
+        start_samples: 0,
+        feasible_step: Some(options.initial_step * EXPLORE_STEP),
+        ..options.clone()
+    }
+}
+
 /// Nelder–Mead rounds from the session's start.
-fn local(session: &Session, options: &NelderMeadOptions) -> Result<(), String> {
+pub fn local(session: &Session, options: &NelderMeadOptions) -> Result<(), String> {
     let mut start = session.initial_unit();
-    let scale = match session.score_one(&start) {
-        Ok(s) if s.objective.is_finite() && s.objective != 0.0 => s.objective.abs(),
-        Ok(_) => 1.0,
+    let first = match session.score_one(&start) {
+        Ok(s) => s,
         Err(_) => return Ok(()),
     };
-    let mut step = options.initial_step.clamp(1e-6, 0.5);
+    let scale = if first.objective.is_finite() && first.objective != 0.0 {
+        first.objective.abs()
+    } else {
+        1.0
+    };
+    let initial_step = match options.feasible_step {
+        Some(step) if first.feasible() => step,
+        _ => options.initial_step,
+    };
+    let mut step = initial_step.clamp(1e-6, 0.5);
     for _round in 0..=options.restarts {
         let vertices: Vec<DVector<f64>> = initial_simplex(&start, step)
             .iter()
@@ -167,7 +193,7 @@ fn local(session: &Session, options: &NelderMeadOptions) -> Result<(), String> {
         };
         if best == start {
             // No progress from this start: look closer once more, then stop.
-            if step < options.initial_step * 0.2 {
+            if step < initial_step * 0.2 {
                 return Ok(());
             }
             step *= 0.1;

@@ -336,9 +336,8 @@ fn the_thousand_sample_sweep_finishes_and_reports_every_evaluation() {
 
 /// The reference case with RV2 re-opening 50 ms after the reed switch instead of at the
 /// first stop: here the box does hold feasible designs (near braking 3 m, large valves).
-/// Nelder–Mead, started from the best of a 100-design Latin hypercube and the paper's
-/// 0.72 m, ends with a feasible design within 300 evaluations, feasible again when re-run
-/// through `solver::run` with the same metrics.
+/// Nelder–Mead with its defaults (the global search) ends with a feasible design within
+/// 300 evaluations, feasible again when re-run through `solver::run` with the same metrics.
 #[test]
 fn nelder_mead_finds_a_feasible_design_when_rv2_reopens_after_a_delay() {
     let (study, result) = reference_study("nelder-mead-rv2-delay");
@@ -479,6 +478,36 @@ fn a_robust_quadratic_reaches_its_closed_form_optimum() {
     let result = run_study(&nominal, &ClosedForm::new(false), &StudyHooks::default()).unwrap();
     let x = result.best.unwrap().evaluation.variables[0];
     assert!((x - 1.1).abs() < 2e-3, "nominal optimum {x}");
+}
+
+// The price of robustness on the same quadratic: at width w the mass ranges over
+// 45 ± 5w, so the robust optimum is x = 1.1·45/(45 + 5w): 1.1, 1.0421, 0.99, 0.9 at
+// w = 0, 0.5, 1, 2, and the best exit speed falls with the width. Each width's best
+// design is re-checked under every other width's scenarios (3 scenarios a design, one
+// at w = 0): the wider widths' designs hold at the narrower ones but are worse, so no
+// width adopts another's.
+#[test]
+fn the_price_of_robustness_follows_the_closed_form_and_falls_with_the_width() {
+    let study = closed_form_study("nelder-mead", "nominal");
+    let evaluator = ClosedForm::new(false);
+    let widths = [0.0, 0.5, 1.0, 2.0];
+    let rows = catapult::optimise::price::price(&study, &widths, &evaluator, &|_| {}).unwrap();
+    assert_eq!(rows.len(), 4);
+    for (row, &w) in rows.iter().zip(&widths) {
+        let expected = 1.1 * 45.0 / (45.0 + 5.0 * w);
+        let best = row.best.expect("a robust design at every width");
+        assert!(
+            (best - expected).abs() < 2e-3,
+            "×{w}: {best} against {expected}"
+        );
+        assert_eq!(row.found_at, w, "×{w}: its own search's design is the best");
+        assert_eq!(row.ranges, vec![(45.0 - 5.0 * w, 45.0 + 5.0 * w)]);
+        let per_design = if w == 0.0 { 1 } else { 3 };
+        assert_eq!(row.runs, per_design * (row.evaluations + 3), "×{w}");
+    }
+    for pair in rows.windows(2) {
+        assert!(pair[1].best.unwrap() < pair[0].best.unwrap(), "{pair:?}");
+    }
 }
 
 #[test]

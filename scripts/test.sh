@@ -23,6 +23,12 @@ if [ -f tests/contract/run.sh ] && ! command -v schemathesis >/dev/null 2>&1; th
   python3 -m pip install --quiet schemathesis
 fi
 
+# The house rules: no import cycle between modules, no source file over 700 lines.
+python3 scripts/import-cycles.py >/dev/null || { python3 scripts/import-cycles.py | grep CYCLE; exit 1; }
+long=$(find src tests web/js -name node_modules -prune -o \( -name '*.rs' -o -name '*.js' -o -name '*.mjs' \) -print \
+  | xargs wc -l | awk '$2 != "total" && $1 > 700')
+if [ -n "$long" ]; then echo "source files over 700 lines:"; echo "$long"; exit 1; fi
+
 if cargo nextest --version >/dev/null 2>&1; then
   cargo nextest run --lib --bins --tests --no-fail-fast
 else

@@ -80,6 +80,26 @@ pub struct ConstraintSpec {
     pub min: Option<f64>,
 }
 
+impl ConstraintSpec {
+    /// Normalised value of one constraint: `(value − max)/|max|`, `(min − value)/|min|`
+    /// (the larger of both when both are set; the limit's magnitude 1 when it is 0); +∞ when
+    /// the metric is missing.
+    pub fn normalised_violation(&self, value: Option<f64>) -> f64 {
+        let Some(v) = value.filter(|v| v.is_finite()) else {
+            return f64::INFINITY;
+        };
+        let scale = |l: f64| if l != 0.0 { l.abs() } else { 1.0 };
+        let above = self.max.map(|m| (v - m) / scale(m));
+        let below = self.min.map(|m| (m - v) / scale(m));
+        match (above, below) {
+            (Some(a), Some(b)) => a.max(b),
+            (Some(a), None) => a,
+            (None, Some(b)) => b,
+            (None, None) => f64::NEG_INFINITY,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {

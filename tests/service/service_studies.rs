@@ -43,7 +43,10 @@ async fn a_sweep_stores_every_evaluation_in_the_cache() {
     assert_eq!(done["evaluations"], 4);
     assert_eq!(done["method"], "sweep");
     // The summary names the objective's metric (the dashboard's unit comes from it).
-    assert_eq!(done["objective_metric"], sweep(4, 0.8)["objective"]["metric"]);
+    assert_eq!(
+        done["objective_metric"],
+        sweep(4, 0.8)["objective"]["metric"]
+    );
     assert_eq!(done["progress"], 1.0);
     assert_eq!(done["result"]["evaluations"].as_array().unwrap().len(), 4);
 

@@ -123,7 +123,7 @@ pub fn assess(constraints: &[ConstraintSpec], runs: &[ScenarioRun]) -> Assessmen
     for c in constraints {
         let (scenario, g) = runs
             .iter()
-            .map(|r| normalised_violation(c, r.metrics.as_ref().and_then(|m| m.get(&c.metric))))
+            .map(|r| c.normalised_violation(r.metrics.as_ref().and_then(|m| m.get(&c.metric))))
             .enumerate()
             .fold((0, f64::NEG_INFINITY), |(bi, bg), (i, g)| {
                 if g > bg {

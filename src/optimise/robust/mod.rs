@@ -16,7 +16,6 @@
 //! values and [`Robustness::scenario_cases`] expands a case into its scenario cases,
 //! nominal first. [`Spread`] summarises the scenarios' metrics.
 
-use super::study::normalised_violation;
 use super::{ConstraintSpec, Evaluator};
 use crate::case::{Budget, Case, FieldError, StudyPath};
 use crate::solver::{Metrics, RunResult};

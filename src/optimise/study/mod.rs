@@ -14,24 +14,6 @@ use std::sync::Mutex;
 
 mod validate;
 
-/// Normalised value of one constraint: `(value − max)/|max|`, `(min − value)/|min|`
-/// (the larger of both when both are set; the limit's magnitude 1 when it is 0); +∞ when
-/// the metric is missing.
-pub fn normalised_violation(spec: &ConstraintSpec, value: Option<f64>) -> f64 {
-    let Some(v) = value.filter(|v| v.is_finite()) else {
-        return f64::INFINITY;
-    };
-    let scale = |l: f64| if l != 0.0 { l.abs() } else { 1.0 };
-    let above = spec.max.map(|m| (v - m) / scale(m));
-    let below = spec.min.map(|m| (m - v) / scale(m));
-    match (above, below) {
-        (Some(a), Some(b)) => a.max(b),
-        (Some(a), None) => a,
-        (None, Some(b)) => b,
-        (None, None) => f64::NEG_INFINITY,
-    }
-}
-
 /// A study as a problem: designs become cases, cases go to the evaluator.
 struct CaseProblem<'a> {
     study: &'a Study,
@@ -174,7 +156,7 @@ impl<'a> CaseProblem<'a> {
                 .constraints
                 .iter()
                 .map(|c| match launched {
-                    true => normalised_violation(c, metrics.get(&c.metric)),
+                    true => c.normalised_violation(metrics.get(&c.metric)),
                     false => f64::INFINITY,
                 })
                 .collect(),

@@ -9,11 +9,12 @@
 //!   samples by default) on the local evaluator, both cores;
 //! - `catapult run examples/reference.json` as whole processes, in a loop.
 //!
-//! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N]`.
+//! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N --rtol K]`
+//! (`--rtol K`: the in-process runs of the reference case at rtol 1e-K).
 //!
-//! `cargo bench --bench lumped -- --converge` instead tabulates the metrics of the
-//! reference case and of the lumped oracle variants at rtol 1e-8 … 1e-12, as relative
-//! distances from the value at 1e-12 (docs/performance.md, "The converged reference").
+//! `cargo bench --bench lumped -- --converge [--from K]` instead tabulates the metrics of
+//! the reference case and of the lumped oracle variants at rtol 1e-8 (or 1e-K) … 1e-12, as
+//! relative distances from the value at 1e-12 (docs/performance.md, "The converged reference").
 
 use catapult::case::{Budget, Case};
 use catapult::optimise::{run_study, LocalEvaluator, Study, StudyHooks};
@@ -70,7 +71,9 @@ use oracle_cases::oracle_cases;
 /// `--converge`: each oracle case's metrics at the default tolerance and at tighter
 /// ones, as relative differences from the tightest (the converged value).
 fn converge() {
-    let tolerances = [1e-8, 1e-9, 1e-10, 1e-11, 1e-12];
+    // `--from K` starts the table at rtol 1e-K (default 8, the case default).
+    let from = arg("--from").unwrap_or(8).clamp(1, 12) as i32;
+    let tolerances: Vec<f64> = (from..=12).map(|k| 10f64.powi(-k)).collect();
     let mut workspace = batch::Workspace::default();
     for (name, case) in oracle_cases() {
         let results: Vec<_> = tolerances
@@ -108,7 +111,11 @@ fn main() {
         converge();
         return;
     }
-    let case = Case::reference();
+    let mut case = Case::reference();
+    // `--rtol K` runs the reference case at rtol 1e-K instead of its own.
+    if let Some(k) = arg("--rtol") {
+        case.solver.rtol = 10f64.powi(-(k.min(14) as i32));
+    }
     let runs = arg("--runs").unwrap_or(3000);
 
     let full = (runs / 4).max(1);

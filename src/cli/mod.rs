@@ -5,6 +5,7 @@
 //! - [`studies`]: `run --robustness`, `robustness-price`, `bench-problems`;
 //! - [`converge`]: the grid-convergence study;
 //! - [`serve`]: the REST API and the dashboard;
+//! - [`worker`]: the job loops alone, on a shared database;
 //! - [`input`]: reading cases and studies with their command-line overrides;
 //! - [`progress`]: a study's progress and best-so-far on stderr;
 //! - [`signals`]: SIGPIPE for batch commands, Ctrl-C and SIGTERM for the server.
@@ -17,6 +18,7 @@ mod progress;
 mod serve;
 mod signals;
 mod studies;
+mod worker;
 
 use error::CliResult;
 
@@ -57,12 +59,16 @@ enum Command {
     Example,
     /// Serve the REST API and the dashboard (default http://127.0.0.1:8080).
     Serve(serve::ServeArgs),
+    /// Claim and run queued jobs from the database with no HTTP side (run any number, on
+    /// any machine that reaches a PostgreSQL `--database`, or on the machine of a SQLite
+    /// file). Takes `serve`'s options; those of the HTTP side are ignored.
+    Worker(serve::ServeArgs),
 }
 
 impl Cli {
     /// Run the command.
     pub fn run(self) -> CliResult {
-        if !matches!(self.command, Command::Serve(_)) {
+        if !matches!(self.command, Command::Serve(_) | Command::Worker(_)) {
             signals::default_sigpipe();
         }
         match self.command {
@@ -76,6 +82,7 @@ impl Cli {
                 Ok(())
             }
             Command::Serve(config) => serve::serve(config),
+            Command::Worker(config) => worker::worker(config),
         }
     }
 }

@@ -7,9 +7,8 @@ use anyhow::Context;
 /// The arguments of `catapult serve` (the service's configuration).
 pub type ServeArgs = Box<catapult::service::ServiceConfig>;
 
-/// Log with `tracing` (`RUST_LOG`), print the address, run until SIGTERM or Ctrl-C.
-pub fn serve(config: ServeArgs) -> CliResult {
-    let config = *config;
+/// Log with `tracing` (`RUST_LOG`) on stderr.
+pub(super) fn init_logging() {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -18,6 +17,12 @@ pub fn serve(config: ServeArgs) -> CliResult {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
+}
+
+/// Log with `tracing` (`RUST_LOG`), print the address, run until SIGTERM or Ctrl-C.
+pub fn serve(config: ServeArgs) -> CliResult {
+    let config = *config;
+    init_logging();
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(config.bind)

@@ -14,7 +14,11 @@ pub(super) async fn health(State(state): State<AppState>) -> Result<Json<Health>
         status: "ok",
         queued: state.queue_counts.queued.load(Relaxed),
         running: state.queue_counts.running.load(Relaxed),
-        workers: state.pool.workers(),
+        workers: if state.config.runs_jobs() {
+            state.pool.workers()
+        } else {
+            0
+        },
     }))
 }
 

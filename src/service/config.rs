@@ -50,10 +50,14 @@ pub struct ServiceConfig {
     /// Address to listen on.
     #[arg(long, env = "CATAPULT_BIND", default_value = "127.0.0.1:8080")]
     pub bind: SocketAddr,
-    /// SQLite database: a file path (created if missing) or a `sqlite://…` URL.
+    /// The database: a SQLite file path (created if missing) or `sqlite://…` URL, or a
+    /// PostgreSQL `postgres://user@host:port/db` URL (shared by any number of `serve`
+    /// and `worker` processes).
     #[arg(long, env = "CATAPULT_DATABASE", default_value = "catapult.db")]
     pub database: String,
-    /// Solver worker threads; default: the number of cores.
+    /// Solver worker threads; default: the number of cores. 0: no local solver (the API
+    /// and the dashboard only; `catapult worker` processes on the same database run the
+    /// jobs).
     #[arg(long, env = "CATAPULT_WORKERS")]
     pub workers: Option<usize>,
     /// Studies run at once (their evaluations share the solver workers).
@@ -197,7 +201,12 @@ impl ServiceConfig {
         Duration::from_secs_f64(self.idle_timeout_seconds.clamp(0.1, 86_400.0))
     }
 
-    /// Worker threads, resolving the default.
+    /// Whether this process claims and runs jobs (`--workers` is not 0).
+    pub fn runs_jobs(&self) -> bool {
+        self.workers != Some(0)
+    }
+
+    /// Worker threads, resolving the default (at least one: previews run there).
     pub fn worker_count(&self) -> usize {
         self.workers
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))

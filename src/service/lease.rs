@@ -121,7 +121,7 @@ pub(super) async fn reaper(state: Arc<ServiceState>) {
             _ = tokio::time::sleep(period) => {}
             _ = state.on_shutdown() => return,
         }
-        match state.store.requeue_stale(false).await {
+        match state.store.requeue_stale().await {
             Ok(n) if n > 0 => {
                 tracing::warn!(jobs = n, "re-queued jobs whose lease lapsed");
                 state.wakes.all();

@@ -148,8 +148,8 @@ pub struct Service {
 }
 
 impl Service {
-    /// Open the store, take back jobs left running by a previous process, start the
-    /// solver pool, the case and study loops and the lease reaper.
+    /// Open the store, take back jobs whose lease lapsed, start the solver pool, the case
+    /// and study loops (none with `--workers 0`) and the lease reaper.
     pub async fn start(config: ServiceConfig) -> Result<Service, ServiceError> {
         Self::start_with(config, Arc::new(pool::solve)).await
     }
@@ -161,9 +161,10 @@ impl Service {
     ) -> Result<Service, ServiceError> {
         config.token = config.resolve_token().map_err(ServiceError::Config)?;
         let store = Store::open(&config.database).await?;
-        let n = store.requeue_stale(true).await?;
+        // Only jobs whose lease lapsed: others may be held by live processes elsewhere.
+        let n = store.requeue_stale().await?;
         if n > 0 {
-            tracing::info!(jobs = n, "re-queued jobs left running");
+            tracing::info!(jobs = n, "re-queued jobs whose lease lapsed");
         }
         let pool = SolverPool::with_solver(config.worker_count(), config.budget(), solve)?;
         let (stop, shutdown) = watch::channel(false);
@@ -182,15 +183,17 @@ impl Service {
             config,
         });
         let mut tasks = JoinSet::new();
-        for _ in 0..state.pool.workers() {
-            tasks.spawn(lease::job_loop(state.clone(), JobKind::Case, case::runner));
-        }
-        for _ in 0..state.config.study_runners.max(1) {
-            tasks.spawn(lease::job_loop(
-                state.clone(),
-                JobKind::Study,
-                study::runner,
-            ));
+        if state.config.runs_jobs() {
+            for _ in 0..state.pool.workers() {
+                tasks.spawn(lease::job_loop(state.clone(), JobKind::Case, case::runner));
+            }
+            for _ in 0..state.config.study_runners.max(1) {
+                tasks.spawn(lease::job_loop(
+                    state.clone(),
+                    JobKind::Study,
+                    study::runner,
+                ));
+            }
         }
         tasks.spawn(lease::reaper(state.clone()));
         tasks.spawn(refresh_queue_counts(state.clone()));

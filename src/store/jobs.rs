@@ -2,7 +2,9 @@
 //! kind's own columns beside it (`cases`, `studies`). Reads are generic over the kind's
 //! [`Payload`]; rows are read with [`sqlx::FromRow`].
 
-use super::{now_ms, JobKind, JobStatus, Store, StoreError};
+use super::Dialect;
+use super::{now_ms, with_pool, JobKind, JobStatus, Store, StoreError};
+use sqlx::postgres::PgRow;
 use sqlx::sqlite::SqliteRow;
 use sqlx::FromRow;
 
@@ -39,8 +41,11 @@ pub struct Job<P> {
     pub payload: P,
 }
 
-impl<'r, P: FromRow<'r, SqliteRow>> FromRow<'r, SqliteRow> for Job<P> {
-    fn from_row(row: &'r SqliteRow) -> Result<Self, sqlx::Error> {
+impl<'r, R: sqlx::Row, P: FromRow<'r, R>> FromRow<'r, R> for Job<P>
+where
+    JobHeader: FromRow<'r, R>,
+{
+    fn from_row(row: &'r R) -> Result<Self, sqlx::Error> {
         Ok(Job {
             header: JobHeader::from_row(row)?,
             payload: P::from_row(row)?,
@@ -51,11 +56,17 @@ impl<'r, P: FromRow<'r, SqliteRow>> FromRow<'r, SqliteRow> for Job<P> {
 /// A kind's own columns, read beside the header (`jobs j`); serialised, they are the
 /// kind's part of its summary (stored JSON texts as the JSON they hold).
 pub trait Payload:
-    for<'r> FromRow<'r, SqliteRow> + serde::Serialize + Send + Sync + Unpin + 'static
+    for<'r> FromRow<'r, SqliteRow>
+    + for<'r> FromRow<'r, PgRow>
+    + serde::Serialize
+    + Send
+    + Sync
+    + Unpin
+    + 'static
 {
     const KIND: JobKind;
-    /// The payload's columns in a list.
-    const COLUMNS: &'static str;
+    /// The payload's columns in a list, in the store's dialect.
+    fn columns(dialect: Dialect) -> String;
     /// Further columns of a single job ([`Store::get`]); empty or starting with `,`.
     const DETAIL: &'static str;
     /// The joins that give the columns.
@@ -83,7 +94,9 @@ pub struct CasePayload {
 
 impl Payload for CasePayload {
     const KIND: JobKind = JobKind::Case;
-    const COLUMNS: &'static str = "c.fidelity, c.case_hash, r.feasible, r.metrics";
+    fn columns(_: Dialect) -> String {
+        "c.fidelity, c.case_hash, r.feasible, r.metrics".to_string()
+    }
     const DETAIL: &'static str = "";
     const JOIN: &'static str = "JOIN cases c ON c.id = j.id
         LEFT JOIN results r ON r.case_hash = c.case_hash AND j.status = 'succeeded'";
@@ -109,9 +122,13 @@ pub struct StudyPayload {
 
 impl Payload for StudyPayload {
     const KIND: JobKind = JobKind::Study;
-    const COLUMNS: &'static str = "s.method, s.max_evaluations, s.best,
-        json_extract(j.document, '$.objective.metric') AS objective_metric,
-        (SELECT COUNT(*) FROM evaluations e WHERE e.study_id = j.id) AS evaluations";
+    fn columns(dialect: Dialect) -> String {
+        format!(
+            "s.method, s.max_evaluations, s.best, {} AS objective_metric,
+             (SELECT COUNT(*) FROM evaluations e WHERE e.study_id = j.id) AS evaluations",
+            dialect.json_text("j.document", &["objective", "metric"])
+        )
+    }
     const DETAIL: &'static str = ", s.result";
     const JOIN: &'static str = "JOIN studies s ON s.id = j.id";
 }
@@ -189,91 +206,93 @@ impl Store {
         let now = now_ms();
         let kind = job.payload.kind().as_str();
         // The write comes first, so the transaction holds the write lock from its start.
-        let mut tx = self.pool().begin().await?;
-        let status: Option<String> = sqlx::query_scalar(
-            "INSERT INTO jobs (id, kind, name, document, status, progress,
-                               created_at, started_at, finished_at)
-             SELECT ?1, ?2, ?3, ?4,
-                    CASE WHEN cached THEN 'succeeded' ELSE 'queued' END,
-                    CASE WHEN cached THEN 1.0 ELSE 0.0 END,
-                    ?6,
-                    CASE WHEN cached THEN ?6 END,
-                    CASE WHEN cached THEN ?6 END
-             FROM (SELECT EXISTS (SELECT 1 FROM results WHERE case_hash = ?5) AS cached)
-             WHERE (cached OR (SELECT COUNT(*) FROM jobs
-                               WHERE kind = ?2 AND status = 'queued') < ?7)
-               AND (SELECT COUNT(*) FROM jobs WHERE kind = ?2 AND created_at > ?6 - ?9) < ?8
-             RETURNING status",
-        )
-        .bind(&job.id)
-        .bind(kind)
-        .bind(&job.name)
-        .bind(&job.document)
-        .bind(job.payload.result_key())
-        .bind(now)
-        .bind(max_queued)
-        .bind(max_per_hour)
-        .bind(HOUR_MS)
-        .fetch_optional(&mut *tx)
-        .await?;
-        let Some(status) = status else {
-            let recent: i64 = sqlx::query_scalar(
-                "SELECT COUNT(*) FROM jobs WHERE kind = ?1 AND created_at > ?2 - ?3",
+        with_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            let status: Option<String> = sqlx::query_scalar(
+                "INSERT INTO jobs (id, kind, name, document, status, progress,
+                                   created_at, started_at, finished_at)
+                 SELECT $1, $2, $3, $4,
+                        CASE WHEN cached THEN 'succeeded' ELSE 'queued' END,
+                        CASE WHEN cached THEN 1.0 ELSE 0.0 END,
+                        $6,
+                        CASE WHEN cached THEN $6 END,
+                        CASE WHEN cached THEN $6 END
+                 FROM (SELECT EXISTS (SELECT 1 FROM results WHERE case_hash = $5) AS cached) AS q
+                 WHERE (cached OR (SELECT COUNT(*) FROM jobs
+                                   WHERE kind = $2 AND status = 'queued') < $7)
+                   AND (SELECT COUNT(*) FROM jobs WHERE kind = $2 AND created_at > $6 - $9) < $8
+                 RETURNING status",
             )
+            .bind(&job.id)
             .bind(kind)
+            .bind(&job.name)
+            .bind(&job.document)
+            .bind(job.payload.result_key())
             .bind(now)
+            .bind(max_queued)
+            .bind(max_per_hour)
             .bind(HOUR_MS)
-            .fetch_one(&mut *tx)
+            .fetch_optional(&mut *tx)
             .await?;
-            return Ok(if recent >= max_per_hour {
-                Insert::HourFull
-            } else {
-                Insert::QueueFull
-            });
-        };
-        match &job.payload {
-            NewPayload::Case {
-                case_hash,
-                fidelity,
-            } => {
-                sqlx::query("INSERT INTO cases (id, case_hash, fidelity) VALUES (?1, ?2, ?3)")
+            let Some(status) = status else {
+                let recent: i64 = sqlx::query_scalar(
+                    "SELECT COUNT(*) FROM jobs WHERE kind = $1 AND created_at > $2 - $3",
+                )
+                .bind(kind)
+                .bind(now)
+                .bind(HOUR_MS)
+                .fetch_one(&mut *tx)
+                .await?;
+                return Ok(if recent >= max_per_hour {
+                    Insert::HourFull
+                } else {
+                    Insert::QueueFull
+                });
+            };
+            match &job.payload {
+                NewPayload::Case {
+                    case_hash,
+                    fidelity,
+                } => {
+                    sqlx::query("INSERT INTO cases (id, case_hash, fidelity) VALUES ($1, $2, $3)")
+                        .bind(&job.id)
+                        .bind(case_hash)
+                        .bind(fidelity)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                NewPayload::Study {
+                    method,
+                    max_evaluations,
+                } => {
+                    sqlx::query(
+                        "INSERT INTO studies (id, method, max_evaluations) VALUES ($1, $2, $3)",
+                    )
                     .bind(&job.id)
-                    .bind(case_hash)
-                    .bind(fidelity)
+                    .bind(method)
+                    .bind(max_evaluations)
                     .execute(&mut *tx)
                     .await?;
+                }
             }
-            NewPayload::Study {
-                method,
-                max_evaluations,
-            } => {
-                sqlx::query(
-                    "INSERT INTO studies (id, method, max_evaluations) VALUES (?1, ?2, ?3)",
-                )
-                .bind(&job.id)
-                .bind(method)
-                .bind(max_evaluations)
-                .execute(&mut *tx)
-                .await?;
-            }
-        }
-        tx.commit().await?;
-        Ok(Insert::Recorded(status.parse()?))
+            tx.commit().await?;
+            Ok(Insert::Recorded(status.parse()?))
+        })
     }
 
     /// One job of the payload's kind, with its document.
     pub async fn get<P: Payload>(&self, id: &str) -> Result<Option<Job<P>>, StoreError> {
-        Ok(sqlx::query_as(&format!(
+        Ok(with_pool!(self, pool => sqlx::query_as(&format!(
             "SELECT {HEADER_COLUMNS}, j.document, {}{} FROM jobs j {}
-             WHERE j.id = ?1 AND j.kind = ?2",
-            P::COLUMNS,
+             WHERE j.id = $1 AND j.kind = $2",
+            P::columns(self.dialect()),
             P::DETAIL,
             P::JOIN
         ))
         .bind(id)
         .bind(P::KIND.as_str())
-        .fetch_optional(self.pool())
-        .await?)
+        .fetch_optional(pool)
+        .await?))
     }
 
     /// A page of jobs of the payload's kind, newest first, and the total matching `status`.
@@ -285,26 +304,27 @@ impl Store {
     ) -> Result<(Vec<Job<P>>, i64), StoreError> {
         let status = status.map(JobStatus::as_str);
         let kind = P::KIND.as_str();
-        let rows = sqlx::query_as(&format!(
+        let rows = with_pool!(self, pool => sqlx::query_as(&format!(
             "SELECT {HEADER_COLUMNS}, {} FROM jobs j {}
-             WHERE j.kind = ?1 AND (?2 IS NULL OR j.status = ?2)
-             ORDER BY j.created_at DESC, j.rowid DESC LIMIT ?3 OFFSET ?4",
-            P::COLUMNS,
-            P::JOIN
+             WHERE j.kind = $1 AND ($2 IS NULL OR j.status = $2)
+             ORDER BY j.created_at DESC, j.{} DESC LIMIT $3 OFFSET $4",
+            P::columns(self.dialect()),
+            P::JOIN,
+            self.dialect().arrival()
         ))
         .bind(kind)
         .bind(status)
         .bind(limit)
         .bind(offset)
-        .fetch_all(self.pool())
-        .await?;
-        let total: i64 = sqlx::query_scalar(
-            "SELECT COUNT(*) FROM jobs WHERE kind = ?1 AND (?2 IS NULL OR status = ?2)",
+        .fetch_all(pool)
+        .await?);
+        let total: i64 = with_pool!(self, pool => sqlx::query_scalar(
+            "SELECT COUNT(*) FROM jobs WHERE kind = $1 AND ($2 IS NULL OR status = $2)",
         )
         .bind(kind)
         .bind(status)
-        .fetch_one(self.pool())
-        .await?;
+        .fetch_one(pool)
+        .await?);
         Ok((rows, total))
     }
 
@@ -316,17 +336,19 @@ impl Store {
         index: i64,
         evaluation: &str,
     ) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "INSERT OR REPLACE INTO evaluations (study_id, idx, evaluation)
-             SELECT ?1, ?2, ?3
-             WHERE EXISTS (SELECT 1 FROM jobs WHERE id = ?1 AND status = 'running')",
+        let done = with_pool!(self, pool => sqlx::query(
+            "INSERT INTO evaluations (study_id, idx, evaluation)
+             SELECT $1, $2, $3
+             WHERE EXISTS (SELECT 1 FROM jobs WHERE id = $1 AND status = 'running')
+             ON CONFLICT (study_id, idx) DO UPDATE SET evaluation = excluded.evaluation",
         )
         .bind(study_id)
         .bind(index)
         .bind(evaluation)
-        .execute(self.pool())
-        .await?;
-        Ok(done.rows_affected() == 1)
+        .execute(pool)
+        .await?
+        .rows_affected());
+        Ok(done == 1)
     }
 
     /// Evaluations of a study with index > `after` (all when None), by index.
@@ -335,14 +357,14 @@ impl Store {
         study_id: &str,
         after: Option<i64>,
     ) -> Result<Vec<String>, StoreError> {
-        Ok(sqlx::query_scalar(
+        Ok(with_pool!(self, pool => sqlx::query_scalar(
             "SELECT evaluation FROM evaluations
-             WHERE study_id = ?1 AND idx > ?2 ORDER BY idx",
+             WHERE study_id = $1 AND idx > $2 ORDER BY idx",
         )
         .bind(study_id)
         .bind(after.unwrap_or(-1))
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(pool)
+        .await?))
     }
 
     /// Record the best feasible evaluation so far, and the progress.
@@ -352,19 +374,21 @@ impl Store {
         best: Option<&str>,
         progress: f64,
     ) -> Result<(), StoreError> {
-        let mut tx = self.pool().begin().await?;
-        sqlx::query("UPDATE jobs SET progress = ?1 WHERE id = ?2")
-            .bind(progress.clamp(0.0, 1.0))
-            .bind(id)
-            .execute(&mut *tx)
-            .await?;
-        sqlx::query("UPDATE studies SET best = COALESCE(?1, best) WHERE id = ?2")
-            .bind(best)
-            .bind(id)
-            .execute(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        Ok(())
+        with_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            sqlx::query("UPDATE jobs SET progress = $1 WHERE id = $2")
+                .bind(progress.clamp(0.0, 1.0))
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query("UPDATE studies SET best = COALESCE($1, best) WHERE id = $2")
+                .bind(best)
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+            tx.commit().await?;
+            Ok(())
+        })
     }
 
     /// Record the result of `owner`'s running study (before [`Store::finish`] marks it
@@ -375,16 +399,17 @@ impl Store {
         owner: &str,
         result: &str,
     ) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "UPDATE studies SET result = ?1
-             WHERE id = ?2 AND EXISTS (SELECT 1 FROM jobs WHERE id = ?2
-                                       AND status = 'running' AND lease_owner = ?3)",
+        let done = with_pool!(self, pool => sqlx::query(
+            "UPDATE studies SET result = $1
+             WHERE id = $2 AND EXISTS (SELECT 1 FROM jobs WHERE id = $2
+                                       AND status = 'running' AND lease_owner = $3)",
         )
         .bind(result)
         .bind(id)
         .bind(owner)
-        .execute(self.pool())
-        .await?;
-        Ok(done.rows_affected() == 1)
+        .execute(pool)
+        .await?
+        .rows_affected());
+        Ok(done == 1)
     }
 }

@@ -3,10 +3,12 @@
 //! hash) and the durable job queue, in SQLite (WAL).
 //!
 //! The API is narrow on purpose: plain structs in, typed rows out (`sqlx::FromRow`), JSON
-//! documents as text. A Postgres backend would implement the same methods
-//! (`UPDATE … RETURNING` and `INSERT … SELECT … WHERE` work there too; the claim's inner
-//! `SELECT` takes `FOR UPDATE SKIP LOCKED`).
+//! documents as text. The database is SQLite (a file, the embedded default) or
+//! PostgreSQL (a `postgres://` URL, shared by many processes): one [`Store`] over either
+//! pool, the same statements on both (`$N` parameters, `UPDATE … RETURNING`,
+//! `ON CONFLICT`), and what differs between the two written once, in [`Dialect`].
 
+mod dialect;
 mod jobs;
 mod queue;
 mod results;
@@ -18,9 +20,13 @@ pub use jobs::{
 pub use queue::{CancelOutcome, ClaimedJob, Crashed, JobKind, Suspects, MAX_CRASHES};
 pub use results::{ResultPart, StoredOutput};
 
+pub(crate) use dialect::with_pool;
+pub use dialect::Dialect;
+
 use serde::{Deserialize, Serialize};
+use sqlx::postgres::{PgConnectOptions, PgPoolOptions};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::SqlitePool;
+use sqlx::{PgPool, SqlitePool};
 use std::str::FromStr;
 use std::time::Duration;
 
@@ -95,18 +101,53 @@ impl TryFrom<String> for JobStatus {
     }
 }
 
+/// The pool of one backend.
+#[derive(Clone, Debug)]
+pub(crate) enum Pool {
+    Sqlite(SqlitePool),
+    Postgres(PgPool),
+}
+
 /// Handle to the database; cheap to clone.
 #[derive(Clone, Debug)]
 pub struct Store {
-    pool: SqlitePool,
+    pool: Pool,
 }
 
 impl Store {
-    /// Open (creating if missing) the database at `location` — a file path or a
-    /// `sqlite://…` URL — in WAL mode, and apply the migrations of `migrations/`.
-    /// `sqlite::memory:` (or `:memory:`) is a private in-memory database on one
-    /// connection, for tests.
+    /// Open the database at `location`: a `postgres://…` (or `postgresql://…`) URL is a
+    /// PostgreSQL database (its migrations are those of `migrations/postgres/`); anything
+    /// else is SQLite ([`Store::open_sqlite`]).
     pub async fn open(location: &str) -> Result<Store, StoreError> {
+        if Dialect::of_location(location) == Dialect::Postgres {
+            Self::open_postgres(location).await
+        } else {
+            Self::open_sqlite(location).await
+        }
+    }
+
+    /// Connect to the PostgreSQL database of the URL `location` and apply the migrations
+    /// of `migrations/postgres/` (concurrent starts are serialised by the migrator's
+    /// advisory lock).
+    async fn open_postgres(location: &str) -> Result<Store, StoreError> {
+        let options = PgConnectOptions::from_str(location)
+            .map_err(|_| StoreError::Location(location.to_string()))?;
+        let pool = PgPoolOptions::new()
+            .max_connections(10)
+            .acquire_timeout(Duration::from_secs(30))
+            .connect_with(options)
+            .await?;
+        sqlx::migrate!("./migrations/postgres").run(&pool).await?;
+        Ok(Store {
+            pool: Pool::Postgres(pool),
+        })
+    }
+
+    /// Open (creating if missing) the SQLite database at `location` — a file path or a
+    /// `sqlite://…` URL — in WAL mode with a busy timeout, and apply the migrations of
+    /// `migrations/`. `sqlite::memory:` (or `:memory:`) is a private in-memory database
+    /// on one connection, for tests.
+    pub async fn open_sqlite(location: &str) -> Result<Store, StoreError> {
         let memory = matches!(location, ":memory:" | "sqlite::memory:");
         let options = if memory {
             SqliteConnectOptions::from_str("sqlite::memory:")
@@ -136,10 +177,20 @@ impl Store {
         .connect_with(options)
         .await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
-        Ok(Store { pool })
+        Ok(Store {
+            pool: Pool::Sqlite(pool),
+        })
     }
 
-    pub(crate) fn pool(&self) -> &SqlitePool {
+    /// Which backend this store is on (the SQL that differs between them).
+    pub fn dialect(&self) -> Dialect {
+        match self.pool {
+            Pool::Sqlite(_) => Dialect::Sqlite,
+            Pool::Postgres(_) => Dialect::Postgres,
+        }
+    }
+
+    pub(crate) fn backend(&self) -> &Pool {
         &self.pool
     }
 }

@@ -3,12 +3,13 @@
 //! A worker claims the best queued job of a kind (priority, then age) atomically
 //! (`UPDATE … WHERE id = (SELECT …) RETURNING`) with a lease (`lease_owner`,
 //! `lease_expires_at`) it renews while the job runs (the heartbeat, [`Store::renew`]); a
-//! job whose lease expired, or that was running when the service stopped, goes back to the
-//! queue. Every write that ends a job is conditioned on the lease owner, so a worker that
+//! job whose lease expired goes back to the queue (a graceful stop returns its own at
+//! once). Every write that ends a job is conditioned on the lease owner, so a worker that
 //! lost its lease cannot overwrite a newer state. On PostgreSQL the inner `SELECT` takes
-//! `FOR UPDATE SKIP LOCKED`; the statement keeps its shape.
+//! `FOR UPDATE SKIP LOCKED` (concurrent claims skip each other's row); on SQLite the one
+//! statement runs under the single writer lock (with the busy timeout).
 
-use super::{now_ms, JobStatus, Store, StoreError};
+use super::{now_ms, with_pool, JobStatus, Store, StoreError};
 
 /// Which kind of job (the `kind` of its header, and the table of its payload).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -86,41 +87,45 @@ impl Store {
         suspects: Suspects,
     ) -> Result<Option<ClaimedJob>, StoreError> {
         let now = now_ms();
-        let failed: Vec<String> = sqlx::query_scalar(
-            "UPDATE jobs SET status = 'failed', finished_at = ?1, lease_owner = NULL,
+        let failed: Vec<String> = with_pool!(self, pool => sqlx::query_scalar(
+            "UPDATE jobs SET status = 'failed', finished_at = $1, lease_owner = NULL,
                  lease_expires_at = NULL,
-                 error = CASE WHEN crashes >= ?3
+                 error = CASE WHEN crashes >= $3
                      THEN 'the run ended its process ' || crashes || ' times (it was killed, \
                            aborted or ran out of memory); not retried'
                      ELSE 'abandoned: the job was interrupted ' || attempts || ' times' END
-             WHERE kind = ?4 AND status = 'queued' AND (attempts >= ?2 OR crashes >= ?3)
+             WHERE kind = $4 AND status = 'queued' AND (attempts >= $2 OR crashes >= $3)
              RETURNING id",
         )
         .bind(now)
         .bind(max_attempts)
         .bind(MAX_CRASHES)
         .bind(kind.as_str())
-        .fetch_all(self.pool())
-        .await?;
+        .fetch_all(pool)
+        .await?);
         for id in &failed {
             tracing::warn!(%id, ?kind, "a job that crashed its process failed");
         }
-        Ok(sqlx::query_as(
-            "UPDATE jobs SET status = 'running', lease_owner = ?1, lease_expires_at = ?2,
-                 started_at = COALESCE(started_at, ?3), attempts = attempts + 1
-             WHERE id = (SELECT id FROM jobs WHERE kind = ?5 AND status = 'queued'
-                             AND (crashes > 0) = ?4
-                             ORDER BY priority DESC, created_at, rowid LIMIT 1)
+        let dialect = self.dialect();
+        let sql = format!(
+            "UPDATE jobs SET status = 'running', lease_owner = $1, lease_expires_at = $2,
+                 started_at = COALESCE(started_at, $3), attempts = attempts + 1
+             WHERE id = (SELECT id FROM jobs WHERE kind = $5 AND status = 'queued'
+                             AND (crashes > 0) = $4
+                             ORDER BY priority DESC, created_at, {} LIMIT 1{})
                AND status = 'queued'
              RETURNING id, document, crashes",
-        )
+            dialect.arrival(),
+            dialect.skip_locked()
+        );
+        Ok(with_pool!(self, pool => sqlx::query_as(&sql)
         .bind(owner)
         .bind(now + lease_ms)
         .bind(now)
         .bind(suspects == Suspects::Only)
         .bind(kind.as_str())
-        .fetch_optional(self.pool())
-        .await?)
+        .fetch_optional(pool)
+        .await?))
     }
 
     /// The heartbeat: renew the lease and record progress (0..1). False when the job is no
@@ -132,17 +137,18 @@ impl Store {
         lease_ms: i64,
         progress: f64,
     ) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "UPDATE jobs SET lease_expires_at = ?1, progress = ?2
-             WHERE id = ?3 AND status = 'running' AND lease_owner = ?4",
+        let done = with_pool!(self, pool => sqlx::query(
+            "UPDATE jobs SET lease_expires_at = $1, progress = $2
+             WHERE id = $3 AND status = 'running' AND lease_owner = $4",
         )
         .bind(now_ms() + lease_ms)
         .bind(progress.clamp(0.0, 1.0))
         .bind(id)
         .bind(owner)
-        .execute(self.pool())
-        .await?;
-        Ok(done.rows_affected() == 1)
+        .execute(pool)
+        .await?
+        .rows_affected());
+        Ok(done == 1)
     }
 
     /// End this owner's running job with `status` (`succeeded` or `failed`) and an error.
@@ -154,31 +160,31 @@ impl Store {
         status: JobStatus,
         error: Option<&str>,
     ) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "UPDATE jobs SET status = ?1, error = ?2, finished_at = ?3,
-                 progress = CASE WHEN ?1 = 'succeeded' THEN 1.0 ELSE progress END,
+        let done = with_pool!(self, pool => sqlx::query(
+            "UPDATE jobs SET status = $1, error = $2, finished_at = $3,
+                 progress = CASE WHEN $1 = 'succeeded' THEN 1.0 ELSE progress END,
                  lease_owner = NULL, lease_expires_at = NULL
-             WHERE id = ?4 AND status = 'running' AND lease_owner = ?5",
+             WHERE id = $4 AND status = 'running' AND lease_owner = $5",
         )
         .bind(status.as_str())
         .bind(error)
         .bind(now_ms())
         .bind(id)
         .bind(owner)
-        .execute(self.pool())
-        .await?;
-        Ok(done.rows_affected() == 1)
+        .execute(pool)
+        .await?
+        .rows_affected());
+        Ok(done == 1)
     }
 
     /// Cancel a queued or running job of `kind`.
     pub async fn cancel(&self, kind: JobKind, id: &str) -> Result<CancelOutcome, StoreError> {
         loop {
-            let current: Option<String> =
-                sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?1 AND kind = ?2")
+            let current: Option<String> = with_pool!(self, pool => sqlx::query_scalar("SELECT status FROM jobs WHERE id = $1 AND kind = $2")
                     .bind(id)
                     .bind(kind.as_str())
-                    .fetch_optional(self.pool())
-                    .await?;
+                    .fetch_optional(pool)
+                    .await?);
             let Some(was) = current.map(|s| s.parse::<JobStatus>()).transpose()? else {
                 return Ok(CancelOutcome::NotFound);
             };
@@ -186,65 +192,64 @@ impl Store {
                 return Ok(CancelOutcome::AlreadyFinished(was));
             }
             // Conditioned on the status just read: a job that moved on meanwhile is read again.
-            let done = sqlx::query(
-                "UPDATE jobs SET status = 'cancelled', finished_at = ?1,
+            let done = with_pool!(self, pool => sqlx::query(
+                "UPDATE jobs SET status = 'cancelled', finished_at = $1,
                      lease_owner = NULL, lease_expires_at = NULL, error = 'cancelled by request'
-                 WHERE id = ?2 AND status = ?3",
+                 WHERE id = $2 AND status = $3",
             )
             .bind(now_ms())
             .bind(id)
             .bind(was.as_str())
-            .execute(self.pool())
-            .await?;
-            if done.rows_affected() == 1 {
+            .execute(pool)
+            .await?
+            .rows_affected());
+            if done == 1 {
                 return Ok(CancelOutcome::Cancelled { was });
             }
         }
     }
 
-    /// Put back into the queue the running jobs whose lease expired before now; with
-    /// `all_running`, every running job (start-up of the only service on this file).
-    /// Those left running at start-up had their process die under them (a graceful stop
-    /// releases its jobs): each counts a crash, not an attempt, and runs alone next time.
-    pub async fn requeue_stale(&self, all_running: bool) -> Result<u64, StoreError> {
-        let (cutoff, crashed) = if all_running {
-            (i64::MAX, 1)
-        } else {
-            (now_ms(), 0)
-        };
-        let done = sqlx::query(
+    /// Put back into the queue the running jobs whose lease expired before now, whichever
+    /// process held them. A lease lapses only when its owner stopped renewing it (its
+    /// process died, was killed, or lost the database): each counts a crash, not an
+    /// attempt, and runs alone next time. Jobs with a live lease are never touched, so
+    /// any number of processes may share the database and call this at any time.
+    pub async fn requeue_stale(&self) -> Result<u64, StoreError> {
+        let done = with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
-                 crashes = crashes + ?2, attempts = MAX(attempts - ?2, 0)
-             WHERE status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < ?1)",
+                 crashes = crashes + 1,
+                 attempts = CASE WHEN attempts > 1 THEN attempts - 1 ELSE 0 END
+             WHERE status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < $1)",
         )
-        .bind(cutoff)
-        .bind(crashed)
-        .execute(self.pool())
-        .await?;
-        Ok(done.rows_affected())
+        .bind(now_ms())
+        .execute(pool)
+        .await?
+        .rows_affected());
+        Ok(done)
     }
 
     /// Put back into the queue the running jobs of `owner` (graceful shutdown).
     pub async fn release_owned(&self, owner: &str) -> Result<u64, StoreError> {
-        let done = sqlx::query(
+        let done = with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
-                 attempts = MAX(attempts - 1, 0)
-             WHERE status = 'running' AND lease_owner = ?1",
+                 attempts = CASE WHEN attempts > 1 THEN attempts - 1 ELSE 0 END
+             WHERE status = 'running' AND lease_owner = $1",
         )
         .bind(owner)
-        .execute(self.pool())
-        .await?;
-        Ok(done.rows_affected())
+        .execute(pool)
+        .await?
+        .rows_affected());
+        Ok(done)
     }
 
     /// Number of queued and running jobs, every kind together.
     pub async fn counts(&self) -> Result<(i64, i64), StoreError> {
-        Ok(sqlx::query_as(
+        Ok(with_pool!(self, pool => sqlx::query_as(
             "SELECT
                  (SELECT COUNT(*) FROM jobs WHERE status = 'queued'),
                  (SELECT COUNT(*) FROM jobs WHERE status = 'running')",
         )
-        .fetch_one(self.pool())
-        .await?)
+        .fetch_one(pool)
+        .await?))
     }
 }

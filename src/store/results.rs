@@ -1,7 +1,7 @@
 //! Run results, keyed by the canonical case hash (identical cases share one), and their
 //! field frames, stored one row each and read a piece at a time.
 
-use super::{now_ms, Store, StoreError};
+use super::{now_ms, with_pool, Store, StoreError};
 
 /// A run's output, serialised, ready to store.
 #[derive(Debug, Clone)]
@@ -39,35 +39,38 @@ impl Store {
     /// Store a run's output under its case hash (the first one stored wins), its frames
     /// one row each, in one transaction.
     pub async fn put_result(&self, case_hash: &str, out: &StoredOutput) -> Result<(), StoreError> {
-        let mut tx = self.pool().begin().await?;
-        let inserted = sqlx::query(
-            "INSERT OR IGNORE INTO results
-                 (case_hash, fidelity, feasible, metrics, result, series, frames, created_at)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
-        )
-        .bind(case_hash)
-        .bind(&out.fidelity)
-        .bind(out.feasible)
-        .bind(&out.metrics)
-        .bind(&out.result)
-        .bind(&out.series)
-        .bind(&out.frames)
-        .bind(now_ms())
-        .execute(&mut *tx)
-        .await?;
-        if inserted.rows_affected() == 1 {
-            for (idx, frame) in out.frame_parts.iter().enumerate() {
-                sqlx::query(
-                    "INSERT INTO result_frames (case_hash, idx, frame) VALUES (?1, ?2, ?3)",
-                )
-                .bind(case_hash)
-                .bind(idx as i64)
-                .bind(frame)
-                .execute(&mut *tx)
-                .await?;
+        with_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            let inserted = sqlx::query(
+                "INSERT INTO results
+                     (case_hash, fidelity, feasible, metrics, result, series, frames, created_at)
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8)
+                 ON CONFLICT (case_hash) DO NOTHING",
+            )
+            .bind(case_hash)
+            .bind(&out.fidelity)
+            .bind(out.feasible)
+            .bind(&out.metrics)
+            .bind(&out.result)
+            .bind(&out.series)
+            .bind(&out.frames)
+            .bind(now_ms())
+            .execute(&mut *tx)
+            .await?;
+            if inserted.rows_affected() == 1 {
+                for (idx, frame) in out.frame_parts.iter().enumerate() {
+                    sqlx::query(
+                        "INSERT INTO result_frames (case_hash, idx, frame) VALUES ($1, $2, $3)",
+                    )
+                    .bind(case_hash)
+                    .bind(idx as i64)
+                    .bind(frame)
+                    .execute(&mut *tx)
+                    .await?;
+                }
             }
-        }
-        tx.commit().await?;
+            tx.commit().await?;
+        });
         Ok(())
     }
 
@@ -78,13 +81,16 @@ impl Store {
         case_hash: &str,
         part: ResultPart,
     ) -> Result<Option<i64>, StoreError> {
-        let row: Option<Option<i64>> = sqlx::query_scalar(&format!(
-            "SELECT LENGTH(CAST({} AS BLOB)) FROM results WHERE case_hash = ?1",
-            part.column()
-        ))
-        .bind(case_hash)
-        .fetch_optional(self.pool())
-        .await?;
+        let sql = format!(
+            "SELECT {} FROM results WHERE case_hash = $1",
+            self.dialect().byte_length(part.column())
+        );
+        let row: Option<Option<i64>> = with_pool!(self, pool => {
+            sqlx::query_scalar(&sql)
+                .bind(case_hash)
+                .fetch_optional(pool)
+                .await?
+        });
         Ok(row.flatten())
     }
 
@@ -96,25 +102,28 @@ impl Store {
         offset: i64,
         len: i64,
     ) -> Result<Vec<u8>, StoreError> {
-        let piece: Option<Vec<u8>> = sqlx::query_scalar(&format!(
-            "SELECT SUBSTR(CAST({} AS BLOB), ?2, ?3) FROM results WHERE case_hash = ?1",
-            part.column()
-        ))
-        .bind(case_hash)
-        .bind(offset + 1)
-        .bind(len)
-        .fetch_optional(self.pool())
-        .await?;
+        let sql = format!(
+            "SELECT {} FROM results WHERE case_hash = $1",
+            self.dialect().byte_substr(part.column(), "$2", "$3")
+        );
+        let piece: Option<Vec<u8>> = with_pool!(self, pool => {
+            sqlx::query_scalar(&sql)
+                .bind(case_hash)
+                .bind(offset + 1)
+                .bind(len)
+                .fetch_optional(pool)
+                .await?
+        });
         Ok(piece.unwrap_or_default())
     }
 
     /// Number of frames stored one by one for `case_hash` (0 for a result stored whole).
     pub async fn frame_count(&self, case_hash: &str) -> Result<i64, StoreError> {
         Ok(
-            sqlx::query_scalar("SELECT COUNT(*) FROM result_frames WHERE case_hash = ?1")
+            with_pool!(self, pool => sqlx::query_scalar("SELECT COUNT(*) FROM result_frames WHERE case_hash = $1")
                 .bind(case_hash)
-                .fetch_one(self.pool())
-                .await?,
+                .fetch_one(pool)
+                .await?),
         )
     }
 
@@ -126,15 +135,15 @@ impl Store {
         every: i64,
         last: i64,
     ) -> Result<i64, StoreError> {
-        Ok(sqlx::query_scalar(
+        Ok(with_pool!(self, pool => sqlx::query_scalar(
             "SELECT COALESCE(SUM(LENGTH(frame)), 0) FROM result_frames
-             WHERE case_hash = ?1 AND (idx % ?2 = 0 OR idx = ?3)",
+             WHERE case_hash = $1 AND (idx % $2 = 0 OR idx = $3)",
         )
         .bind(case_hash)
         .bind(every.max(1))
         .bind(last)
-        .fetch_one(self.pool())
-        .await?)
+        .fetch_one(pool)
+        .await?))
     }
 
     /// Up to `limit` stored frames with index ≥ `from` that a read with `every` selects:
@@ -147,18 +156,18 @@ impl Store {
         last: i64,
         limit: i64,
     ) -> Result<Vec<(i64, String)>, StoreError> {
-        let rows: Vec<(i64, String)> = sqlx::query_as(
+        let rows: Vec<(i64, String)> = with_pool!(self, pool => sqlx::query_as(
             "SELECT idx, frame FROM result_frames
-             WHERE case_hash = ?1 AND idx >= ?2 AND (idx % ?3 = 0 OR idx = ?4)
-             ORDER BY idx LIMIT ?5",
+             WHERE case_hash = $1 AND idx >= $2 AND (idx % $3 = 0 OR idx = $4)
+             ORDER BY idx LIMIT $5",
         )
         .bind(case_hash)
         .bind(from)
         .bind(every.max(1))
         .bind(last)
         .bind(limit)
-        .fetch_all(self.pool())
-        .await?;
+        .fetch_all(pool)
+        .await?);
         Ok(rows)
     }
 
@@ -169,12 +178,12 @@ impl Store {
         case_hash: &str,
         part: ResultPart,
     ) -> Result<Option<Option<String>>, StoreError> {
-        Ok(sqlx::query_scalar(&format!(
-            "SELECT {} FROM results WHERE case_hash = ?1",
+        Ok(with_pool!(self, pool => sqlx::query_scalar(&format!(
+            "SELECT {} FROM results WHERE case_hash = $1",
             part.column()
         ))
         .bind(case_hash)
-        .fetch_optional(self.pool())
-        .await?)
+        .fetch_optional(pool)
+        .await?))
     }
 }

@@ -13,6 +13,7 @@ mod service_bounded;
 mod service_cancel;
 mod service_edge;
 mod service_load;
+mod service_postgres;
 mod service_preview;
 mod service_restart;
 mod service_studies;

@@ -1,0 +1,109 @@
+//! What differs between SQLite and PostgreSQL, in one place: every statement of the store
+//! is written once, with `$N` parameters (both drivers take them), and asks [`Dialect`]
+//! for the few fragments that are not common SQL. [`with_pool!`] runs one body of code on
+//! whichever pool the store holds (the body is compiled once per backend, so every row
+//! type decodes natively on both).
+
+/// The backend of a store.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dialect {
+    Sqlite,
+    Postgres,
+}
+
+impl Dialect {
+    /// The backend a `--database` value names: a `postgres://` or `postgresql://` URL is
+    /// PostgreSQL; a file path or a `sqlite:` URL is SQLite.
+    pub fn of_location(location: &str) -> Dialect {
+        let lower = location.trim_start().to_ascii_lowercase();
+        if lower.starts_with("postgres://") || lower.starts_with("postgresql://") {
+            Dialect::Postgres
+        } else {
+            Dialect::Sqlite
+        }
+    }
+
+    /// The column that orders jobs created in the same millisecond by arrival.
+    pub fn arrival(self) -> &'static str {
+        match self {
+            Dialect::Sqlite => "rowid",
+            // migrations/postgres: an identity column (PostgreSQL has no rowid).
+            Dialect::Postgres => "seq",
+        }
+    }
+
+    /// What the claim's inner `SELECT` adds so that concurrent claims skip each other's
+    /// candidate rows instead of queueing on them (SQLite has one writer at a time: its
+    /// single-statement claim needs nothing).
+    pub fn skip_locked(self) -> &'static str {
+        match self {
+            Dialect::Sqlite => "",
+            Dialect::Postgres => " FOR UPDATE SKIP LOCKED",
+        }
+    }
+
+    /// The text at `path` (dot-separated keys) of the JSON text column `column`.
+    pub fn json_text(self, column: &str, path: &[&str]) -> String {
+        match self {
+            Dialect::Sqlite => format!("json_extract({column}, '$.{}')", path.join(".")),
+            Dialect::Postgres => format!("({column}::jsonb #>> '{{{}}}')", path.join(",")),
+        }
+    }
+
+    /// Length in bytes (UTF-8) of the text column `column`.
+    pub fn byte_length(self, column: &str) -> String {
+        match self {
+            Dialect::Sqlite => format!("LENGTH(CAST({column} AS BLOB))"),
+            Dialect::Postgres => format!("CAST(octet_length({column}) AS BIGINT)"),
+        }
+    }
+
+    /// The bytes of the text column `column` from 1-based byte `from`, `len` of them
+    /// (parameters), as a blob.
+    pub fn byte_substr(self, column: &str, from: &str, len: &str) -> String {
+        match self {
+            Dialect::Sqlite => format!("SUBSTR(CAST({column} AS BLOB), {from}, {len})"),
+            Dialect::Postgres => {
+                format!("substring(convert_to({column}, 'UTF8') FROM {from}::int FOR {len}::int)")
+            }
+        }
+    }
+}
+
+/// Run `$body` with `$pool` bound to the store's pool, whichever the backend: the body is
+/// written once and compiled for each.
+macro_rules! with_pool {
+    ($store:expr, $pool:ident => $body:expr) => {
+        match $store.backend() {
+            $crate::store::Pool::Sqlite($pool) => $body,
+            $crate::store::Pool::Postgres($pool) => $body,
+        }
+    };
+}
+pub(crate) use with_pool;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_location_names_the_backend() {
+        assert_eq!(Dialect::of_location("postgres://u@h/db"), Dialect::Postgres);
+        assert_eq!(Dialect::of_location("postgresql://h/db"), Dialect::Postgres);
+        assert_eq!(Dialect::of_location("catapult.db"), Dialect::Sqlite);
+        assert_eq!(Dialect::of_location("sqlite://x.db"), Dialect::Sqlite);
+        assert_eq!(Dialect::of_location(":memory:"), Dialect::Sqlite);
+    }
+
+    #[test]
+    fn json_paths_in_each_dialect() {
+        assert_eq!(
+            Dialect::Sqlite.json_text("d", &["objective", "metric"]),
+            "json_extract(d, '$.objective.metric')"
+        );
+        assert_eq!(
+            Dialect::Postgres.json_text("d", &["objective", "metric"]),
+            "(d::jsonb #>> '{objective,metric}')"
+        );
+    }
+}

@@ -29,6 +29,15 @@ long=$(find src tests web/js -name node_modules -prune -o \( -name '*.rs' -o -na
   | xargs wc -l | awk '$2 != "total" && $1 > 700')
 if [ -n "$long" ]; then echo "source files over 700 lines:"; echo "$long"; exit 1; fi
 
+# A throw-away PostgreSQL cluster (Debian's postgresql, installed when missing) for the
+# PostgreSQL tests (tests/service/service_postgres.rs), stopped and deleted on exit. A
+# CATAPULT_TEST_PG_URL given by the caller is used as it is.
+if [ -z "${CATAPULT_TEST_PG_URL:-}" ]; then
+  eval "$(bash scripts/pg-cluster.sh start)"
+  trap 'bash scripts/pg-cluster.sh stop "$CATAPULT_TEST_PG_DIR"' EXIT
+fi
+export CATAPULT_TEST_PG_URL
+
 if cargo nextest --version >/dev/null 2>&1; then
   cargo nextest run --lib --bins --tests --no-fail-fast
 else

@@ -28,9 +28,18 @@ pub fn serve(config: ServeArgs) -> CliResult {
         let listener = tokio::net::TcpListener::bind(config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
-        let url = format!("http://{}", listener.local_addr().map_err(anyhow::Error::from)?);
+        let url = format!(
+            "http://{}",
+            listener.local_addr().map_err(anyhow::Error::from)?
+        );
         println!("catapult listening on {url}");
-        tracing::info!(%url, database = %config.database, workers = config.worker_count(), "serving");
+        let workers = if config.runs_jobs() {
+            config.worker_count()
+        } else {
+            0
+        };
+        let database = catapult::store::Dialect::redact(&config.database);
+        tracing::info!(%url, %database, workers, "serving");
         if config.open {
             // Best effort: no browser is not an error.
             let _ = std::process::Command::new("xdg-open").arg(&url).spawn();

@@ -23,6 +23,21 @@ impl Dialect {
         }
     }
 
+    /// `location` fit for a log line: a URL's password replaced by `***`.
+    pub fn redact(location: &str) -> String {
+        let Some((scheme, rest)) = location.split_once("://") else {
+            return location.to_string();
+        };
+        let (authority, path) = rest.split_at(rest.find('/').unwrap_or(rest.len()));
+        match authority.rsplit_once('@') {
+            Some((userinfo, host)) => match userinfo.split_once(':') {
+                Some((user, _)) => format!("{scheme}://{user}:***@{host}{path}"),
+                None => location.to_string(),
+            },
+            None => location.to_string(),
+        }
+    }
+
     /// The column that orders jobs created in the same millisecond by arrival.
     pub fn arrival(self) -> &'static str {
         match self {
@@ -93,6 +108,16 @@ mod tests {
         assert_eq!(Dialect::of_location("catapult.db"), Dialect::Sqlite);
         assert_eq!(Dialect::of_location("sqlite://x.db"), Dialect::Sqlite);
         assert_eq!(Dialect::of_location(":memory:"), Dialect::Sqlite);
+    }
+
+    #[test]
+    fn a_password_never_reaches_a_log() {
+        assert_eq!(
+            Dialect::redact("postgres://u:s3cret@h:5432/db?sslmode=require"),
+            "postgres://u:***@h:5432/db?sslmode=require"
+        );
+        assert_eq!(Dialect::redact("postgres://u@h/db"), "postgres://u@h/db");
+        assert_eq!(Dialect::redact("catapult.db"), "catapult.db");
     }
 
     #[test]

@@ -96,6 +96,45 @@ async fn concurrent_claims_on_postgres_hand_each_job_to_one_owner() {
     }
     assert_eq!(seen.len(), JOBS, "every job claimed once");
     let pool = PgPool::connect(&url).await.unwrap();
+
+    // A claim skips a row another transaction holds locked (SKIP LOCKED) instead of
+    // waiting on it: with the first two queued jobs locked, it takes the third at once.
+    for id in ["late-0", "late-1", "late-2"] {
+        let job = NewJob {
+            id: id.into(),
+            name: id.into(),
+            document: "{}".into(),
+            payload: NewPayload::Case {
+                case_hash: format!("hash-{id}"),
+                fidelity: "lumped".into(),
+            },
+        };
+        store.insert(&job, 1000, 100_000).await.expect("insert");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let mut locker = pool.begin().await.unwrap();
+    sqlx::query("SELECT id FROM jobs WHERE id IN ('late-0', 'late-1') FOR UPDATE")
+        .execute(&mut *locker)
+        .await
+        .unwrap();
+    let claimed = tokio::time::timeout(
+        Duration::from_secs(5),
+        store.claim(JobKind::Case, "skipper", 60_000, 5, Suspects::Exclude),
+    )
+    .await
+    .expect("the claim waited on a locked row")
+    .expect("claim");
+    assert_eq!(claimed.map(|j| j.id).as_deref(), Some("late-2"));
+    locker.rollback().await.unwrap();
+    let next = store
+        .claim(JobKind::Case, "skipper", 60_000, 5, Suspects::Exclude)
+        .await
+        .expect("claim");
+    assert_eq!(next.map(|j| j.id).as_deref(), Some("late-0"));
+    sqlx::query("UPDATE jobs SET status = 'cancelled' WHERE id LIKE 'late-%'")
+        .execute(&pool)
+        .await
+        .unwrap();
     let rows: Vec<(String, Option<String>, i64)> =
         sqlx::query_as("SELECT id, lease_owner, attempts FROM jobs WHERE status = 'running'")
             .fetch_all(&pool)

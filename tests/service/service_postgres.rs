@@ -1,8 +1,9 @@
-//! Issue 17 on a real PostgreSQL (the throw-away cluster of scripts/pg-cluster.sh, its URL
-//! in CATAPULT_TEST_PG_URL; skipped with a printed reason when unset): concurrent claims
-//! never hand one job to two owners, and one `serve --workers 0` with three
-//! `catapult worker` processes runs every case exactly once although one worker is
-//! SIGKILLed mid-run; its job is re-run after its lease lapses, not before.
+//! Issue 17: several processes on one database. On a real PostgreSQL (the throw-away
+//! cluster of scripts/pg-cluster.sh, its URL in CATAPULT_TEST_PG_URL; skipped with a
+//! printed reason when unset): concurrent claims never hand one job to two owners and skip
+//! locked rows, and one `serve --workers 0` with three `catapult worker` processes runs
+//! every case exactly once although one worker is SIGKILLed mid-run; its job is re-run
+//! after its lease lapses, not before. The same on one SQLite file with two workers.
 
 use crate::support::{slow_case, with_braking_length};
 use catapult::store::{JobKind, NewJob, NewPayload, Store, Suspects};
@@ -188,17 +189,59 @@ fn sigterm(p: &mut Proc) {
     assert!(exit.success(), "graceful stop exited with {exit}");
 }
 
+/// The database a scenario inspects directly, on either store.
+enum Db {
+    Pg(PgPool),
+    Lite(sqlx::SqlitePool),
+}
+
+/// Run `$body` with `$pool` bound to the scenario's pool, whichever the store.
+macro_rules! on_db {
+    ($db:expr, $pool:ident => $body:expr) => {
+        match $db {
+            Db::Pg($pool) => $body,
+            Db::Lite($pool) => $body,
+        }
+    };
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn three_workers_on_postgres_run_every_case_once_through_a_sigkill() {
     let Some(cluster) = cluster_url() else { return };
     let url = fresh_database(&cluster).await;
+    let db = Db::Pg(PgPool::connect(&url).await.unwrap());
+    workers_run_every_case_once_through_a_sigkill(&url, 3, db).await;
+}
+
+/// The same on SQLite: two worker processes and the server share one file (WAL, the busy
+/// timeout), and nothing at start-up assumes a process is alone on it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_workers_on_one_sqlite_file_run_every_case_once_through_a_sigkill() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("shared.db");
+    let url = path.to_str().unwrap().to_string();
+    // Created (and migrated) before the processes start, so the test can read it.
+    Store::open(&url).await.expect("create the SQLite store");
+    let db = Db::Lite(
+        sqlx::SqlitePool::connect(&format!("sqlite://{url}"))
+            .await
+            .unwrap(),
+    );
+    workers_run_every_case_once_through_a_sigkill(&url, 2, db).await;
+}
+
+/// One `serve --workers 0` and `n` `catapult worker` processes on `url`; 12 cases; the
+/// worker holding a running job is SIGKILLed; its job is taken back once its lease lapsed
+/// (not before, and within 2 s after); every case succeeds and every job ran once.
+async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: Db) {
+    let url = url.to_string();
     let mut serve = spawn(&["serve", "--bind", "127.0.0.1:0", "--workers", "0"], &url);
     let base = serve
         .first_line
         .strip_prefix("catapult listening on ")
         .unwrap_or_else(|| panic!("unexpected first line {:?}", serve.first_line))
         .to_string();
-    let mut workers: Vec<(String, Proc)> = (0..3)
+    let mut workers: Vec<(String, Proc)> = (0..n)
         .map(|_| {
             let p = spawn(&["worker", "--workers", "1", "--study-runners", "1"], &url);
             let owner = p
@@ -242,17 +285,16 @@ async fn three_workers_on_postgres_run_every_case_once_through_a_sigkill() {
     }
 
     // A job running on a worker: kill that worker.
-    let db = PgPool::connect(&url).await.unwrap();
     let owners: HashSet<String> = workers.iter().map(|(o, _)| o.clone()).collect();
     let deadline = Instant::now() + Duration::from_secs(60);
     let (victim_job, victim_owner, expires_at) = loop {
-        let running: Vec<(String, String, i64)> = sqlx::query_as(
+        let running: Vec<(String, String, i64)> = on_db!(&db, pool => sqlx::query_as(
             "SELECT id, lease_owner, lease_expires_at FROM jobs WHERE status = 'running'
              AND lease_owner IS NOT NULL ORDER BY started_at",
         )
-        .fetch_all(&db)
+        .fetch_all(pool)
         .await
-        .unwrap();
+        .unwrap());
         if let Some(r) = running.into_iter().find(|r| owners.contains(&r.1)) {
             break r;
         }
@@ -267,23 +309,21 @@ async fn three_workers_on_postgres_run_every_case_once_through_a_sigkill() {
     victim.child.kill().expect("SIGKILL");
     victim.child.wait().unwrap();
     // Its lease may have been renewed just before the kill: read the last one.
-    let expires_at: i64 =
-        sqlx::query_scalar("SELECT COALESCE(lease_expires_at, $2) FROM jobs WHERE id = $1")
+    let expires_at: i64 = on_db!(&db, pool => sqlx::query_scalar("SELECT COALESCE(lease_expires_at, $2) FROM jobs WHERE id = $1")
             .bind(&victim_job)
             .bind(expires_at)
-            .fetch_one(&db)
+            .fetch_one(pool)
             .await
-            .unwrap();
+            .unwrap());
 
     // The dead worker keeps its job until the lease lapses; then another takes it.
     let deadline = Instant::now() + Duration::from_secs(30);
     let taken_back_at = loop {
-        let (status, owner): (String, Option<String>) =
-            sqlx::query_as("SELECT status, lease_owner FROM jobs WHERE id = $1")
+        let (status, owner): (String, Option<String>) = on_db!(&db, pool => sqlx::query_as("SELECT status, lease_owner FROM jobs WHERE id = $1")
                 .bind(&victim_job)
-                .fetch_one(&db)
+                .fetch_one(pool)
                 .await
-                .unwrap();
+                .unwrap());
         let t = now_ms();
         if owner.as_deref() != Some(victim_owner.as_str()) {
             assert_ne!(status, "succeeded", "the killed worker's job cannot finish");
@@ -329,11 +369,10 @@ async fn three_workers_on_postgres_run_every_case_once_through_a_sigkill() {
         assert!(Instant::now() < deadline, "cases did not finish: {items:?}");
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
-    let jobs: Vec<(String, i64, i64, Option<String>)> =
-        sqlx::query_as("SELECT id, attempts, crashes, lease_owner FROM jobs ORDER BY id")
-            .fetch_all(&db)
+    let jobs: Vec<(String, i64, i64, Option<String>)> = on_db!(&db, pool => sqlx::query_as("SELECT id, attempts, crashes, lease_owner FROM jobs ORDER BY id")
+            .fetch_all(pool)
             .await
-            .unwrap();
+            .unwrap());
     assert_eq!(jobs.len(), ids.len());
     for (id, attempts, crashes, owner) in &jobs {
         assert_eq!(owner, &None, "{id}: a finished job holds no lease");
@@ -344,10 +383,10 @@ async fn three_workers_on_postgres_run_every_case_once_through_a_sigkill() {
             assert_eq!((*attempts, *crashes), (1, 0), "{id} ran more than once");
         }
     }
-    let results: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM results")
-        .fetch_one(&db)
+    let results: i64 = on_db!(&db, pool => sqlx::query_scalar("SELECT COUNT(*) FROM results")
+        .fetch_one(pool)
         .await
-        .unwrap();
+        .unwrap());
     assert_eq!(results, ids.len() as i64, "one result per distinct case");
     for (_, mut p) in workers {
         sigterm(&mut p);

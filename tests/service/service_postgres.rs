@@ -267,22 +267,7 @@ async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: 
     // Slow cases (≈ 2.3 s each) first, so that every worker is mid-run at the kill.
     let mut docs: Vec<Value> = (0..6).map(|i| slow_case(0.8 + 0.01 * i as f64)).collect();
     docs.extend((0..6).map(|i| with_braking_length(0.6 + 0.01 * i as f64)));
-    let mut ids = Vec::new();
-    for doc in &docs {
-        let r = client
-            .post(format!("{base}/api/v1/cases"))
-            .json(doc)
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(r.status(), 202);
-        ids.push(
-            r.json::<Value>().await.unwrap()["id"]
-                .as_str()
-                .unwrap()
-                .to_string(),
-        );
-    }
+    let ids = crate::support::submit_cases(&client, &base, &docs).await;
 
     // A job running on a worker: kill that worker.
     let owners: HashSet<String> = workers.iter().map(|(o, _)| o.clone()).collect();

@@ -90,22 +90,7 @@ async fn sigkill_then_restart_loses_nothing_and_sigterm_requeues() {
         .map(|i| with_braking_length(0.6 + 0.01 * i as f64))
         .collect();
     docs.extend((0..4).map(|i| slow_case(0.8 + 0.01 * i as f64)));
-    let mut ids = Vec::new();
-    for doc in &docs {
-        let r = client
-            .post(format!("{}/api/v1/cases", first.base))
-            .json(doc)
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(r.status(), 202);
-        ids.push(
-            r.json::<Value>().await.unwrap()["id"]
-                .as_str()
-                .unwrap()
-                .to_string(),
-        );
-    }
+    let mut ids = crate::support::submit_cases(&client, &first.base, &docs).await;
     let before = wait_until(&client, &first, "a slow job running", |items| {
         count(items, "succeeded") >= 1 && count(items, "running") >= 1
     })

@@ -394,3 +394,20 @@ pub fn named(name: &str, case: Value) -> Value {
     case["name"] = name.into();
     case
 }
+
+/// POST each case document to `{base}/api/v1/cases` (202 expected); the ids, in order.
+pub async fn submit_cases(client: &reqwest::Client, base: &str, docs: &[Value]) -> Vec<String> {
+    let mut ids = Vec::new();
+    for doc in docs {
+        let r = client
+            .post(format!("{base}/api/v1/cases"))
+            .json(doc)
+            .send()
+            .await
+            .expect("submit reaches the server");
+        assert_eq!(r.status(), 202);
+        let body: Value = r.json().await.expect("submit answers JSON");
+        ids.push(body["id"].as_str().expect("an id").to_string());
+    }
+    ids
+}

@@ -28,11 +28,14 @@ pub struct Claims {
     gate: tokio::sync::Mutex<()>,
 }
 
-/// One wake-up per kind: queuing a case wakes a case loop, never a study runner.
+/// One wake-up per kind: queuing a case wakes a case loop, never a study runner; and one
+/// for the drivers waiting on batches, when a job of this process ended.
 #[derive(Debug, Default)]
 pub struct Wakes {
     case: Notify,
     study: Notify,
+    batch: Notify,
+    settled: Notify,
 }
 
 impl Wakes {
@@ -40,7 +43,14 @@ impl Wakes {
         match kind {
             JobKind::Case => &self.case,
             JobKind::Study => &self.study,
+            JobKind::Batch => &self.batch,
         }
+    }
+
+    /// Notified (every waiter) when a job of this process ended: a study's driver waiting
+    /// on its batches looks at once instead of at its next poll.
+    pub fn settled(&self) -> &Notify {
+        &self.settled
     }
 
     /// Wake every waiting loop of every kind (jobs came back to the queue).
@@ -52,14 +62,23 @@ impl Wakes {
 }
 
 /// Claim a job of `kind` unless a suspect runs here: a suspect only when nothing else
-/// runs here, else a job that is not one.
+/// runs here, else a job that is not one. A study (its driver runs no solver: its
+/// evaluations are batches) is claimed whatever runs here and does not count: a process
+/// running a suspect must still drive a study, or a study could wait forever on batches
+/// that no process may claim.
 async fn claim(state: &ServiceState, kind: JobKind) -> Result<Option<ClaimedJob>, StoreError> {
+    let lease = state.config.lease_ms();
+    if !kind.runs_solver() {
+        return state
+            .store
+            .claim(kind, &state.owner, lease, MAX_ATTEMPTS, Suspects::Any)
+            .await;
+    }
     let claims = &state.claims;
     let _gate = claims.gate.lock().await;
     if claims.suspect.load(Ordering::Acquire) {
         return Ok(None);
     }
-    let lease = state.config.lease_ms();
     let store = &state.store;
     let mut job = None;
     if claims.held.load(Ordering::Acquire) == 0 {
@@ -90,9 +109,11 @@ pub(super) async fn job_loop(state: Arc<ServiceState>, kind: JobKind, run: Runne
     while !state.shutting_down() {
         match claim(&state, kind).await {
             Ok(Some(job)) => {
-                let suspect = job.suspect.0;
+                let suspect = job.suspect.0 && kind.runs_solver();
                 run(state.clone(), job).await;
-                state.claims.held.fetch_sub(1, Ordering::AcqRel);
+                if kind.runs_solver() {
+                    state.claims.held.fetch_sub(1, Ordering::AcqRel);
+                }
                 if suspect {
                     state.claims.suspect.store(false, Ordering::Release);
                     state.wakes.all();
@@ -113,7 +134,8 @@ pub(super) async fn job_loop(state: Arc<ServiceState>, kind: JobKind, run: Runne
     }
 }
 
-/// Take back, now and then, running jobs whose lease lapsed.
+/// Take back, now and then, running jobs whose lease lapsed, and settle the jobs a dead
+/// process ended without settling.
 pub(super) async fn reaper(state: Arc<ServiceState>) {
     let period = Duration::from_millis((state.config.lease_ms() / 3).max(100) as u64);
     loop {
@@ -128,6 +150,14 @@ pub(super) async fn reaper(state: Arc<ServiceState>) {
             }
             Ok(_) => {}
             Err(e) => tracing::error!(error = %e, "re-queueing lapsed jobs failed"),
+        }
+        match state.store.settle_orphans().await {
+            Ok(n) if n > 0 => {
+                tracing::warn!(jobs = n, "settled jobs whose process died as they ended");
+                state.wakes.settled().notify_waiters();
+            }
+            Ok(_) => {}
+            Err(e) => tracing::error!(error = %e, "settling ended jobs failed"),
         }
     }
 }
@@ -185,7 +215,10 @@ pub(super) async fn finish(
     error: Option<&str>,
 ) -> Option<JobStatus> {
     match state.store.finish(id, &state.owner, status, error).await {
-        Ok(true) => Some(status),
+        Ok(true) => {
+            state.wakes.settled().notify_waiters();
+            Some(status)
+        }
         Ok(false) => None,
         Err(e) => {
             tracing::error!(error = %e, id, "recording the end of a job failed");

@@ -1,7 +1,8 @@
 //! The service: configuration, the solver worker pool, the job loops that claim jobs
 //! from the store's queue with leases ([`lease`]; one runner per kind: [`case`],
-//! [`study`]), and start-up / shutdown. The HTTP layer sits above it.
+//! [`study`], [`batch`]), and start-up / shutdown. The HTTP layer sits above it.
 
+mod batch;
 mod case;
 pub mod config;
 pub mod events;
@@ -148,8 +149,8 @@ pub struct Service {
 }
 
 impl Service {
-    /// Open the store, take back jobs whose lease lapsed, start the solver pool, the case
-    /// and study loops (none with `--workers 0`) and the lease reaper.
+    /// Open the store, take back jobs whose lease lapsed, start the solver pool, the case,
+    /// batch and study loops (none with `--workers 0`) and the lease reaper.
     pub async fn start(config: ServiceConfig) -> Result<Service, ServiceError> {
         Self::start_with(config, Arc::new(pool::solve)).await
     }
@@ -186,6 +187,11 @@ impl Service {
         if state.config.runs_jobs() {
             for _ in 0..state.pool.workers() {
                 tasks.spawn(lease::job_loop(state.clone(), JobKind::Case, case::runner));
+                tasks.spawn(lease::job_loop(
+                    state.clone(),
+                    JobKind::Batch,
+                    batch::runner,
+                ));
             }
             for _ in 0..state.config.study_runners.max(1) {
                 tasks.spawn(lease::job_loop(

@@ -1,25 +1,33 @@
-//! Studies in the service: the study job, and the [`Evaluator`] that answers from the
-//! store's result cache and otherwise runs the cases on the solver pool (all of a batch
-//! at once), storing each result as it finishes. Reading a study document is
-//! [`crate::optimise::parse_study`].
+//! Studies in the service: the study job (the *driver*), and the [`Evaluator`] that
+//! answers from the store's result cache and otherwise queues the cache misses as batch
+//! jobs ([`super::batch`]) that every worker process claims, then waits for their ends
+//! (woken when a batch of this process ends, else polling the store with a growing
+//! pause). The driver holds no solver thread while it waits, so one process with its own
+//! study runner and solver threads finishes a study alone, and N workers share one.
+//! A robustness check (`POST /api/v1/robustness`) runs its scenarios on this process's
+//! own solver pool. Reading a study document is [`crate::optimise::parse_study`].
 //!
-//! A study interrupted by a restart simply runs again: the optimisers are deterministic,
-//! so every evaluation it had is a cache hit.
+//! A study whose driver stopped (a restart, its worker killed: its lease lapses) simply
+//! runs again wherever it is claimed: the optimisers are deterministic, so every
+//! evaluation it had is a cache hit, and every one still in flight is joined by hash
+//! (the store's `inflight`), not queued again.
 
 use super::lease::{finish, supervise};
 use super::pool::{Progress, RunFailure};
 use super::ServiceState;
-use crate::case::Case;
+use crate::case::{Case, Fidelity};
 use crate::optimise::{
     run_study, Evaluation, Evaluator, RobustCheck, RobustnessCheck, Sense, Study, StudyError,
     StudyHooks,
 };
 use crate::solver::RunResult;
-use crate::store::{ClaimedJob, JobStatus, ResultPart};
+use crate::store::{ClaimedJob, Ended, JobKind, JobStatus, ResultPart};
+use std::collections::HashMap;
 use std::future::Future;
 use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 use tokio::runtime::Handle;
 
 /// The [`super::lease::Runner`] of studies.
@@ -42,18 +50,55 @@ fn better(sense: Sense, candidate: f64, best: f64) -> bool {
     }
 }
 
-/// Evaluations through the result cache and the solver pool.
+/// A batch job holds at most this many lumped cases: a lumped run costs about a
+/// millisecond, so a full batch is tens of ms of work against the few ms a job costs the
+/// queue (insert, claim, finish). An axisymmetric case (seconds) is a batch of its own.
+const MAX_BATCH: usize = 32;
+/// A batch of cache misses is split into at least this many jobs while each holds more
+/// than one case, so that every worker gets a share of a small batch too.
+const MIN_BATCHES: usize = 16;
+/// A waiting driver looks at the store after this pause, doubled each time up to
+/// [`WAIT_MAX`]; a batch ending in this process wakes it at once.
+const WAIT_MIN: Duration = Duration::from_millis(2);
+const WAIT_MAX: Duration = Duration::from_millis(100);
+/// A case whose job was cancelled elsewhere (another study's batch) is queued again this
+/// many times at most.
+const MAX_REQUEUES: usize = 3;
+
+/// How many of `cases` (a study's cache misses) one batch job holds.
+fn batch_len(cases: &[&Case]) -> usize {
+    if cases.iter().any(|c| c.solver.fidelity != Fidelity::Lumped) {
+        return 1;
+    }
+    cases.len().div_ceil(MIN_BATCHES).clamp(1, MAX_BATCH)
+}
+
+/// Where the cache misses of a [`CachedEvaluator`] run.
+enum Route {
+    /// On this process's solver pool (a robustness check).
+    Local,
+    /// As batch jobs in the queue, for the study of this id (its driver waits on them).
+    Queue { study: String },
+}
+
+/// Evaluations through the result cache, and the queue or the solver pool.
 struct CachedEvaluator<'a> {
     state: &'a ServiceState,
     runtime: Handle,
     cancel: Arc<AtomicBool>,
-    /// Cases sent to the solver pool (cache misses).
+    route: Route,
+    /// Cases sent to be solved (cache misses, not joined in flight).
     solved: AtomicUsize,
 }
 
 enum Pending {
     Ready(Box<Result<RunResult, String>>),
     Running(String, tokio::sync::oneshot::Receiver<super::pool::Solved>),
+}
+
+/// A stored `RunResult` JSON, read.
+fn parse_result(json: &str) -> Result<RunResult, String> {
+    serde_json::from_str(json).map_err(|e| format!("stored result unreadable: {e}"))
 }
 
 impl CachedEvaluator<'_> {
@@ -91,10 +136,9 @@ impl CachedEvaluator<'_> {
             Err(_) => Err("solver thread lost".into()),
         }
     }
-}
 
-impl Evaluator for CachedEvaluator<'_> {
-    fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
+    /// Every case on this process's solver pool (all at once), cache hits aside.
+    fn evaluate_locally(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
         let pending: Vec<Pending> = cases
             .iter()
             .map(|case| {
@@ -120,6 +164,223 @@ impl Evaluator for CachedEvaluator<'_> {
                 Pending::Running(hash, rx) => self.wait(&hash, rx),
             })
             .collect()
+    }
+
+    /// The cache misses queued as batch jobs (those no job computes yet) and waited for.
+    fn evaluate_queued(&self, study: &str, cases: &[Case]) -> Vec<Result<RunResult, String>> {
+        let hashes: Vec<String> = cases.iter().map(Case::canonical_hash).collect();
+        // One case per distinct hash, in order.
+        let mut case_of: HashMap<&str, &Case> = HashMap::new();
+        let mut unique: Vec<String> = Vec::new();
+        for (hash, case) in hashes.iter().zip(cases) {
+            if case_of.insert(hash.as_str(), case).is_none() {
+                unique.push(hash.clone());
+            }
+        }
+        let mut answers: HashMap<String, Result<RunResult, String>> = HashMap::new();
+        self.read_results(&unique, &mut answers);
+        let mut todo: Vec<String> = unique
+            .into_iter()
+            .filter(|h| !answers.contains_key(h))
+            .collect();
+        // The job computing each hash still waited for: job id -> its hashes.
+        let mut waiting: HashMap<String, Vec<String>> = HashMap::new();
+        let mut requeues: HashMap<String, usize> = HashMap::new();
+        loop {
+            if !todo.is_empty() {
+                let batch: Vec<&Case> = todo.iter().map(|h| case_of[h.as_str()]).collect();
+                let again = self.enqueue(study, &todo, &batch, &mut waiting, &mut answers);
+                todo = again;
+                if !todo.is_empty() {
+                    // Settled meanwhile without a result: queue again at once.
+                    continue;
+                }
+            }
+            if waiting.is_empty() {
+                break;
+            }
+            if self.cancel.load(Ordering::Relaxed) {
+                for hash in waiting.into_values().flatten() {
+                    answers.insert(hash, Err(CANCELLED_RUN.into()));
+                }
+                break;
+            }
+            for ended in self.wait_for_ends(&waiting) {
+                let Some(mine) = waiting.remove(&ended.id) else {
+                    continue;
+                };
+                for hash in self.read_ended(&ended, mine, &mut answers) {
+                    let n = requeues.entry(hash.clone()).or_default();
+                    *n += 1;
+                    if *n > MAX_REQUEUES {
+                        answers.insert(hash, Err("its run was cancelled elsewhere".into()));
+                    } else {
+                        todo.push(hash);
+                    }
+                }
+            }
+        }
+        hashes
+            .iter()
+            .map(|h| {
+                answers
+                    .get(h)
+                    .cloned()
+                    .unwrap_or_else(|| Err("no outcome".into()))
+            })
+            .collect()
+    }
+
+    /// Answer those of `hashes` whose result is stored.
+    fn read_results(
+        &self,
+        hashes: &[String],
+        answers: &mut HashMap<String, Result<RunResult, String>>,
+    ) {
+        match self
+            .runtime
+            .block_on(self.state.store.stored_results(hashes))
+        {
+            Ok(rows) => {
+                for (hash, json) in rows {
+                    answers.insert(hash, parse_result(&json));
+                }
+            }
+            Err(e) => tracing::warn!(error = %e, "result cache lookup failed"),
+        }
+    }
+
+    /// Queue `hashes` (their cases `batch`) in batch jobs; note which job computes each
+    /// in `waiting`. The hashes settled meanwhile without a stored result come back.
+    fn enqueue(
+        &self,
+        study: &str,
+        hashes: &[String],
+        batch: &[&Case],
+        waiting: &mut HashMap<String, Vec<String>>,
+        answers: &mut HashMap<String, Result<RunResult, String>>,
+    ) -> Vec<String> {
+        let len = batch_len(batch);
+        let mut settled = Vec::new();
+        for (hashes, cases) in hashes.chunks(len).zip(batch.chunks(len)) {
+            let docs: Result<Vec<(String, String)>, String> = hashes
+                .iter()
+                .zip(cases)
+                .map(|(h, c)| {
+                    serde_json::to_string(c)
+                        .map(|doc| (h.clone(), doc))
+                        .map_err(|e| format!("case not serialisable: {e}"))
+                })
+                .collect();
+            let queued = docs.and_then(|docs| {
+                self.runtime
+                    .block_on(self.state.store.queue_batch(Some(study), &docs))
+                    .map_err(|e| format!("queuing the evaluation failed: {e}"))
+            });
+            let queued = match queued {
+                Ok(q) => q,
+                Err(reason) => {
+                    for h in hashes {
+                        answers.insert(h.clone(), Err(reason.clone()));
+                    }
+                    continue;
+                }
+            };
+            if let Some(id) = queued.batch {
+                self.solved.fetch_add(queued.mine.len(), Ordering::Relaxed);
+                waiting.entry(id).or_default().extend(queued.mine);
+                self.state.job_queued(JobKind::Batch);
+            }
+            for (hash, job) in queued.joined {
+                waiting.entry(job).or_default().push(hash);
+            }
+            settled.extend(queued.settled);
+        }
+        self.read_results(&settled, answers);
+        settled.retain(|h| !answers.contains_key(h));
+        settled
+    }
+
+    /// Block until one of the jobs waited for ended (or the study is cancelled).
+    fn wait_for_ends(&self, waiting: &HashMap<String, Vec<String>>) -> Vec<Ended> {
+        let ids: Vec<String> = waiting.keys().cloned().collect();
+        let mut pause = WAIT_MIN;
+        let store = &self.state.store;
+        while !self.cancel.load(Ordering::Relaxed) {
+            let ended = self.runtime.block_on(async {
+                let settled = self.state.wakes.settled().notified();
+                tokio::pin!(settled);
+                settled.as_mut().enable();
+                match store.ended_jobs(&ids).await {
+                    Ok(ended) if !ended.is_empty() => return ended,
+                    Ok(_) => {}
+                    Err(e) => tracing::warn!(error = %e, "reading the ends of batches failed"),
+                }
+                tokio::select! {
+                    _ = settled => {}
+                    _ = tokio::time::sleep(pause) => {}
+                }
+                Vec::new()
+            });
+            if !ended.is_empty() {
+                return ended;
+            }
+            pause = (pause * 2).min(WAIT_MAX);
+        }
+        Vec::new()
+    }
+
+    /// Answer the hashes `mine` that the job `ended` computed: its stored results, its
+    /// runs' failures, or its own failure. Those it left without either (it was
+    /// cancelled) come back, to be queued again.
+    fn read_ended(
+        &self,
+        ended: &Ended,
+        mine: Vec<String>,
+        answers: &mut HashMap<String, Result<RunResult, String>>,
+    ) -> Vec<String> {
+        self.read_results(&mine, answers);
+        let failures: HashMap<String, String> = if mine.iter().any(|h| !answers.contains_key(h)) {
+            match self
+                .runtime
+                .block_on(self.state.store.batch_failures(&ended.id))
+            {
+                Ok(rows) => rows.into_iter().collect(),
+                Err(e) => {
+                    tracing::warn!(error = %e, "reading a batch's failures failed");
+                    HashMap::new()
+                }
+            }
+        } else {
+            HashMap::new()
+        };
+        let mut again = Vec::new();
+        for hash in mine {
+            if answers.contains_key(&hash) {
+                continue;
+            }
+            if let Some(reason) = failures.get(&hash) {
+                answers.insert(hash, Err(reason.clone()));
+            } else if ended.status == JobStatus::Failed {
+                let reason = ended
+                    .error
+                    .clone()
+                    .unwrap_or_else(|| "its job failed".into());
+                answers.insert(hash, Err(reason));
+            } else {
+                again.push(hash);
+            }
+        }
+        again
+    }
+}
+
+impl Evaluator for CachedEvaluator<'_> {
+    fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
+        match &self.route {
+            Route::Local => self.evaluate_locally(cases),
+            Route::Queue { study } => self.evaluate_queued(study, cases),
+        }
     }
 
     fn solver_runs(&self) -> Option<usize> {
@@ -215,7 +476,7 @@ impl StudyProgress {
 
 type StudyOutcome = Result<Result<crate::optimise::StudyResult, StudyError>, String>;
 
-/// Run the study on a blocking thread (its evaluations go to the solver pool).
+/// Run the study on a blocking thread (its evaluations go to the queue as batches).
 async fn run_blocking(
     study: Study,
     progress: Arc<StudyProgress>,
@@ -226,6 +487,9 @@ async fn run_blocking(
             state: &progress.state,
             runtime: progress.runtime.clone(),
             cancel: cancel.clone(),
+            route: Route::Queue {
+                study: progress.id.clone(),
+            },
             solved: AtomicUsize::new(0),
         };
         let on_evaluation = |e: &Evaluation| progress.record(e);
@@ -342,6 +606,7 @@ pub async fn check_robustness(
             state: &state,
             runtime,
             cancel: Arc::new(AtomicBool::new(false)),
+            route: Route::Local,
             solved: AtomicUsize::new(0),
         };
         let budget = state.config.budget();

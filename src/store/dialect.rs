@@ -57,6 +57,15 @@ impl Dialect {
         }
     }
 
+    /// What a `SELECT` of a transaction adds to lock the rows it reads until the
+    /// transaction ends (SQLite's writer holds the whole database already).
+    pub fn for_update(self) -> &'static str {
+        match self {
+            Dialect::Sqlite => "",
+            Dialect::Postgres => " FOR UPDATE",
+        }
+    }
+
     /// The text at `path` (dot-separated keys) of the JSON text column `column`.
     pub fn json_text(self, column: &str, path: &[&str]) -> String {
         match self {

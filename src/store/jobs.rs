@@ -195,6 +195,8 @@ const HEADER_COLUMNS: &str = "j.id, j.name, j.status, j.progress, j.priority, j.
 
 impl Store {
     /// Queue a job, or record it as succeeded at once when its result is stored already.
+    /// A case whose hash a queued or running job computes already follows that job: it is
+    /// never claimed, and ends when that job ends, with its result (`store/inflight.rs`).
     /// Refused (nothing stored) when the queue holds `max_queued` jobs of its kind or the
     /// last hour recorded `max_per_hour` new ones of its kind, cached or not.
     pub async fn insert(
@@ -260,6 +262,32 @@ impl Store {
                         .bind(fidelity)
                         .execute(&mut *tx)
                         .await?;
+                    // Queued: it computes its hash, or follows the job that does.
+                    let led = status != "queued"
+                        || sqlx::query(super::inflight::LEAD)
+                            .bind(case_hash)
+                            .bind(&job.id)
+                            .execute(&mut *tx)
+                            .await?
+                            .rows_affected()
+                            == 1;
+                    if !led {
+                        let leader: Option<String> = sqlx::query_scalar(&format!(
+                            "SELECT job_id FROM inflight WHERE case_hash = $1{}",
+                            self.dialect().for_update()
+                        ))
+                        .bind(case_hash)
+                        .fetch_optional(&mut *tx)
+                        .await?;
+                        // None: its result was stored just now (the run finds it).
+                        if let Some(leader) = leader {
+                            sqlx::query("UPDATE jobs SET follows = $1 WHERE id = $2")
+                                .bind(leader)
+                                .bind(&job.id)
+                                .execute(&mut *tx)
+                                .await?;
+                        }
+                    }
                 }
                 NewPayload::Study {
                     method,

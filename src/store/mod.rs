@@ -9,15 +9,19 @@
 //! `ON CONFLICT`), and what differs between the two written once, in [`Dialect`].
 
 mod dialect;
+mod inflight;
 mod jobs;
 mod queue;
 mod results;
 
+pub use inflight::{Ended, Queued};
 pub use jobs::{
     CasePayload, CaseRow, Insert, Job, JobHeader, NewJob, NewPayload, Payload, StudyPayload,
     StudyRow,
 };
-pub use queue::{CancelOutcome, ClaimedJob, Crashed, JobKind, Suspects, MAX_CRASHES};
+pub use queue::{
+    CancelOutcome, ClaimedJob, Crashed, JobKind, Suspects, MAX_CRASHES, MAX_DRIVER_CRASHES,
+};
 pub use results::{ResultPart, StoredOutput};
 
 pub(crate) use dialect::with_pool;
@@ -176,7 +180,18 @@ impl Store {
         }
         .connect_with(options)
         .await?;
-        sqlx::migrate!("./migrations").run(&pool).await?;
+        // SQLite's migrator takes no lock: processes starting together on a new file may
+        // both apply a migration, and the later one fails. Each migration is one
+        // transaction: the later process tries again and finds it applied.
+        let mut tries = 0;
+        while let Err(e) = sqlx::migrate!("./migrations").run(&pool).await {
+            tries += 1;
+            if tries >= 10 {
+                return Err(e.into());
+            }
+            tracing::info!(error = %e, "migrating the SQLite database again (another process?)");
+            tokio::time::sleep(Duration::from_millis(100 * tries)).await;
+        }
         Ok(Store {
             pool: Pool::Sqlite(pool),
         })

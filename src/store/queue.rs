@@ -16,15 +16,35 @@ use super::{now_ms, with_pool, JobStatus, Store, StoreError};
 pub enum JobKind {
     Case,
     Study,
+    /// A chunk of a study's evaluations (queued by its driver, `store/inflight.rs`).
+    Batch,
 }
 
 impl JobKind {
-    pub const ALL: [JobKind; 2] = [JobKind::Case, JobKind::Study];
+    pub const ALL: [JobKind; 3] = [JobKind::Case, JobKind::Study, JobKind::Batch];
 
     pub fn as_str(self) -> &'static str {
         match self {
             JobKind::Case => "case",
             JobKind::Study => "study",
+            JobKind::Batch => "batch",
+        }
+    }
+
+    /// Whether its runs use the solver (a study's driver only queues batches and waits).
+    pub fn runs_solver(self) -> bool {
+        self != JobKind::Study
+    }
+
+    /// A job of this kind that was running when its process died this many times is
+    /// failed, not claimed: [`MAX_CRASHES`] for what runs the solver (a second crash is
+    /// surely the run's own), [`MAX_DRIVER_CRASHES`] for a study's driver (it runs no
+    /// solver: its worker died of something else).
+    pub fn max_crashes(self) -> i64 {
+        if self.runs_solver() {
+            MAX_CRASHES
+        } else {
+            MAX_DRIVER_CRASHES
         }
     }
 }
@@ -57,10 +77,26 @@ pub enum Suspects {
     Exclude,
     /// Only jobs that were (the caller runs nothing else meanwhile).
     Only,
+    /// Either (a study: its driver runs no solver).
+    Any,
 }
 
-/// A job that was running when its process died this many times is failed, not claimed.
+impl Suspects {
+    /// The claim's condition on `crashes`.
+    fn condition(self) -> &'static str {
+        match self {
+            Suspects::Exclude => " AND crashes = 0",
+            Suspects::Only => " AND crashes > 0",
+            Suspects::Any => "",
+        }
+    }
+}
+
+/// A job that runs the solver and was running when its process died this many times is
+/// failed, not claimed.
 pub const MAX_CRASHES: i64 = 2;
+/// The same for a study's driver.
+pub const MAX_DRIVER_CRASHES: i64 = 5;
 
 /// What cancelling a job did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,8 +112,10 @@ pub enum CancelOutcome {
 
 impl Store {
     /// Claim the oldest queued job of `kind` (of those `suspects` admits) for `owner` with
-    /// a lease of `lease_ms`. First, a job whose process died under it [`MAX_CRASHES`]
-    /// times, or that was taken back `max_attempts` times, is failed with the reason.
+    /// a lease of `lease_ms`; a case job that follows another (same hash in flight) is
+    /// never claimed. First, a job whose process died under it
+    /// [`JobKind::max_crashes`] times, or that was taken back `max_attempts` times, is
+    /// failed with the reason (and settled).
     pub async fn claim(
         &self,
         kind: JobKind,
@@ -99,22 +137,24 @@ impl Store {
         )
         .bind(now)
         .bind(max_attempts)
-        .bind(MAX_CRASHES)
+        .bind(kind.max_crashes())
         .bind(kind.as_str())
         .fetch_all(pool)
         .await?);
         for id in &failed {
             tracing::warn!(%id, ?kind, "a job that crashed its process failed");
+            self.settle(id).await?;
         }
         let dialect = self.dialect();
         let sql = format!(
             "UPDATE jobs SET status = 'running', lease_owner = $1, lease_expires_at = $2,
                  started_at = COALESCE(started_at, $3), attempts = attempts + 1
-             WHERE id = (SELECT id FROM jobs WHERE kind = $5 AND status = 'queued'
-                             AND (crashes > 0) = $4
+             WHERE id = (SELECT id FROM jobs WHERE kind = $4 AND status = 'queued'
+                             AND follows IS NULL{}
                              ORDER BY priority DESC, created_at, {} LIMIT 1{})
                AND status = 'queued'
              RETURNING id, document, crashes",
+            suspects.condition(),
             dialect.arrival(),
             dialect.skip_locked()
         );
@@ -122,7 +162,6 @@ impl Store {
         .bind(owner)
         .bind(now + lease_ms)
         .bind(now)
-        .bind(suspects == Suspects::Only)
         .bind(kind.as_str())
         .fetch_optional(pool)
         .await?))
@@ -151,8 +190,9 @@ impl Store {
         Ok(done == 1)
     }
 
-    /// End this owner's running job with `status` (`succeeded` or `failed`) and an error.
-    /// False when the job was no longer this owner's (e.g. cancelled meanwhile).
+    /// End this owner's running job with `status` (`succeeded` or `failed`) and an error,
+    /// and settle it (the case jobs following it end with it). False when the job was no
+    /// longer this owner's (e.g. cancelled meanwhile).
     pub async fn finish(
         &self,
         id: &str,
@@ -174,10 +214,14 @@ impl Store {
         .execute(pool)
         .await?
         .rows_affected());
+        if done == 1 {
+            self.settle(id).await?;
+        }
         Ok(done == 1)
     }
 
-    /// Cancel a queued or running job of `kind`.
+    /// Cancel a queued or running job of `kind`, and settle it (a study's batches are
+    /// cancelled with it).
     pub async fn cancel(&self, kind: JobKind, id: &str) -> Result<CancelOutcome, StoreError> {
         loop {
             let current: Option<String> = with_pool!(self, pool => sqlx::query_scalar("SELECT status FROM jobs WHERE id = $1 AND kind = $2")
@@ -204,6 +248,10 @@ impl Store {
             .await?
             .rows_affected());
             if done == 1 {
+                self.settle(id).await?;
+                if kind == JobKind::Study {
+                    self.cancel_batches(id).await?;
+                }
                 return Ok(CancelOutcome::Cancelled { was });
             }
         }

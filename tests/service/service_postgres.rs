@@ -1,11 +1,15 @@
 //! Issue 17: several processes on one database. On a real PostgreSQL (the throw-away
 //! cluster of scripts/pg-cluster.sh, its URL in CATAPULT_TEST_PG_URL; skipped with a
 //! printed reason when unset): concurrent claims never hand one job to two owners and skip
-//! locked rows, and one `serve --workers 0` with three `catapult worker` processes runs
-//! every case exactly once although one worker is SIGKILLed mid-run; its job is re-run
-//! after its lease lapses, not before. The same on one SQLite file with two workers.
+//! locked rows; identical cases in flight at once are computed once; and one `serve
+//! --workers 0` with three `catapult worker` processes runs a 60-evaluation study and 30
+//! cases, every job and every evaluation exactly once, although the worker driving the
+//! study is SIGKILLed mid-run: its jobs are re-run after their lease lapses, not before,
+//! and the study's new driver joins the evaluations in flight. The same on one SQLite
+//! file with two workers (and the in-flight de-duplication on SQLite).
 
-use crate::support::{slow_case, with_braking_length};
+use crate::support::{app_with, slow_case, sweep_study, with_braking_length, Api, Watched};
+use catapult::case::Case;
 use catapult::store::{JobKind, NewJob, NewPayload, Store, Suspects};
 use serde_json::Value;
 use sqlx::postgres::PgPool;
@@ -230,9 +234,95 @@ async fn two_workers_on_one_sqlite_file_run_every_case_once_through_a_sigkill() 
     workers_run_every_case_once_through_a_sigkill(&url, 2, db).await;
 }
 
-/// One `serve --workers 0` and `n` `catapult worker` processes on `url`; 12 cases; the
-/// worker holding a running job is SIGKILLed; its job is taken back once its lease lapsed
-/// (not before, and within 2 s after); every case succeeds and every job ran once.
+/// A lumped case of a few hundred ms (3 s simulated).
+fn costly_case(braking_length: f64) -> Value {
+    let mut case = with_braking_length(braking_length);
+    case["solver"]["t_end"] = 3.0.into();
+    case
+}
+
+/// Two identical cases submitted at once, and two studies of the same designs at once, on
+/// the store `database`: each distinct case is solved once (the later submission follows
+/// the job in flight), and both jobs of each pair end with the same result.
+async fn identical_work_in_flight_is_computed_once(database: &str) {
+    let watched = Watched::default();
+    let app = app_with(
+        |c| {
+            c.database = database.to_string();
+            c.workers = Some(2);
+            c.study_runners = 2;
+        },
+        watched.solver(),
+    )
+    .await;
+    let case = costly_case(0.77);
+    let (a, b) = tokio::join!(app.submit(&case), app.submit(&case));
+    let a = app.wait_finished(&a, Duration::from_secs(60)).await;
+    let b = app.wait_finished(&b, Duration::from_secs(60)).await;
+    assert_eq!(a["status"], "succeeded", "{a}");
+    assert_eq!(b["status"], "succeeded", "{b}");
+    assert_eq!(a["case_hash"], b["case_hash"]);
+    assert_eq!(a["metrics"], b["metrics"], "the same result");
+    assert!(a["metrics"]["uav_exit_speed"].as_f64().is_some(), "{a}");
+    assert_eq!(watched.count(), 1, "one solver run: {:?}", watched.ends());
+
+    // Two studies of the same 6 designs at once: 6 runs, not 12.
+    let study = |name: &str| sweep_study(name, costly_case(0.7), 6);
+    let (s1, s2) = tokio::join!(
+        app.post_json("/api/v1/studies", &study("first")),
+        app.post_json("/api/v1/studies", &study("second"))
+    );
+    assert_eq!((s1.0, s2.0), (202, 202), "{s1:?} {s2:?}");
+    let mut bests = Vec::new();
+    for (_, body) in [s1, s2] {
+        let path = format!("/api/v1/studies/{}", body["id"].as_str().expect("id"));
+        let done = app
+            .wait_for(
+                &path,
+                |s| s != "queued" && s != "running",
+                Duration::from_secs(120),
+            )
+            .await;
+        assert_eq!(done["status"], "succeeded", "{done}");
+        assert_eq!(done["evaluations"], 6, "{done}");
+        bests.push(done["best"]["objective"].clone());
+    }
+    assert_eq!(bests[0], bests[1], "the same designs, the same best");
+    assert_eq!(
+        watched.count(),
+        1 + 6,
+        "each design solved once: {:?}",
+        watched.ends()
+    );
+    app.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn identical_work_in_flight_is_computed_once_on_postgres() {
+    let Some(cluster) = cluster_url() else { return };
+    let url = fresh_database(&cluster).await;
+    identical_work_in_flight_is_computed_once(&url).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn identical_work_in_flight_is_computed_once_on_sqlite() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("dedup.db");
+    identical_work_in_flight_is_computed_once(path.to_str().unwrap()).await;
+}
+
+/// The canonical hashes of the cases of a batch job's document.
+fn batch_hashes(document: &str) -> Vec<String> {
+    let cases: Vec<Case> = serde_json::from_str(document).expect("a batch holds cases");
+    cases.iter().map(Case::canonical_hash).collect()
+}
+
+/// One `serve --workers 0` and `n` `catapult worker` processes on `url`; 30 cases (the
+/// first `n` of seconds, so every solver thread is busy) and a 60-evaluation sweep study;
+/// the worker driving the study is SIGKILLed while it runs; its jobs are taken back once
+/// their lease lapsed (not before, and within 2 s after); another worker replays the
+/// study, joining its evaluations in flight; every case and the study succeed, every job
+/// ran once, every design was queued and solved once, and the study holds 60 evaluations.
 async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: Db) {
     let url = url.to_string();
     let mut serve = spawn(&["serve", "--bind", "127.0.0.1:0", "--workers", "0"], &url);
@@ -264,27 +354,52 @@ async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: 
         .unwrap();
     assert_eq!(health["workers"], 0, "serve --workers 0 runs no solver");
 
-    // Slow cases (≈ 2.3 s each) first, so that every worker is mid-run at the kill.
-    let mut docs: Vec<Value> = (0..6).map(|i| slow_case(0.8 + 0.01 * i as f64)).collect();
-    docs.extend((0..6).map(|i| with_braking_length(0.6 + 0.01 * i as f64)));
+    // Slow cases (≈ 2.3 s each) first, so that every worker is mid-run at the kill and the
+    // study's batches wait behind them; then quick ones, and the study.
+    const CASES: usize = 30;
+    const EVALUATIONS: usize = 60;
+    let mut docs: Vec<Value> = (0..n).map(|i| slow_case(0.8 + 0.01 * i as f64)).collect();
+    docs.extend((n..CASES).map(|i| with_braking_length(0.6 + 0.001 * i as f64)));
     let ids = crate::support::submit_cases(&client, &base, &docs).await;
+    let r = client
+        .post(format!("{base}/api/v1/studies"))
+        .json(&sweep_study(
+            "spread",
+            crate::support::reference(),
+            EVALUATIONS,
+        ))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let study_id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
 
-    // A job running on a worker: kill that worker.
+    // The study running on a worker, its batches queued: kill that worker.
     let owners: HashSet<String> = workers.iter().map(|(o, _)| o.clone()).collect();
     let deadline = Instant::now() + Duration::from_secs(60);
-    let (victim_job, victim_owner, expires_at) = loop {
-        let running: Vec<(String, String, i64)> = on_db!(&db, pool => sqlx::query_as(
-            "SELECT id, lease_owner, lease_expires_at FROM jobs WHERE status = 'running'
-             AND lease_owner IS NOT NULL ORDER BY started_at",
+    let (victim_owner, expires_at) = loop {
+        let row: Option<(Option<String>, Option<i64>, i64)> = on_db!(&db, pool => sqlx::query_as(
+            "SELECT lease_owner, lease_expires_at,
+                    (SELECT COUNT(*) FROM batches WHERE study_id = $1)
+             FROM jobs WHERE id = $1 AND status = 'running'",
         )
-        .fetch_all(pool)
+        .bind(&study_id)
+        .fetch_optional(pool)
         .await
         .unwrap());
-        if let Some(r) = running.into_iter().find(|r| owners.contains(&r.1)) {
-            break r;
+        if let Some((Some(owner), Some(expires), batches)) = row {
+            if owners.contains(&owner) && batches > 0 {
+                break (owner, expires);
+            }
         }
-        assert!(Instant::now() < deadline, "no job ran on a worker");
-        tokio::time::sleep(Duration::from_millis(20)).await;
+        assert!(
+            Instant::now() < deadline,
+            "the study did not run on a worker"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
     };
     let at = workers
         .iter()
@@ -293,25 +408,37 @@ async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: 
     let (_, mut victim) = workers.remove(at);
     victim.child.kill().expect("SIGKILL");
     victim.child.wait().unwrap();
-    // Its lease may have been renewed just before the kill: read the last one.
+    // Everything the dead worker held; its study lease may have been renewed just before
+    // the kill: read the last one.
+    let held: Vec<String> = on_db!(&db, pool => sqlx::query_scalar(
+        "SELECT id FROM jobs WHERE status = 'running' AND lease_owner = $1",
+    )
+    .bind(&victim_owner)
+    .fetch_all(pool)
+    .await
+    .unwrap());
+    assert!(held.contains(&study_id), "the victim drove the study");
     let expires_at: i64 = on_db!(&db, pool => sqlx::query_scalar("SELECT COALESCE(lease_expires_at, $2) FROM jobs WHERE id = $1")
-            .bind(&victim_job)
+            .bind(&study_id)
             .bind(expires_at)
             .fetch_one(pool)
             .await
             .unwrap());
 
-    // The dead worker keeps its job until the lease lapses; then another takes it.
+    // The dead worker keeps the study until its lease lapses; then another takes it.
     let deadline = Instant::now() + Duration::from_secs(30);
     let taken_back_at = loop {
         let (status, owner): (String, Option<String>) = on_db!(&db, pool => sqlx::query_as("SELECT status, lease_owner FROM jobs WHERE id = $1")
-                .bind(&victim_job)
+                .bind(&study_id)
                 .fetch_one(pool)
                 .await
                 .unwrap());
         let t = now_ms();
         if owner.as_deref() != Some(victim_owner.as_str()) {
-            assert_ne!(status, "succeeded", "the killed worker's job cannot finish");
+            assert_ne!(
+                status, "succeeded",
+                "the killed worker's study cannot finish"
+            );
             break t;
         }
         assert!(
@@ -325,14 +452,14 @@ async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: 
         "taken back {} ms before its lease lapsed",
         expires_at - taken_back_at
     );
-    // The reaper looks every lease/3 (≈ 0.67 s) in each of the four processes.
+    // The reaper looks every lease/3 (≈ 0.67 s) in each of the processes.
     assert!(
         taken_back_at - expires_at < 2_000,
         "taken back {} ms after its lease lapsed",
         taken_back_at - expires_at
     );
 
-    // Every case ends, succeeded, once.
+    // Every case ends, succeeded, once; and the study.
     let deadline = Instant::now() + Duration::from_secs(180);
     loop {
         let page: Value = client
@@ -344,35 +471,91 @@ async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: 
             .await
             .unwrap();
         let items = page["items"].as_array().unwrap();
-        if items.iter().all(|i| i["status"] == "succeeded") && items.len() == ids.len() {
+        let study: Value = client
+            .get(format!("{base}/api/v1/studies/{study_id}"))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        if items.iter().all(|i| i["status"] == "succeeded")
+            && items.len() == ids.len()
+            && study["status"] == "succeeded"
+        {
+            assert_eq!(study["evaluations"], EVALUATIONS, "{study}");
             break;
         }
         assert!(
             items.iter().all(|i| i["status"] != "failed"),
             "a case failed: {items:?}"
         );
-        assert!(Instant::now() < deadline, "cases did not finish: {items:?}");
+        assert!(
+            study["status"] == "running" || study["status"] == "queued",
+            "the study ended: {study}"
+        );
+        assert!(
+            Instant::now() < deadline,
+            "jobs did not finish: {items:?} {study}"
+        );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
-    let jobs: Vec<(String, i64, i64, Option<String>)> = on_db!(&db, pool => sqlx::query_as("SELECT id, attempts, crashes, lease_owner FROM jobs ORDER BY id")
+    let jobs: Vec<(String, String, String, i64, i64, Option<String>)> = on_db!(&db, pool => sqlx::query_as("SELECT id, kind, status, attempts, crashes, lease_owner FROM jobs ORDER BY id")
             .fetch_all(pool)
             .await
             .unwrap());
-    assert_eq!(jobs.len(), ids.len());
-    for (id, attempts, crashes, owner) in &jobs {
+    let batches = jobs.iter().filter(|j| j.1 == "batch").count();
+    assert_eq!(jobs.len(), ids.len() + 1 + batches);
+    assert!(
+        batches > 1,
+        "the study's evaluations were spread: {batches} batches"
+    );
+    for (id, kind, status, attempts, crashes, owner) in &jobs {
+        assert_eq!(status, "succeeded", "{kind} {id}");
         assert_eq!(owner, &None, "{id}: a finished job holds no lease");
-        if *id == victim_job {
+        if held.contains(id) {
             // Claimed twice: the killed run counts a crash, not an attempt.
-            assert_eq!((*attempts, *crashes), (1, 1), "{id}");
+            assert_eq!((*attempts, *crashes), (1, 1), "{kind} {id}");
         } else {
-            assert_eq!((*attempts, *crashes), (1, 0), "{id} ran more than once");
+            assert_eq!(
+                (*attempts, *crashes),
+                (1, 0),
+                "{kind} {id} ran more than once"
+            );
         }
     }
+    // Every design was queued once (the new driver joined those in flight) and stored
+    // once; the study holds one evaluation per design.
+    let documents: Vec<String> = on_db!(&db, pool => sqlx::query_scalar(
+        "SELECT document FROM jobs WHERE kind = 'batch'",
+    )
+    .fetch_all(pool)
+    .await
+    .unwrap());
+    let queued: Vec<String> = documents.iter().flat_map(|d| batch_hashes(d)).collect();
+    let distinct: HashSet<&String> = queued.iter().collect();
+    assert_eq!(queued.len(), EVALUATIONS, "each design queued once");
+    assert_eq!(distinct.len(), EVALUATIONS);
+    let (evaluations, indices): (i64, i64) = on_db!(&db, pool => sqlx::query_as(
+        "SELECT COUNT(*), COUNT(DISTINCT idx) FROM evaluations WHERE study_id = $1",
+    )
+    .bind(&study_id)
+    .fetch_one(pool)
+    .await
+    .unwrap());
+    assert_eq!(
+        (evaluations, indices),
+        (EVALUATIONS as i64, EVALUATIONS as i64)
+    );
     let results: i64 = on_db!(&db, pool => sqlx::query_scalar("SELECT COUNT(*) FROM results")
         .fetch_one(pool)
         .await
         .unwrap());
-    assert_eq!(results, ids.len() as i64, "one result per distinct case");
+    assert_eq!(
+        results,
+        (ids.len() + EVALUATIONS) as i64,
+        "one result per distinct case"
+    );
     for (_, mut p) in workers {
         sigterm(&mut p);
     }

@@ -268,9 +268,10 @@ async fn identical_work_in_flight_is_computed_once(database: &str) {
 
     // Two studies of the same 6 designs at once: 6 runs, not 12.
     let study = |name: &str| sweep_study(name, costly_case(0.7), 6);
+    let (first, second) = (study("first"), study("second"));
     let (s1, s2) = tokio::join!(
-        app.post_json("/api/v1/studies", &study("first")),
-        app.post_json("/api/v1/studies", &study("second"))
+        app.post_json("/api/v1/studies", &first),
+        app.post_json("/api/v1/studies", &second)
     );
     assert_eq!((s1.0, s2.0), (202, 202), "{s1:?} {s2:?}");
     let mut bests = Vec::new();

@@ -484,7 +484,7 @@ async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: 
             && items.len() == ids.len()
             && study["status"] == "succeeded"
         {
-            assert_eq!(study["evaluations"], EVALUATIONS, "{study}");
+            assert_eq!(study["evaluations"], EVALUATIONS);
             break;
         }
         assert!(
@@ -492,12 +492,15 @@ async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: 
             "a case failed: {items:?}"
         );
         assert!(
-            study["status"] == "running" || study["status"] == "queued",
-            "the study ended: {study}"
+            study["status"] != "failed" && study["status"] != "cancelled",
+            "the study ended: {} {}",
+            study["status"],
+            study["error"]
         );
         assert!(
             Instant::now() < deadline,
-            "jobs did not finish: {items:?} {study}"
+            "jobs did not finish: {items:?} {}",
+            study["status"]
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }

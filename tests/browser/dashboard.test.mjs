@@ -8,7 +8,8 @@
 // a 20-sample sweep study shows its evaluations as they arrive. Screenshots go to
 // tests/browser/screenshots/. A robust 6-design sweep (RV2's delay ±10 %, the receiver
 // ±2 %, corners) draws, per constraint metric, the band of the best to the worst scenario
-// with the values the API reports; its screenshot is docs/screenshot-robust-study.png.
+// with the values the API reports; its screenshot is docs/screenshot-robust-study.png (refreshed with
+// UPDATE_DOCS_SCREENSHOTS=1).
 
 import assert from 'node:assert/strict';
 import path from 'node:path';
@@ -303,8 +304,10 @@ async function testRobustStudy(page) {
       assert.ok(Math.abs(hi - e.spread[metric].max * scale) <= 6e-3 * Math.abs(hi) + 1e-9, `${metric} #${e.index}: table worst ${text}`);
     }
   }
+  // The docs' copy is refreshed only when asked (UPDATE_DOCS_SCREENSHOTS=1), so a test
+  // run leaves the working tree as it was.
   const docs = path.join(path.dirname(fileURLToPath(import.meta.url)), '../../docs/screenshot-robust-study.png');
-  await shot(page, 'robust-study', { path: docs });
+  await shot(page, 'robust-study', process.env.UPDATE_DOCS_SCREENSHOTS === '1' ? { path: docs } : {});
 }
 
 runInChromium('dashboard browser test', [['validation', testValidation], ['lumped case', testLumpedCase],

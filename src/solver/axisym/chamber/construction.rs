@@ -72,6 +72,8 @@ impl Chamber {
             half_pressure: Vec::new(),
             team: None,
             frozen_piston: Vec::new(),
+            face_history: Vec::new(),
+            face_history_dt: 0.0,
             axial_first: true,
             max_rate: 0.0,
             source_rate: 0.0,

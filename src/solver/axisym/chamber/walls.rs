@@ -32,6 +32,37 @@ impl Chamber {
         force / self.ring_area.iter().sum::<f64>()
     }
 
+    /// The piston-face pressure of ring `ir` predicted for the middle of a coupling
+    /// step of `span` (s) from the piston speed `piston_speed` (m/s): the wall pressure
+    /// now plus half the step times its rate over the last coupling step (Adams-Bashforth's
+    /// second-order extrapolation), the correction bounded by half the pressure now.
+    /// The mechanics holds the face force constant over a step, so the pressure now
+    /// alone leaves an error of the first order in the step (so in the cell size); the
+    /// mid-step value makes the coupling second order.
+    pub(super) fn predicted_ring_pressure(&self, ir: usize, piston_speed: f64, span: f64) -> f64 {
+        let now = self.piston_ring_pressure(ir, piston_speed);
+        match self.face_history.get(ir) {
+            Some(&before) if self.face_history_dt > 0.0 => {
+                let correction = 0.5 * span / self.face_history_dt * (now - before);
+                now + correction.clamp(-0.5 * now, 0.5 * now)
+            }
+            _ => now,
+        }
+    }
+
+    /// Area-weighted mean of [`Chamber::predicted_ring_pressure`] at the current piston
+    /// speed (Pa): the face pressure the mechanics holds over the next coupling step of
+    /// `span` (s), and the pressure of the piston's work in that step (see
+    /// [`Chamber::advance`]).
+    pub fn predicted_face_pressure(&self, span: f64) -> f64 {
+        let force: f64 = (0..self.nr)
+            .map(|ir| {
+                self.predicted_ring_pressure(ir, self.piston_speed, span) * self.ring_area[ir]
+            })
+            .sum();
+        force / self.ring_area.iter().sum::<f64>()
+    }
+
     /// The state cell `idx` presents at its low (`LO`) or high (`HI`) face in the
     /// current sweep direction.
     #[inline(always)]
@@ -57,11 +88,13 @@ impl Chamber {
         [0.0, self.gas.wall_pressure(&w, into), 0.0, 0.0]
     }
 
-    /// The ALE flux through the piston face (a wall moving at `piston_velocity`) in
-    /// ring `ir`, in +z: momentum from the wall problem now, energy from the frozen
+    /// The ALE flux through the piston face (a wall moving at `piston_velocity`, its
+    /// mean speed over the sweep) in ring `ir`, in +z: momentum from the wall problem
+    /// at that mean speed (the speed at the sweep's start would leave an error of the
+    /// first order in the step on an accelerating piston), energy from the frozen
     /// pressure when `frozen`.
     fn piston_flux(&self, ir: usize, piston_velocity: f64, frozen: bool) -> Conserved {
-        let p = self.piston_ring_pressure(ir, self.piston_speed);
+        let p = self.piston_ring_pressure(ir, piston_velocity);
         let p_work = if frozen { self.frozen_piston[ir] } else { p };
         [0.0, p, 0.0, p_work * piston_velocity]
     }

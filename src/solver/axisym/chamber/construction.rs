@@ -74,6 +74,7 @@ impl Chamber {
             frozen_piston: Vec::new(),
             face_history: Vec::new(),
             face_history_dt: 0.0,
+            backup: Vec::new(),
             axial_first: true,
             max_rate: 0.0,
             source_rate: 0.0,

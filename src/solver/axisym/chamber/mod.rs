@@ -159,6 +159,9 @@ pub struct Chamber {
     /// ([`Chamber::predicted_face_pressure`]). Empty before the first step.
     face_history: Vec<f64>,
     face_history_dt: f64,
+    /// The states at the start of the current substep, for its retry
+    /// ([`Chamber::substep_retrying`]; reused storage).
+    backup: Vec<Conserved>,
     /// Whether the next step sweeps axially first.
     axial_first: bool,
     /// Largest CFL rate (1/s) of the current state.

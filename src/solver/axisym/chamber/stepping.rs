@@ -83,20 +83,89 @@ impl Chamber {
                 )
             };
             let v_start = piston.v0 + (piston.v1 - piston.v0) * (j as f64 / k as f64);
-            let t_start = t + j as f64 * h;
-            updates += self.cells() as u64;
-            self.split_step(&SplitStep {
-                t: t_start,
+            let sub = Substep {
+                t: t + j as f64 * h,
                 dt: h,
-                piston_z1: z1,
-                piston_speed0: v_start,
-                frozen: true,
-                deliveries: &shares,
-                finish: Some(v1),
-            })?;
-            self.finish(t_start + h, v1)?;
+                z1,
+                v0: v_start,
+                v1,
+            };
+            updates += self.substep_retrying(&sub, &shares, 0)?;
         }
         Ok(updates)
+    }
+
+    /// One substep of [`Chamber::advance`] with the ports' `shares` of it. When a cell
+    /// turns non-physical, the chamber goes back to the substep's start and takes it
+    /// as two halves (each half of the shares; the piston's path and the frozen work
+    /// pressure unchanged, so the work and the deliveries are the same), at most
+    /// [`MAX_RETRY_DEPTH`] times nested: a time-step cut for the positivity of a
+    /// scheme that is positive only below some Courant number near a vacuum (the
+    /// squeeze film, the receding piston). Returns the cell updates done.
+    fn substep_retrying(
+        &mut self,
+        sub: &Substep,
+        shares: &[(&PortFootprint, Delivery)],
+        depth: usize,
+    ) -> Result<u64, SolverError> {
+        let mut backup = std::mem::take(&mut self.backup);
+        backup.clone_from(&self.cons);
+        let start = (self.piston_z, self.piston_speed, self.axial_first, self.nz);
+        let updates = self.cells() as u64;
+        let tried = self
+            .split_step(&SplitStep {
+                t: sub.t,
+                dt: sub.dt,
+                piston_z1: sub.z1,
+                piston_speed0: sub.v0,
+                frozen: true,
+                deliveries: shares,
+                finish: Some(sub.v1),
+            })
+            .and_then(|()| self.finish(sub.t + sub.dt, sub.v1));
+        match tried {
+            Err(SolverError::NonPhysical { .. }) if depth < MAX_RETRY_DEPTH => {
+                std::mem::swap(&mut self.cons, &mut backup);
+                self.backup = backup;
+                let nz;
+                (self.piston_z, self.piston_speed, self.axial_first, nz) = start;
+                self.resize(nz);
+                self.fresh = false;
+                self.refresh::<true>(sub.t)?;
+                let halves: Vec<(&PortFootprint, Delivery)> = shares
+                    .iter()
+                    .map(|&(port, d)| {
+                        let half = Delivery {
+                            mass: 0.5 * d.mass,
+                            energy: 0.5 * d.energy,
+                        };
+                        (port, half)
+                    })
+                    .collect();
+                let (z_mid, v_mid) = (0.5 * (start.0 + sub.z1), 0.5 * (sub.v0 + sub.v1));
+                let first = Substep {
+                    t: sub.t,
+                    dt: 0.5 * sub.dt,
+                    z1: z_mid,
+                    v0: sub.v0,
+                    v1: v_mid,
+                };
+                let second = Substep {
+                    t: sub.t + 0.5 * sub.dt,
+                    dt: 0.5 * sub.dt,
+                    z1: sub.z1,
+                    v0: v_mid,
+                    v1: sub.v1,
+                };
+                Ok(updates
+                    + self.substep_retrying(&first, &halves, depth + 1)?
+                    + self.substep_retrying(&second, &halves, depth + 1)?)
+            }
+            other => {
+                self.backup = backup;
+                other.map(|()| updates)
+            }
+        }
     }
 
     /// One split step (see [`SplitStep`]): the axial and the radial sweep, in
@@ -194,6 +263,20 @@ impl Chamber {
         }
         self.refresh::<true>(t_end)
     }
+}
+
+/// Most nested halvings of a substep that turned a cell non-physical
+/// ([`Chamber::substep_retrying`]): down to 1/8 of the Courant step.
+pub const MAX_RETRY_DEPTH: usize = 3;
+
+/// One substep of [`Chamber::advance`]: from `t` over `dt` (s), the piston moving to
+/// `z1` (m), its speed from `v0` to `v1` (m/s).
+struct Substep {
+    t: f64,
+    dt: f64,
+    z1: f64,
+    v0: f64,
+    v1: f64,
 }
 
 /// One split step of [`Chamber::split_step`]: from `t` over `dt` (s), the piston moving

@@ -180,7 +180,13 @@ impl AxisymChambers {
         if let Some((before, dt)) = self.port_history.filter(|&(_, dt)| dt > 0.0) {
             let k = 0.5 * span / dt;
             let ahead = |x: f64, x0: f64| x + (k * (x - x0)).clamp(-0.5 * x.abs(), 0.5 * x.abs());
-            for (state, old) in now.iter_mut().zip(before) {
+            let predicts = [
+                self.drive.predicts(),
+                self.drive.predicts(),
+                self.cushion.predicts(),
+            ];
+            let ports = now.iter_mut().zip(before).zip(predicts);
+            for ((state, old), _) in ports.filter(|&(_, predicts)| predicts) {
                 *state = GasState {
                     p: ahead(state.p, old.p),
                     t: ahead(state.t, old.t),

@@ -124,7 +124,7 @@ impl Chamber {
             })
             .and_then(|()| self.finish(sub.t + sub.dt, sub.v1));
         match tried {
-            Err(SolverError::NonPhysical { .. }) if depth < MAX_RETRY_DEPTH => {
+            Err(failure @ SolverError::NonPhysical { .. }) if depth < MAX_RETRY_DEPTH => {
                 std::mem::swap(&mut self.cons, &mut backup);
                 self.backup = backup;
                 let nz;
@@ -157,9 +157,15 @@ impl Chamber {
                     v0: v_mid,
                     v1: sub.v1,
                 };
-                Ok(updates
-                    + self.substep_retrying(&first, &halves, depth + 1)?
-                    + self.substep_retrying(&second, &halves, depth + 1)?)
+                // A failure of the halves is reported as this substep's own.
+                let halves_done = self
+                    .substep_retrying(&first, &halves, depth + 1)
+                    .and_then(|a| Ok(a + self.substep_retrying(&second, &halves, depth + 1)?));
+                match halves_done {
+                    Ok(done) => Ok(updates + done),
+                    Err(SolverError::NonPhysical { .. }) => Err(failure),
+                    Err(other) => Err(other),
+                }
             }
             other => {
                 self.backup = backup;

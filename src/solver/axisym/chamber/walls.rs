@@ -42,12 +42,21 @@ impl Chamber {
     pub(super) fn predicted_ring_pressure(&self, ir: usize, piston_speed: f64, span: f64) -> f64 {
         let now = self.piston_ring_pressure(ir, piston_speed);
         match self.face_history.get(ir) {
-            Some(&before) if self.face_history_dt > 0.0 => {
+            Some(&before) if self.face_history_dt > 0.0 && self.predicts() => {
                 let correction = 0.5 * span / self.face_history_dt * (now - before);
                 now + correction.clamp(-0.5 * now, 0.5 * now)
             }
             _ => now,
         }
+    }
+
+    /// Whether the mid-step predictions of the face and the ports apply: not while the
+    /// chamber is squeezed to its fewest axial cells (the squeeze film and the
+    /// rebound off the end stop, where the pressure turns within a step and an
+    /// extrapolated work pressure drained the near-vacuum cells by the piston
+    /// non-physical on the paper grid); there the state at the step's start is used.
+    pub fn predicts(&self) -> bool {
+        self.nz > self.min_axial
     }
 
     /// Area-weighted mean of [`Chamber::predicted_ring_pressure`] at the current piston

@@ -39,10 +39,6 @@ pub struct AxisymChambers {
     atmosphere: f64,
     /// The two threads the chambers share (see [`AxisymChambers::set_parallel`]).
     team: Option<std::sync::Arc<team::Team>>,
-    /// The ports' states (supply, RV1, RV2) at the start of the last coupling step and
-    /// that step's length (s): the history of their predictor
-    /// ([`AxisymChambers::predicted_ports`]).
-    port_history: Option<([GasState; 3], f64)>,
 }
 
 impl AxisymChambers {
@@ -142,7 +138,6 @@ impl AxisymChambers {
             cfl: s.cfl,
             atmosphere: env.pressure,
             team: None,
-            port_history: None,
         })
     }
 
@@ -160,40 +155,6 @@ impl AxisymChambers {
         self.drive.set_team(team.clone());
         self.cushion.set_team(team.clone());
         self.team = team;
-    }
-
-    /// The ports' states (supply, RV1, RV2) the orifices see now.
-    fn port_states(&self) -> [GasState; 3] {
-        [
-            self.drive.port_state(&self.supply, f64::INFINITY),
-            self.drive.port_state(&self.rv1, self.atmosphere),
-            self.cushion.port_state(&self.rv2, self.atmosphere),
-        ]
-    }
-
-    /// The ports' states predicted for the middle of a coupling step of `span` (s), as
-    /// the piston faces' (see [`Chamber::predicted_face_pressure`]): the driver holds
-    /// them over the step, so the states now alone leave the valve flows an error of
-    /// the first order in the step. Each correction is bounded by half the value now.
-    fn predicted_ports(&self, span: f64) -> [GasState; 3] {
-        let mut now = self.port_states();
-        if let Some((before, dt)) = self.port_history.filter(|&(_, dt)| dt > 0.0) {
-            let k = 0.5 * span / dt;
-            let ahead = |x: f64, x0: f64| x + (k * (x - x0)).clamp(-0.5 * x.abs(), 0.5 * x.abs());
-            let predicts = [
-                self.drive.predicts(),
-                self.drive.predicts(),
-                self.cushion.predicts(),
-            ];
-            let ports = now.iter_mut().zip(before).zip(predicts);
-            for ((state, old), _) in ports.filter(|&(_, predicts)| predicts) {
-                *state = GasState {
-                    p: ahead(state.p, old.p),
-                    t: ahead(state.t, old.t),
-                };
-            }
-        }
-        now
     }
 
     /// The drive chamber.
@@ -259,18 +220,13 @@ impl FieldChambers for AxisymChambers {
             .min(self.cushion.coupling_dt())
     }
 
-    /// The piston faces' pressures are predicted for the middle of a step of
-    /// [`FieldChambers::max_dt`] (the step the driver takes unless an event cuts it),
-    /// which [`FieldChambers::advance`] recomputes from the same state for the work.
     fn view(&self) -> ChambersView {
-        let span = self.max_dt();
-        let [supply_port, rv1_port, rv2_port] = self.predicted_ports(span);
         ChambersView {
-            drive_face: self.drive.predicted_face_pressure(span),
-            cushion_face: self.cushion.predicted_face_pressure(span),
-            supply_port,
-            rv1_port,
-            rv2_port,
+            drive_face: self.drive.piston_face_pressure(),
+            cushion_face: self.cushion.piston_face_pressure(),
+            supply_port: self.drive.port_state(&self.supply, f64::INFINITY),
+            rv1_port: self.drive.port_state(&self.rv1, self.atmosphere),
+            rv2_port: self.cushion.port_state(&self.rv2, self.atmosphere),
             drive_mean: mean(&self.drive),
             cushion_mean: mean(&self.cushion),
             cushion_peak: self.cushion.peak_pressure(),
@@ -284,8 +240,6 @@ impl FieldChambers for AxisymChambers {
         piston: &PistonMotion,
         deliveries: &PortDeliveries,
     ) -> Result<u64, SolverError> {
-        let span = self.max_dt();
-        self.port_history = Some((self.port_states(), dt));
         let drive_steps = substeps(dt, self.drive.cfl_dt(self.cfl));
         let cushion_steps = substeps(dt, self.cushion.cfl_dt(self.cfl));
         let AxisymChambers {
@@ -301,9 +255,8 @@ impl FieldChambers for AxisymChambers {
         let cushion_ports = [(&*rv2, &deliveries.rv2)];
         let drive_work = drive.cells() * drive_steps;
         let cushion_work = cushion.cells() * cushion_steps;
-        let mut drive_run = || drive.advance(t, dt, piston, &drive_ports, drive_steps, span);
-        let mut cushion_run =
-            || cushion.advance(t, dt, piston, &cushion_ports, cushion_steps, span);
+        let mut drive_run = || drive.advance(t, dt, piston, &drive_ports, drive_steps);
+        let mut cushion_run = || cushion.advance(t, dt, piston, &cushion_ports, cushion_steps);
         // Both chambers at once: the one with less work on the helper. The drive's error
         // comes first, as when they run in turn.
         let (drive_updates, cushion_updates) = match team.as_deref() {

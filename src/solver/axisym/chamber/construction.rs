@@ -72,8 +72,6 @@ impl Chamber {
             half_pressure: Vec::new(),
             team: None,
             frozen_piston: Vec::new(),
-            face_history: Vec::new(),
-            face_history_dt: 0.0,
             backup: Vec::new(),
             axial_first: true,
             max_rate: 0.0,

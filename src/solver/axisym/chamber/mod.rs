@@ -154,11 +154,6 @@ pub struct Chamber {
     /// The piston-face wall pressure per ring at the start of the current coupling
     /// step (Pa): the piston's energy flux (see [`Chamber::advance`]).
     frozen_piston: Vec<f64>,
-    /// The piston-face wall pressure per ring at the start of the last coupling step
-    /// (Pa) and that step's length (s): the history of the face's predictor
-    /// ([`Chamber::predicted_face_pressure`]). Empty before the first step.
-    face_history: Vec<f64>,
-    face_history_dt: f64,
     /// The states at the start of the current substep, for its retry
     /// ([`Chamber::substep_retrying`]; reused storage).
     backup: Vec<Conserved>,

@@ -34,11 +34,13 @@ impl Chamber {
     /// Advance over one coupling step of `dt` (s) in `substeps` equal substeps: the
     /// piston moves linearly from its position to `piston.x1` (its speed interpolated
     /// linearly from `v0` to `v1` for the wall problem), and each port's delivery is
-    /// shared equally among the substeps. The piston face's energy flux is the
-    /// pressure [`Chamber::predicted_face_pressure`] gave for a step of `span` (s) for
-    /// the whole step, so the work the gas does is exactly what the mechanics
-    /// integrated from it; its momentum flux follows each substep's state. Returns the
-    /// cell updates done.
+    /// shared equally among the substeps. The piston face's energy flux is the wall
+    /// pressure of the step's start state for the whole step, so the work the gas
+    /// does is exactly what the mechanics integrated from
+    /// [`Chamber::piston_face_pressure`]; its momentum flux follows each substep's
+    /// state (the wall problem at the piston's mean speed over each sweep). A substep
+    /// that turns a cell non-physical is retaken as two halves
+    /// ([`Chamber::substep_retrying`]). Returns the cell updates done.
     pub fn advance(
         &mut self,
         t: f64,
@@ -46,19 +48,13 @@ impl Chamber {
         piston: &PistonMotion,
         deliveries: &[(&PortFootprint, &Delivery)],
         substeps: usize,
-        span: f64,
     ) -> Result<u64, SolverError> {
         let k = substeps.max(1);
         let nr = self.nr;
         let mut frozen = std::mem::take(&mut self.frozen_piston);
         frozen.clear();
-        frozen.extend((0..nr).map(|ir| self.predicted_ring_pressure(ir, piston.v0, span)));
+        frozen.extend((0..nr).map(|ir| self.piston_ring_pressure(ir, piston.v0)));
         self.frozen_piston = frozen;
-        let mut history = std::mem::take(&mut self.face_history);
-        history.clear();
-        history.extend((0..nr).map(|ir| self.piston_ring_pressure(ir, piston.v0)));
-        self.face_history = history;
-        self.face_history_dt = dt;
         self.source_rate = 0.0;
         let (z0, h) = (self.piston_z, dt / k as f64);
         let shares: Vec<(&PortFootprint, Delivery)> = deliveries

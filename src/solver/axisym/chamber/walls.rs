@@ -32,46 +32,6 @@ impl Chamber {
         force / self.ring_area.iter().sum::<f64>()
     }
 
-    /// The piston-face pressure of ring `ir` predicted for the middle of a coupling
-    /// step of `span` (s) from the piston speed `piston_speed` (m/s): the wall pressure
-    /// now plus half the step times its rate over the last coupling step (Adams-Bashforth's
-    /// second-order extrapolation), the correction bounded by half the pressure now.
-    /// The mechanics holds the face force constant over a step, so the pressure now
-    /// alone leaves an error of the first order in the step (so in the cell size); the
-    /// mid-step value makes the coupling second order.
-    pub(super) fn predicted_ring_pressure(&self, ir: usize, piston_speed: f64, span: f64) -> f64 {
-        let now = self.piston_ring_pressure(ir, piston_speed);
-        match self.face_history.get(ir) {
-            Some(&before) if self.face_history_dt > 0.0 && self.predicts() => {
-                let correction = 0.5 * span / self.face_history_dt * (now - before);
-                now + correction.clamp(-0.5 * now, 0.5 * now)
-            }
-            _ => now,
-        }
-    }
-
-    /// Whether the mid-step predictions of the face and the ports apply: not while the
-    /// chamber is squeezed to its fewest axial cells (the squeeze film and the
-    /// rebound off the end stop, where the pressure turns within a step and an
-    /// extrapolated work pressure drained the near-vacuum cells by the piston
-    /// non-physical on the paper grid); there the state at the step's start is used.
-    pub fn predicts(&self) -> bool {
-        self.nz > self.min_axial
-    }
-
-    /// Area-weighted mean of [`Chamber::predicted_ring_pressure`] at the current piston
-    /// speed (Pa): the face pressure the mechanics holds over the next coupling step of
-    /// `span` (s), and the pressure of the piston's work in that step (see
-    /// [`Chamber::advance`]).
-    pub fn predicted_face_pressure(&self, span: f64) -> f64 {
-        let force: f64 = (0..self.nr)
-            .map(|ir| {
-                self.predicted_ring_pressure(ir, self.piston_speed, span) * self.ring_area[ir]
-            })
-            .sum();
-        force / self.ring_area.iter().sum::<f64>()
-    }
-
     /// The state cell `idx` presents at its low (`LO`) or high (`HI`) face in the
     /// current sweep direction.
     #[inline(always)]

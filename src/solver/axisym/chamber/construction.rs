@@ -72,6 +72,7 @@ impl Chamber {
             half_pressure: Vec::new(),
             team: None,
             frozen_piston: Vec::new(),
+            backup: Vec::new(),
             axial_first: true,
             max_rate: 0.0,
             source_rate: 0.0,

@@ -154,6 +154,9 @@ pub struct Chamber {
     /// The piston-face wall pressure per ring at the start of the current coupling
     /// step (Pa): the piston's energy flux (see [`Chamber::advance`]).
     frozen_piston: Vec<f64>,
+    /// The states at the start of the current substep, for its retry
+    /// ([`Chamber::substep_retrying`]; reused storage).
+    backup: Vec<Conserved>,
     /// Whether the next step sweeps axially first.
     axial_first: bool,
     /// Largest CFL rate (1/s) of the current state.

@@ -1,17 +1,81 @@
-//! API benchmark: submissions per second, and the latency of reads while every worker
-//! is busy. A real server on a loopback port with a real SQLite file in a temp dir.
+//! API benchmark on a real server over a loopback port, on SQLite (a file in a temp dir,
+//! the default) or PostgreSQL (`--database postgres://…`: a fresh database is created on
+//! that server for the run and dropped after it).
 //!
-//! `cargo bench --bench api` (env `API_BENCH_SUBMISSIONS`, default 1000).
+//! - default part: submissions per second (32 concurrent clients), then the latency of
+//!   reads while every worker is busy, with what the reads waited on: the run-queue wait
+//!   of each group of the process's threads (`/proc/self/task/*/schedstat`), the lateness
+//!   of a 1 ms timer on the async runtime, and the same reads straight from the store
+//!   (no HTTP) on a pool of the bench's own;
+//! - `--claims`: claims per second of the queue (no solving): N jobs queued, then claimed
+//!   and finished by K concurrent claimers, each on a pool of its own (as a worker
+//!   process would be).
+//!
+//! `cargo bench --bench api [-- --database URL] [--solver-priority idle|low|normal]
+//! [--submissions N] [--rounds N]`; `cargo bench --bench api -- --claims [--database URL]
+//! [--jobs N] [--claimers 1,2,4,8]`. `API_BENCH_SUBMISSIONS` sets the default of
+//! `--submissions`.
 
-use catapult::service::ServiceConfig;
+use catapult::service::{ServiceConfig, SolverPriority};
+use catapult::store::{CasePayload, Dialect, JobKind, JobStatus, NewJob, NewPayload, Store};
+use catapult::store::{ResultPart, Suspects};
+use clap::Parser;
 use serde_json::Value;
+use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 const CONCURRENCY: usize = 32;
 
+#[derive(Debug, Parser)]
+struct Args {
+    /// The store: a PostgreSQL server URL (a fresh database is made on it), or none for
+    /// a SQLite file in a temp dir.
+    #[arg(long)]
+    database: Option<String>,
+    /// Measure claims per second of the queue instead of the API.
+    #[arg(long)]
+    claims: bool,
+    /// Cases submitted before the reads.
+    #[arg(long, env = "API_BENCH_SUBMISSIONS", default_value_t = 1000)]
+    submissions: usize,
+    /// Rounds of reads (each round reads every url once).
+    #[arg(long, default_value_t = 500)]
+    rounds: usize,
+    /// Scheduling of the server's solver threads.
+    #[arg(long, value_enum, default_value_t = SolverPriority::Idle)]
+    solver_priority: SolverPriority,
+    /// Jobs queued for each run of the claims part.
+    #[arg(long, default_value_t = 2000)]
+    jobs: usize,
+    /// Concurrent claimers, one run each.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,8")]
+    claimers: Vec<usize>,
+    /// Keep the database (PostgreSQL) after the run and print its URL, to inspect it.
+    #[arg(long)]
+    keep: bool,
+    // `cargo bench` passes `--bench`.
+    #[arg(long, hide = true)]
+    bench: bool,
+}
+
 fn percentile(sorted: &[Duration], q: f64) -> Duration {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// `p50 …, p99 …, max …` of sorted latencies.
+fn spread(sorted: &[Duration]) -> String {
+    format!(
+        "p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} samples)",
+        ms(percentile(sorted, 0.5)),
+        ms(percentile(sorted, 0.99)),
+        ms(*sorted.last().unwrap()),
+        sorted.len()
+    )
 }
 
 fn case(i: usize) -> Value {
@@ -22,13 +86,158 @@ fn case(i: usize) -> Value {
     case
 }
 
-/// Latencies of GETs of each url, interleaved round by round, sorted per url.
+/// A throw-away database for the run: a fresh one on a PostgreSQL server (dropped by
+/// [`Database::drop_it`]), or a SQLite file in a temp dir.
+struct Database {
+    url: String,
+    admin: Option<(String, String)>,
+    _dir: tempfile::TempDir,
+}
+
+impl Database {
+    async fn new(server: Option<&str>) -> Database {
+        let dir = tempfile::tempdir().unwrap();
+        match server {
+            Some(server) if Dialect::of_location(server) == Dialect::Postgres => {
+                let name = format!("catapult_bench_{}", uuid::Uuid::new_v4().simple());
+                let admin = sqlx::PgPool::connect(server)
+                    .await
+                    .expect("connect to PostgreSQL");
+                sqlx::query(&format!("CREATE DATABASE {name}"))
+                    .execute(&admin)
+                    .await
+                    .expect("create the bench database");
+                admin.close().await;
+                let (base, _) = server
+                    .rsplit_once('/')
+                    .expect("postgres://user@host:port/db");
+                Database {
+                    url: format!("{base}/{name}"),
+                    admin: Some((server.to_string(), name)),
+                    _dir: dir,
+                }
+            }
+            Some(file) => Database {
+                url: file.to_string(),
+                admin: None,
+                _dir: dir,
+            },
+            None => Database {
+                url: dir.path().join("bench.db").to_str().unwrap().to_string(),
+                admin: None,
+                _dir: dir,
+            },
+        }
+    }
+
+    fn label(&self) -> &'static str {
+        match Dialect::of_location(&self.url) {
+            Dialect::Sqlite => "sqlite",
+            Dialect::Postgres => "postgres",
+        }
+    }
+
+    async fn drop_it(self, keep: bool) {
+        if keep {
+            println!("kept: {}", self.url);
+            let _ = self._dir.keep();
+            return;
+        }
+        if let Some((server, name)) = &self.admin {
+            let admin = sqlx::PgPool::connect(server).await.unwrap();
+            sqlx::query(&format!("DROP DATABASE {name} WITH (FORCE)"))
+                .execute(&admin)
+                .await
+                .unwrap();
+        }
+    }
+}
+
+/// Run-queue wait (ns), run time (ns) and time slices of each thread of this process, by
+/// thread name with its number stripped (`solver-`, `tokio-runtime-w`, `sqlx-sqlite-wor`).
+///
+/// The processes of a PostgreSQL server on this machine count too, as `postgres (server)`.
+fn schedstat() -> BTreeMap<String, [u64; 3]> {
+    let mut groups = BTreeMap::new();
+    let mut paths: Vec<std::path::PathBuf> = std::fs::read_dir("/proc/self/task")
+        .map(|d| d.flatten().map(|t| t.path()).collect())
+        .unwrap_or_default();
+    if let Ok(procs) = std::fs::read_dir("/proc") {
+        for p in procs.flatten() {
+            let comm = std::fs::read_to_string(p.path().join("comm")).unwrap_or_default();
+            if comm.trim() == "postgres" {
+                paths.push(p.path());
+            }
+        }
+    }
+    for path in paths {
+        let (Ok(comm), Ok(stat)) = (
+            std::fs::read_to_string(path.join("comm")),
+            std::fs::read_to_string(path.join("schedstat")),
+        ) else {
+            continue;
+        };
+        let name = match comm.trim() {
+            "postgres" => "postgres (server)".to_string(),
+            comm => comm
+                .trim_end_matches(|c: char| c.is_ascii_digit())
+                .to_string(),
+        };
+        let v: Vec<u64> = stat
+            .split_whitespace()
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        if let [run, wait, slices] = v[..] {
+            let g: &mut [u64; 3] = groups.entry(name).or_default();
+            g[0] += wait;
+            g[1] += run;
+            g[2] += slices;
+        }
+    }
+    groups
+}
+
+fn print_schedstat(before: &BTreeMap<String, [u64; 3]>, after: &BTreeMap<String, [u64; 3]>) {
+    for (name, a) in after {
+        let b = before.get(name).copied().unwrap_or_default();
+        let (wait, run, slices) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+        if slices == 0 {
+            continue;
+        }
+        println!(
+            "api/sched {name:<16} ran {:>8.1} ms, waited for a core {:>8.1} ms over {:>6} slices \
+             ({:.3} ms a slice)",
+            run as f64 / 1e6,
+            wait as f64 / 1e6,
+            slices,
+            wait as f64 / 1e6 / slices as f64
+        );
+    }
+}
+
+/// Lateness of a 1 ms sleep on the runtime until `stop`: how long a ready task waits for
+/// a runtime thread.
+async fn timer_lateness(stop: Arc<std::sync::atomic::AtomicBool>) -> Vec<Duration> {
+    let mut late = Vec::new();
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        let t = Instant::now();
+        tokio::time::sleep(Duration::from_millis(1)).await;
+        late.push(t.elapsed().saturating_sub(Duration::from_millis(1)));
+    }
+    late.sort();
+    late
+}
+
+/// Latencies of GETs of each url, interleaved round by round with a read of the case
+/// straight from `store` (its row and result), sorted per url (the store's last).
 async fn read_latencies(
     client: &reqwest::Client,
     urls: &[String],
+    store: &Store,
+    id: &str,
     rounds: usize,
 ) -> Vec<Vec<Duration>> {
-    let mut out = vec![Vec::with_capacity(rounds); urls.len()];
+    let mut out = vec![Vec::with_capacity(rounds); urls.len() + 1];
     for _ in 0..rounds {
         for (url, lat) in urls.iter().zip(out.iter_mut()) {
             let t = Instant::now();
@@ -37,22 +246,25 @@ async fn read_latencies(
             r.bytes().await.unwrap();
             lat.push(t.elapsed());
         }
+        let t = Instant::now();
+        let job = store.get::<CasePayload>(id).await.unwrap().unwrap();
+        if job.header.status == JobStatus::Succeeded {
+            store
+                .result_part(&job.payload.case_hash, ResultPart::Result)
+                .await
+                .unwrap();
+        }
+        out[urls.len()].push(t.elapsed());
     }
     out.iter_mut().for_each(|l| l.sort());
     out
 }
 
-#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
-async fn main() {
-    let submissions: usize = std::env::var("API_BENCH_SUBMISSIONS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1000);
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("bench.db");
-    let mut config = ServiceConfig::with_database(db.to_str().unwrap());
+async fn api(args: &Args, db: &Database) {
+    let mut config = ServiceConfig::with_database(&db.url);
     config.max_queue = 1_000_000;
     config.token = None;
+    config.solver_priority = args.solver_priority;
     let workers = config.worker_count();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let base = format!("http://{}", listener.local_addr().unwrap());
@@ -66,6 +278,7 @@ async fn main() {
     }
 
     // Submissions per second: CONCURRENCY clients posting distinct cases.
+    let submissions = args.submissions;
     let next = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let t = Instant::now();
     let clients: Vec<_> = (0..CONCURRENCY)
@@ -101,7 +314,8 @@ async fn main() {
     }
     let elapsed = t.elapsed();
     println!(
-        "api/submit: {submissions} submissions in {:.3} s = {:.0} submissions/s ({CONCURRENCY} concurrent clients)",
+        "api/submit ({}): {submissions} submissions in {:.3} s = {:.0} submissions/s ({CONCURRENCY} concurrent clients)",
+        db.label(),
         elapsed.as_secs_f64(),
         submissions as f64 / elapsed.as_secs_f64()
     );
@@ -116,29 +330,165 @@ async fn main() {
         .await
         .unwrap();
     println!(
-        "api/reads: while {} running on {workers} workers, {} queued",
-        health["running"], health["queued"]
+        "api/reads ({}): while {} running on {workers} workers ({:?} priority), {} queued",
+        db.label(),
+        health["running"],
+        args.solver_priority,
+        health["queued"]
     );
     let labels = [
-        "GET /api/v1/cases/{id}",
+        "GET /api/v1/cases/{id} (queued)",
+        "GET /api/v1/cases/{id} (succeeded)",
         "GET /api/v1/cases?limit=50",
         "GET /healthz",
+        "store: a succeeded case's row and result (no HTTP)",
     ];
+    let done = loop {
+        let page: Value = client
+            .get(format!("{base}/api/v1/cases?status=succeeded&limit=1"))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        if let Some(id) = page["items"][0]["id"].as_str() {
+            break id.to_string();
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
     let urls = [
         format!("{base}/api/v1/cases/{}", ids[ids.len() / 2]),
+        format!("{base}/api/v1/cases/{done}"),
         format!("{base}/api/v1/cases?limit=50"),
         format!("{base}/healthz"),
     ];
-    let latencies = read_latencies(&client, &urls, 500).await;
+    let id = &done;
+    let store = Store::open(&db.url).await.unwrap();
+    let stop_timer = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let timer = tokio::spawn(timer_lateness(stop_timer.clone()));
+    let before = schedstat();
+    let latencies = read_latencies(&client, &urls, &store, id, args.rounds).await;
+    let after = schedstat();
+    stop_timer.store(true, std::sync::atomic::Ordering::Relaxed);
+    let late = timer.await.unwrap();
     for (label, lat) in labels.iter().zip(latencies) {
-        println!(
-            "api/read {label}: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} requests)",
-            percentile(&lat, 0.5).as_secs_f64() * 1e3,
-            percentile(&lat, 0.99).as_secs_f64() * 1e3,
-            lat.last().unwrap().as_secs_f64() * 1e3,
-            lat.len()
-        );
+        println!("api/read {label}: {}", spread(&lat));
     }
+    println!("api/runtime 1 ms timer, lateness: {}", spread(&late));
+    print_schedstat(&before, &after);
+    let health: Value = client
+        .get(format!("{base}/healthz"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    println!(
+        "api/reads: after them {} running, {} queued",
+        health["running"], health["queued"]
+    );
+    drop(store);
     let _ = stop.send(());
     server.await.unwrap().unwrap();
+}
+
+/// `jobs` queued cases with distinct hashes (nothing stored for them).
+async fn fill(store: &Store, run: usize, jobs: usize) {
+    for i in 0..jobs {
+        let job = NewJob {
+            id: format!("claims-{run}-{i:06}"),
+            name: format!("job {i}"),
+            document: "{}".into(),
+            payload: NewPayload::Case {
+                case_hash: format!("hash-{run}-{i}"),
+                fidelity: "lumped".into(),
+            },
+        };
+        store
+            .insert(&job, i64::MAX, i64::MAX)
+            .await
+            .expect("queue a job");
+    }
+}
+
+/// CPU time (user + system) of this process.
+fn cpu_time() -> Duration {
+    // SAFETY: getrusage writes into the zeroed struct we pass.
+    let usage = unsafe {
+        let mut usage: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut usage);
+        usage
+    };
+    let tv = |t: libc::timeval| Duration::new(t.tv_sec as u64, t.tv_usec as u32 * 1000);
+    tv(usage.ru_utime) + tv(usage.ru_stime)
+}
+
+async fn claims(args: &Args, db: &Database) {
+    let store = Store::open(&db.url).await.expect("open the store");
+    for (run, &k) in args.claimers.iter().enumerate() {
+        fill(&store, run, args.jobs).await;
+        let mut claimers = Vec::new();
+        for _ in 0..k {
+            claimers.push(Store::open(&db.url).await.expect("open the store"));
+        }
+        let (t, cpu) = (Instant::now(), cpu_time());
+        let tasks: Vec<_> = claimers
+            .into_iter()
+            .enumerate()
+            .map(|(w, store)| {
+                tokio::spawn(async move {
+                    let owner = format!("claimer-{w}");
+                    let mut n = 0usize;
+                    while let Some(job) = store
+                        .claim(JobKind::Case, &owner, 60_000, 5, Suspects::Exclude)
+                        .await
+                        .expect("claim")
+                    {
+                        let done = store
+                            .finish(&job.id, &owner, JobStatus::Succeeded, None)
+                            .await
+                            .expect("finish");
+                        assert!(done, "{} was not {owner}'s to finish", job.id);
+                        n += 1;
+                    }
+                    drop(store);
+                    n
+                })
+            })
+            .collect();
+        let mut total = 0;
+        for task in tasks {
+            total += task.await.unwrap();
+        }
+        let (wall, cpu) = (t.elapsed(), cpu_time() - cpu);
+        assert_eq!(total, args.jobs, "every job claimed once");
+        println!(
+            "queue/claims ({}): {k} claimers, {total} jobs claimed and finished in {:.3} s = \
+             {:.0} claims/s (this process {:.0} ms CPU{})",
+            db.label(),
+            wall.as_secs_f64(),
+            total as f64 / wall.as_secs_f64(),
+            ms(cpu),
+            if db.admin.is_some() {
+                "; the server's CPU is not counted"
+            } else {
+                ""
+            }
+        );
+    }
+    drop(store);
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() {
+    let args = Args::parse();
+    let db = Database::new(args.database.as_deref()).await;
+    if args.claims {
+        claims(&args, &db).await;
+    } else {
+        api(&args, &db).await;
+    }
+    db.drop_it(args.keep).await;
 }

@@ -43,6 +43,17 @@ impl fmt::Display for BearerToken {
     }
 }
 
+/// How the solver threads are scheduled (`--solver-priority`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SolverPriority {
+    /// `SCHED_IDLE`: the core goes to any other runnable thread first, at once.
+    Idle,
+    /// Nice +10: a tenth of the weight of a normal thread.
+    Low,
+    /// As every other thread.
+    Normal,
+}
+
 /// `catapult serve`: the REST API, the dashboard and the workers.
 #[derive(Debug, Clone, clap::Parser)]
 #[command(name = "serve")]
@@ -60,6 +71,11 @@ pub struct ServiceConfig {
     /// jobs).
     #[arg(long, env = "CATAPULT_WORKERS")]
     pub workers: Option<usize>,
+    /// How the solver threads are scheduled beside the API's: `idle` (SCHED_IDLE: they
+    /// run only when no other thread of the machine wants the core, so a request never
+    /// waits behind a solve), `low` (nice +10) or `normal`. Linux; elsewhere ignored.
+    #[arg(long, env = "CATAPULT_SOLVER_PRIORITY", value_enum, default_value_t = SolverPriority::Idle)]
+    pub solver_priority: SolverPriority,
     /// Studies run at once (their evaluations share the solver workers).
     #[arg(long, env = "CATAPULT_STUDY_RUNNERS", default_value_t = 2)]
     pub study_runners: usize,

@@ -9,7 +9,7 @@ mod lease;
 pub mod pool;
 pub mod study;
 
-pub use config::{BearerToken, ServiceConfig};
+pub use config::{BearerToken, ServiceConfig, SolverPriority};
 pub use events::{Events, ServerEvent};
 
 pub use lease::Wakes;
@@ -166,7 +166,12 @@ impl Service {
         if n > 0 {
             tracing::info!(jobs = n, "re-queued jobs whose lease lapsed");
         }
-        let pool = SolverPool::with_solver(config.worker_count(), config.budget(), solve)?;
+        let pool = SolverPool::with_solver(
+            config.worker_count(),
+            config.budget(),
+            config.solver_priority,
+            solve,
+        )?;
         let (stop, shutdown) = watch::channel(false);
         let state = Arc::new(ServiceState {
             store,

@@ -4,6 +4,7 @@
 //! Every case the pool runs (a posted case, a study's design, scenario or verification)
 //! is validated against the service's [`Budget`] first and runs under its run budget.
 
+use super::config::SolverPriority;
 use crate::case::{Budget, Case};
 use crate::solver::budget::check_result_bytes;
 use crate::solver::{self, RunHooks, RunResult, SolverError};
@@ -51,19 +52,20 @@ pub struct SolverPool {
 
 impl SolverPool {
     pub fn new(workers: usize, budget: Budget) -> Result<SolverPool, rayon::ThreadPoolBuildError> {
-        Self::with_solver(workers, budget, Arc::new(solve))
+        Self::with_solver(workers, budget, SolverPriority::Idle, Arc::new(solve))
     }
 
-    /// A pool whose threads run cases with `solve`.
+    /// A pool whose threads run cases with `solve`, scheduled with `priority`.
     pub fn with_solver(
         workers: usize,
         budget: Budget,
+        priority: SolverPriority,
         solve: Arc<SolveFn>,
     ) -> Result<SolverPool, rayon::ThreadPoolBuildError> {
         let threads = rayon::ThreadPoolBuilder::new()
             .num_threads(workers)
             .thread_name(|i| format!("solver-{i}"))
-            .start_handler(|_| yield_to_the_api())
+            .start_handler(move |_| yield_to_the_api(priority))
             .build()?;
         Ok(SolverPool {
             threads,
@@ -101,15 +103,32 @@ impl SolverPool {
     }
 }
 
-/// Lower this solver thread's scheduling priority (nice +10, Linux, this thread only), so
-/// the API's threads stay responsive while every worker is busy. Best effort.
-fn yield_to_the_api() {
+/// Lower this solver thread's scheduling priority (Linux, this thread only), so the API's
+/// threads (the async runtime, the database connections' threads) get a core at once
+/// while every worker is busy. Best effort: a refusal leaves the thread as it was.
+///
+/// `Idle` is `SCHED_IDLE`: the scheduler preempts such a thread as soon as any other one
+/// wakes (with nice +10 a woken thread may wait out the running solver's slice, ms).
+fn yield_to_the_api(priority: SolverPriority) {
     #[cfg(target_os = "linux")]
-    // SAFETY: gettid and setpriority take plain integers and touch no memory of ours.
+    // SAFETY: gettid, setpriority and sched_setscheduler take plain integers and a
+    // pointer to a local `sched_param`; they touch no other memory of ours.
     unsafe {
-        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
-        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+        match priority {
+            SolverPriority::Idle => {
+                let param = libc::sched_param { sched_priority: 0 };
+                // pid 0: the calling thread.
+                libc::sched_setscheduler(0, libc::SCHED_IDLE, &param);
+            }
+            SolverPriority::Low => {
+                let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+                libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+            }
+            SolverPriority::Normal => {}
+        }
     }
+    #[cfg(not(target_os = "linux"))]
+    let _ = priority;
 }
 
 pub(super) fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {

@@ -85,6 +85,71 @@ impl Dialect {
     }
 }
 
+/// Whether `e` is SQLite's "database is locked" or "database table is locked" (any of
+/// their extended codes: `SQLITE_BUSY` 5, `SQLITE_LOCKED` 6 and their variants such as
+/// `SQLITE_BUSY_SNAPSHOT` 517): another process held the lock past the busy timeout, or a
+/// transaction could not take the write lock without a deadlock. The statement did
+/// nothing and may be run again. Never true of a PostgreSQL error.
+pub(crate) fn is_busy(e: &sqlx::Error) -> bool {
+    let sqlx::Error::Database(db) = e else {
+        return false;
+    };
+    if db.try_downcast_ref::<sqlx::sqlite::SqliteError>().is_none() {
+        return false;
+    }
+    let code = db.code().and_then(|c| c.parse::<i32>().ok()).unwrap_or(0);
+    matches!(code & 0xff, 5 | 6) || db.message().contains("database is locked")
+}
+
+/// The longest a statement is run again while SQLite answers busy (on top of each
+/// connection's own busy timeout).
+const BUSY_RETRY_FOR: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// Run `op` (one statement, or a transaction, that did nothing when it failed) until it
+/// does not fail with [`is_busy`], waiting 5 ms, then twice as long each time up to
+/// 250 ms, for at most [`BUSY_RETRY_FOR`]. On SQLite shared by several processes, a
+/// claim, a lease renewal or the end of a job thus waits its turn instead of failing.
+pub(crate) async fn retry_busy<T, E, F, Fut>(mut op: F) -> Result<T, E>
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = Result<T, E>>,
+    E: BusyError,
+{
+    let start = std::time::Instant::now();
+    let mut pause = std::time::Duration::from_millis(5);
+    loop {
+        match op().await {
+            Err(e) if e.is_busy() && start.elapsed() < BUSY_RETRY_FOR => {
+                tracing::debug!("SQLite busy: retrying in {pause:?}");
+                tokio::time::sleep(pause).await;
+                pause = (pause * 2).min(std::time::Duration::from_millis(250));
+            }
+            other => return other,
+        }
+    }
+}
+
+/// An error that may be SQLite's "busy" ([`is_busy`]).
+pub(crate) trait BusyError {
+    fn is_busy(&self) -> bool;
+}
+
+impl BusyError for sqlx::Error {
+    fn is_busy(&self) -> bool {
+        is_busy(self)
+    }
+}
+
+impl BusyError for super::StoreError {
+    fn is_busy(&self) -> bool {
+        match self {
+            super::StoreError::Database(e) => is_busy(e),
+            super::StoreError::Migrate(sqlx::migrate::MigrateError::Execute(e)) => is_busy(e),
+            _ => false,
+        }
+    }
+}
+
 /// Run `$body` with `$pool` bound to the store's pool, whichever the backend: the body is
 /// written once and compiled for each.
 macro_rules! with_pool {

@@ -206,7 +206,8 @@ impl Store {
         let now = now_ms();
         let kind = job.payload.kind().as_str();
         // The write comes first, so the transaction holds the write lock from its start.
-        with_pool!(self, pool => {
+        // SQLite busy past the timeout: the transaction did nothing; run it again.
+        super::dialect::retry_busy(|| async move { with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
             let status: Option<String> = sqlx::query_scalar(
                 "INSERT INTO jobs (id, kind, name, document, status, progress,
@@ -277,7 +278,8 @@ impl Store {
             }
             tx.commit().await?;
             Ok(Insert::Recorded(status.parse()?))
-        })
+        }) })
+        .await
     }
 
     /// One job of the payload's kind, with its document.

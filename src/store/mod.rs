@@ -132,11 +132,27 @@ impl Store {
     async fn open_postgres(location: &str) -> Result<Store, StoreError> {
         let options = PgConnectOptions::from_str(location)
             .map_err(|_| StoreError::Location(location.to_string()))?;
-        let pool = PgPoolOptions::new()
-            .max_connections(10)
-            .acquire_timeout(Duration::from_secs(30))
-            .connect_with(options)
-            .await?;
+        let pool_options = || {
+            PgPoolOptions::new()
+                .max_connections(10)
+                .acquire_timeout(Duration::from_secs(30))
+        };
+        // A result's series is megabytes of JSON text: PostgreSQL compresses it (TOAST)
+        // in the backend that inserts it, with pglz by default, ~6 times the CPU of lz4
+        // (measured: 200 ms against 35 ms for a 3.6 MB series), which every other query
+        // of a 2-core server then waits behind. A server without lz4 (or before 14)
+        // refuses the setting: keep its default then.
+        let lz4 = options
+            .clone()
+            .options([("default_toast_compression", "lz4")]);
+        let pool = match pool_options().connect_with(lz4).await {
+            Ok(pool) => pool,
+            Err(sqlx::Error::Database(e)) => {
+                tracing::info!(error = %e, "PostgreSQL without lz4 compression: its default");
+                pool_options().connect_with(options).await?
+            }
+            Err(e) => return Err(e.into()),
+        };
         sqlx::migrate!("./migrations/postgres").run(&pool).await?;
         Ok(Store {
             pool: Pool::Postgres(pool),
@@ -176,7 +192,18 @@ impl Store {
         }
         .connect_with(options)
         .await?;
-        sqlx::migrate!("./migrations").run(&pool).await?;
+        // SQLite's migrator takes no lock: processes starting together on a new file may
+        // race to apply the same migration, and the loser's transaction (rolled back)
+        // fails. Run again, it finds the migration applied.
+        let mut attempt = 0;
+        while let Err(e) = sqlx::migrate!("./migrations").run(&pool).await {
+            attempt += 1;
+            if attempt == 3 {
+                return Err(e.into());
+            }
+            tracing::debug!(error = %e, "migrating: run again (another process migrating?)");
+            tokio::time::sleep(Duration::from_millis(100 * attempt)).await;
+        }
         Ok(Store {
             pool: Pool::Sqlite(pool),
         })

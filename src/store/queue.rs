@@ -9,6 +9,7 @@
 //! `FOR UPDATE SKIP LOCKED` (concurrent claims skip each other's row); on SQLite the one
 //! statement runs under the single writer lock (with the busy timeout).
 
+use super::dialect::retry_busy;
 use super::{now_ms, with_pool, JobStatus, Store, StoreError};
 
 /// Which kind of job (the `kind` of its header, and the table of its payload).
@@ -87,7 +88,8 @@ impl Store {
         suspects: Suspects,
     ) -> Result<Option<ClaimedJob>, StoreError> {
         let now = now_ms();
-        let failed: Vec<String> = with_pool!(self, pool => sqlx::query_scalar(
+        let failed: Vec<String> = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query_scalar(
             "UPDATE jobs SET status = 'failed', finished_at = $1, lease_owner = NULL,
                  lease_expires_at = NULL,
                  error = CASE WHEN crashes >= $3
@@ -102,7 +104,9 @@ impl Store {
         .bind(MAX_CRASHES)
         .bind(kind.as_str())
         .fetch_all(pool)
-        .await?);
+        .await?))
+        })
+        .await?;
         for id in &failed {
             tracing::warn!(%id, ?kind, "a job that crashed its process failed");
         }
@@ -118,7 +122,9 @@ impl Store {
             dialect.arrival(),
             dialect.skip_locked()
         );
-        Ok(with_pool!(self, pool => sqlx::query_as(&sql)
+        let sql = &sql;
+        retry_busy(|| async move {
+            Ok(with_pool!(self, pool => sqlx::query_as(sql)
         .bind(owner)
         .bind(now + lease_ms)
         .bind(now)
@@ -126,6 +132,8 @@ impl Store {
         .bind(kind.as_str())
         .fetch_optional(pool)
         .await?))
+        })
+        .await
     }
 
     /// The heartbeat: renew the lease and record progress (0..1). False when the job is no
@@ -137,7 +145,8 @@ impl Store {
         lease_ms: i64,
         progress: f64,
     ) -> Result<bool, StoreError> {
-        let done = with_pool!(self, pool => sqlx::query(
+        let done = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET lease_expires_at = $1, progress = $2
              WHERE id = $3 AND status = 'running' AND lease_owner = $4",
         )
@@ -147,7 +156,9 @@ impl Store {
         .bind(owner)
         .execute(pool)
         .await?
-        .rows_affected());
+        .rows_affected()))
+        })
+        .await?;
         Ok(done == 1)
     }
 
@@ -160,7 +171,8 @@ impl Store {
         status: JobStatus,
         error: Option<&str>,
     ) -> Result<bool, StoreError> {
-        let done = with_pool!(self, pool => sqlx::query(
+        let done = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET status = $1, error = $2, finished_at = $3,
                  progress = CASE WHEN $1 = 'succeeded' THEN 1.0 ELSE progress END,
                  lease_owner = NULL, lease_expires_at = NULL
@@ -173,7 +185,9 @@ impl Store {
         .bind(owner)
         .execute(pool)
         .await?
-        .rows_affected());
+        .rows_affected()))
+        })
+        .await?;
         Ok(done == 1)
     }
 
@@ -215,7 +229,8 @@ impl Store {
     /// attempt, and runs alone next time. Jobs with a live lease are never touched, so
     /// any number of processes may share the database and call this at any time.
     pub async fn requeue_stale(&self) -> Result<u64, StoreError> {
-        let done = with_pool!(self, pool => sqlx::query(
+        let done = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
                  crashes = crashes + 1,
                  attempts = CASE WHEN attempts > 1 THEN attempts - 1 ELSE 0 END
@@ -224,13 +239,16 @@ impl Store {
         .bind(now_ms())
         .execute(pool)
         .await?
-        .rows_affected());
+        .rows_affected()))
+        })
+        .await?;
         Ok(done)
     }
 
     /// Put back into the queue the running jobs of `owner` (graceful shutdown).
     pub async fn release_owned(&self, owner: &str) -> Result<u64, StoreError> {
-        let done = with_pool!(self, pool => sqlx::query(
+        let done = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
                  attempts = CASE WHEN attempts > 1 THEN attempts - 1 ELSE 0 END
              WHERE status = 'running' AND lease_owner = $1",
@@ -238,7 +256,9 @@ impl Store {
         .bind(owner)
         .execute(pool)
         .await?
-        .rows_affected());
+        .rows_affected()))
+        })
+        .await?;
         Ok(done)
     }
 

@@ -1,11 +1,13 @@
 //! The HTTP edge and the process, over loopback: the request guard (415, 403, `Host`),
 //! problem+json for 414 and bad paths, connection limits, frames streamed in pieces under
-//! a byte cap, and the crash loop (a real `catapult serve` process that aborts).
+//! a byte cap, the crash loop (a real `catapult serve` process that aborts), and several
+//! `catapult worker` processes on one SQLite file.
 
 use super::service_bounded::with;
 use crate::support::{reference, start, Api};
 use serde_json::{json, Value};
-use std::io::{Read, Write};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 /// Raw request bytes over a fresh connection; the whole answer as text.
 fn raw_http(base: &str, request: &[u8]) -> String {
@@ -336,4 +338,174 @@ fn a_job_that_kills_its_process_is_retried_once_then_fails() {
     // finished run is its only attempt.
     assert_eq!(neighbour_attempts, 1);
     assert_eq!(boom_attempts, 0);
+}
+
+/// A `catapult` process on `db` whose stdout's first line was read; its log goes to
+/// `log` (every line is inspected at the end).
+fn spawn_on(db: &std::path::Path, args: &[&str], log: &std::path::Path) -> (Child, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_catapult"))
+        .args(args)
+        .arg("--database")
+        .arg(db)
+        .args(["--lease-seconds", "2"])
+        .env_remove("CATAPULT_TOKEN")
+        .env("RUST_LOG", "catapult=info")
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .expect("spawn catapult");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .expect("read stdout");
+    (child, line.trim().to_string())
+}
+
+/// Issue 17, several processes on one SQLite file: one `serve --workers 0` and three
+/// `catapult worker` processes start together on a file none of them created (they race
+/// to migrate it), 16 clients submit 60 cases at once and read the list meanwhile, with
+/// 2 s leases (a renewal every 0.5 s from each worker) and every process's reaper
+/// writing. Every request succeeds, every case succeeds having run exactly once (one
+/// claim, no lapse, one result), and no reply and no log line says "locked".
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn three_worker_processes_share_one_sqlite_file_and_nothing_is_locked() {
+    const CASES: usize = 60;
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("shared.db");
+    let log = |name: &str| dir.path().join(format!("{name}.log"));
+    let serve_args = ["serve", "--bind", "127.0.0.1:0", "--workers", "0"];
+    let worker_args = ["worker", "--workers", "1", "--study-runners", "1"];
+    let started: Vec<_> = std::thread::scope(|s| {
+        let mut handles = vec![s.spawn(|| spawn_on(&db, &serve_args, &log("serve")))];
+        for w in 0..3 {
+            let log = log(&format!("worker-{w}"));
+            let db = &db;
+            handles.push(s.spawn(move || spawn_on(db, &worker_args, &log)));
+        }
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let base = started[0]
+        .1
+        .strip_prefix("catapult listening on ")
+        .unwrap_or_else(|| panic!("serve: unexpected first line {:?}", started[0].1))
+        .to_string();
+    for (_, line) in &started[1..] {
+        assert!(
+            line.starts_with("catapult worker ") && line.ends_with(" ready"),
+            "worker: unexpected first line {line:?}"
+        );
+    }
+    let mut children: Vec<Child> = started.into_iter().map(|(c, _)| c).collect();
+
+    // 16 clients, each posting its share of the cases and listing between posts.
+    let client = reqwest::Client::new();
+    let next = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let clients: Vec<_> = (0..16)
+        .map(|_| {
+            let (client, base, next) = (client.clone(), base.clone(), next.clone());
+            tokio::spawn(async move {
+                let mut ids = Vec::new();
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= CASES {
+                        return ids;
+                    }
+                    let case = crate::support::with_braking_length(0.5 + 0.01 * i as f64);
+                    let r = client
+                        .post(format!("{base}/api/v1/cases"))
+                        .json(&case)
+                        .send()
+                        .await
+                        .expect("submit reaches the server");
+                    let status = r.status();
+                    let body = r.text().await.unwrap();
+                    assert_eq!(status, 202, "submit {i}: {body}");
+                    assert!(!body.to_lowercase().contains("locked"), "{body}");
+                    let id: Value = serde_json::from_str(&body).unwrap();
+                    ids.push(id["id"].as_str().unwrap().to_string());
+                    let r = client
+                        .get(format!("{base}/api/v1/cases?limit=50"))
+                        .send()
+                        .await
+                        .expect("list reaches the server");
+                    let status = r.status();
+                    let body = r.text().await.unwrap();
+                    assert_eq!(status, 200, "list: {body}");
+                    assert!(!body.to_lowercase().contains("locked"), "{body}");
+                }
+            })
+        })
+        .collect();
+    let mut ids = Vec::new();
+    for c in clients {
+        ids.extend(c.await.unwrap());
+    }
+    assert_eq!(ids.len(), CASES);
+
+    // Every case ends succeeded.
+    let deadline = Instant::now() + Duration::from_secs(180);
+    loop {
+        let r = client
+            .get(format!("{base}/api/v1/cases?limit=100"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+        let page: Value = r.json().await.unwrap();
+        let items = page["items"].as_array().unwrap();
+        assert!(
+            items.iter().all(|i| i["status"] != "failed"),
+            "a case failed: {items:?}"
+        );
+        if items.len() == CASES && items.iter().all(|i| i["status"] == "succeeded") {
+            break;
+        }
+        assert!(Instant::now() < deadline, "cases did not finish: {items:?}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    for mut child in children.drain(..) {
+        let pid = child.id().to_string();
+        assert!(Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success());
+        let exit = child.wait().unwrap();
+        assert!(exit.success(), "graceful stop exited with {exit}");
+    }
+
+    // Each job was claimed once, never lapsed, and stored one result.
+    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", db.display()))
+        .await
+        .unwrap();
+    let jobs: Vec<(String, String, i64, i64, Option<String>)> =
+        sqlx::query_as("SELECT id, status, attempts, crashes, lease_owner FROM jobs ORDER BY id")
+            .fetch_all(&pool)
+            .await
+            .unwrap();
+    assert_eq!(jobs.len(), CASES);
+    for (id, status, attempts, crashes, owner) in &jobs {
+        assert_eq!(status, "succeeded", "{id}");
+        assert_eq!(
+            (*attempts, *crashes),
+            (1, 0),
+            "{id} did not run exactly once"
+        );
+        assert_eq!(owner, &None, "{id}: a finished job holds no lease");
+    }
+    let results: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM results")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(results, CASES as i64, "one result per case");
+
+    // No log line of any process mentions a lock, and none is an error.
+    for name in ["serve", "worker-0", "worker-1", "worker-2"] {
+        let text = std::fs::read_to_string(log(name)).unwrap();
+        for line in text.lines() {
+            let lower = line.to_lowercase();
+            assert!(!lower.contains("locked"), "{name}: {line}");
+            assert!(!line.contains("ERROR"), "{name}: {line}");
+        }
+    }
 }

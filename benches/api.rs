@@ -11,6 +11,9 @@
 //!   and finished by K concurrent claimers, each on a pool of its own (as a worker
 //!   process would be).
 //!
+//! - `--wakeup`: how soon an idle worker claims a job another process queued (on
+//!   PostgreSQL it is told by `NOTIFY`; on SQLite it polls every 0.5 s).
+//!
 //! `cargo bench --bench api [-- --database URL] [--solver-priority idle|low|normal]
 //! [--submissions N] [--rounds N]`; `cargo bench --bench api -- --claims [--database URL]
 //! [--jobs N] [--claimers 1,2,4,8]`. `API_BENCH_SUBMISSIONS` sets the default of
@@ -45,6 +48,12 @@ struct Args {
     /// Scheduling of the server's solver threads.
     #[arg(long, value_enum, default_value_t = SolverPriority::Idle)]
     solver_priority: SolverPriority,
+    /// Measure how soon an idle worker claims a job queued by another process.
+    #[arg(long)]
+    wakeup: bool,
+    /// Jobs queued one at a time by the wake-up part.
+    #[arg(long, default_value_t = 20)]
+    wakeups: usize,
     /// Jobs queued for each run of the claims part.
     #[arg(long, default_value_t = 2000)]
     jobs: usize,
@@ -108,6 +117,7 @@ impl Database {
                     .await
                     .expect("create the bench database");
                 admin.close().await;
+                find_postmaster(server).await;
                 let (base, _) = server
                     .rsplit_once('/')
                     .expect("postgres://user@host:port/db");
@@ -153,6 +163,33 @@ impl Database {
     }
 }
 
+/// The PostgreSQL server's postmaster, when it runs on this machine (its processes are
+/// measured with ours).
+static POSTMASTER: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+
+/// The pid of the postmaster serving `url`, if it runs here.
+async fn find_postmaster(url: &str) {
+    let Ok(pool) = sqlx::PgPool::connect(url).await else {
+        return;
+    };
+    let backend: Option<i32> = sqlx::query_scalar("SELECT pg_backend_pid()")
+        .fetch_one(&pool)
+        .await
+        .ok();
+    if let Some(stat) =
+        backend.and_then(|b| std::fs::read_to_string(format!("/proc/{b}/stat")).ok())
+    {
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, r)| r.split_whitespace().nth(1))
+            .and_then(|x| x.parse().ok());
+        if let Some(ppid) = ppid {
+            let _ = POSTMASTER.set(ppid);
+        }
+    }
+    pool.close().await;
+}
+
 /// Run-queue wait (ns), run time (ns) and time slices of each thread of this process, by
 /// thread name with its number stripped (`solver-`, `tokio-runtime-w`, `sqlx-sqlite-wor`).
 ///
@@ -162,10 +199,17 @@ fn schedstat() -> BTreeMap<String, [u64; 3]> {
     let mut paths: Vec<std::path::PathBuf> = std::fs::read_dir("/proc/self/task")
         .map(|d| d.flatten().map(|t| t.path()).collect())
         .unwrap_or_default();
-    if let Ok(procs) = std::fs::read_dir("/proc") {
+    if let (Some(postmaster), Ok(procs)) = (POSTMASTER.get(), std::fs::read_dir("/proc")) {
         for p in procs.flatten() {
-            let comm = std::fs::read_to_string(p.path().join("comm")).unwrap_or_default();
-            if comm.trim() == "postgres" {
+            let stat = std::fs::read_to_string(p.path().join("stat")).unwrap_or_default();
+            // `pid (comm) state ppid …`: the server's processes are the postmaster's children.
+            let mut after = stat
+                .rsplit_once(')')
+                .map_or("", |(_, r)| r)
+                .split_whitespace();
+            let ppid = after.nth(1).and_then(|x| x.parse::<u32>().ok());
+            let pid = p.file_name().to_str().and_then(|x| x.parse::<u32>().ok());
+            if ppid == Some(*postmaster) || pid == Some(*postmaster) {
                 paths.push(p.path());
             }
         }
@@ -413,6 +457,12 @@ async fn fill(store: &Store, run: usize, jobs: usize) {
     }
 }
 
+/// CPU time of the PostgreSQL server's processes (zero when not measured).
+fn server_cpu() -> Duration {
+    let run = schedstat().get("postgres (server)").map_or(0, |g| g[1]);
+    Duration::from_nanos(run)
+}
+
 /// CPU time (user + system) of this process.
 fn cpu_time() -> Duration {
     // SAFETY: getrusage writes into the zeroed struct we pass.
@@ -433,6 +483,7 @@ async fn claims(args: &Args, db: &Database) {
         for _ in 0..k {
             claimers.push(Store::open(&db.url).await.expect("open the store"));
         }
+        let server_before = server_cpu();
         let (t, cpu) = (Instant::now(), cpu_time());
         let tasks: Vec<_> = claimers
             .into_iter()
@@ -453,32 +504,94 @@ async fn claims(args: &Args, db: &Database) {
                         assert!(done, "{} was not {owner}'s to finish", job.id);
                         n += 1;
                     }
-                    drop(store);
-                    n
+                    // Kept open until measured: a closed connection's server process
+                    // exits, and its CPU time with it.
+                    (n, store)
                 })
             })
             .collect();
         let mut total = 0;
+        let mut open = Vec::new();
         for task in tasks {
-            total += task.await.unwrap();
+            let (n, store) = task.await.unwrap();
+            total += n;
+            open.push(store);
         }
         let (wall, cpu) = (t.elapsed(), cpu_time() - cpu);
+        let server = server_cpu().saturating_sub(server_before);
+        drop(open);
         assert_eq!(total, args.jobs, "every job claimed once");
         println!(
             "queue/claims ({}): {k} claimers, {total} jobs claimed and finished in {:.3} s = \
-             {:.0} claims/s (this process {:.0} ms CPU{})",
+             {:.0} claims/s; CPU: this process {:.0} ms{}",
             db.label(),
             wall.as_secs_f64(),
             total as f64 / wall.as_secs_f64(),
             ms(cpu),
-            if db.admin.is_some() {
-                "; the server's CPU is not counted"
-            } else {
-                ""
+            match (db.admin.is_some(), POSTMASTER.get().is_some()) {
+                (true, true) => format!(
+                    ", the server {:.0} ms: {:.0} claims per CPU second",
+                    ms(server),
+                    total as f64 / (cpu + server).as_secs_f64()
+                ),
+                (true, false) => ", the server's not counted (not on this machine)".into(),
+                _ => format!(
+                    ": {:.0} claims per CPU second",
+                    total as f64 / cpu.as_secs_f64()
+                ),
             }
         );
     }
     drop(store);
+}
+
+/// Pick-up delay: a service with one idle solver thread, and jobs queued one at a time
+/// through a store of the bench's own (as another process would: the service is not told
+/// in-process), at irregular intervals; the delay from the start of each insert to the
+/// claim (`started_at`, same clock).
+async fn wakeup(args: &Args, db: &Database) {
+    let mut config = ServiceConfig::with_database(&db.url);
+    config.workers = Some(1);
+    config.token = None;
+    let service = catapult::service::Service::start(config)
+        .await
+        .expect("start the service");
+    let store = Store::open(&db.url).await.expect("open the store");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut delays = Vec::new();
+    for i in 0..args.wakeups {
+        let id = format!("wake-{i:03}");
+        let job = NewJob {
+            id: id.clone(),
+            name: id.clone(),
+            // Unreadable as a case: the worker claims it and fails it at once.
+            document: "{}".into(),
+            payload: NewPayload::Case {
+                case_hash: format!("wake-{i}"),
+                fidelity: "lumped".into(),
+            },
+        };
+        let t0 = catapult::store::now_ms();
+        store.insert(&job, i64::MAX, i64::MAX).await.expect("queue");
+        let started = loop {
+            let j = store.get::<CasePayload>(&id).await.unwrap().unwrap();
+            if let Some(at) = j.header.started_at {
+                break at;
+            }
+            tokio::time::sleep(Duration::from_millis(2)).await;
+        };
+        delays.push(Duration::from_millis((started - t0).max(0) as u64));
+        // Irregular gaps (150–650 ms), so the submissions fall anywhere in a poll period.
+        tokio::time::sleep(Duration::from_millis(150 + (i as u64 * 137) % 500)).await;
+    }
+    delays.sort();
+    println!(
+        "queue/wakeup ({}): an idle worker claimed a job queued elsewhere after {}",
+        db.label(),
+        spread(&delays)
+    );
+    drop(store);
+    service.shutdown().await;
 }
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
@@ -487,6 +600,8 @@ async fn main() {
     let db = Database::new(args.database.as_deref()).await;
     if args.claims {
         claims(&args, &db).await;
+    } else if args.wakeup {
+        wakeup(&args, &db).await;
     } else {
         api(&args, &db).await;
     }

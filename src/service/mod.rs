@@ -104,6 +104,29 @@ pub struct QueueCounts {
     pub running: std::sync::atomic::AtomicI64,
 }
 
+/// PostgreSQL: wake a loop of the kind any process queued (`LISTEN`), so an idle worker
+/// on any machine claims a new job at once rather than at its next poll (every 0.5 s).
+async fn wake_on_notify(state: Arc<ServiceState>, mut listener: sqlx::postgres::PgListener) {
+    loop {
+        let note = tokio::select! {
+            note = listener.recv() => note,
+            _ = state.on_shutdown() => return,
+        };
+        match note {
+            Ok(note) => match note.payload() {
+                "case" => state.job_queued(JobKind::Case),
+                "study" => state.job_queued(JobKind::Study),
+                _ => state.wakes.all(),
+            },
+            Err(e) => {
+                // The loops poll meanwhile; sqlx reconnects on the next recv.
+                tracing::warn!(error = %e, "listening for queued jobs failed");
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+        }
+    }
+}
+
 /// Keep [`ServiceState::queue_counts`] fresh until shutdown.
 async fn refresh_queue_counts(state: Arc<ServiceState>) {
     use std::sync::atomic::Ordering::Relaxed;
@@ -198,6 +221,11 @@ impl Service {
                     JobKind::Study,
                     study::runner,
                 ));
+            }
+        }
+        if state.config.runs_jobs() {
+            if let Some(listener) = state.store.listen_queued().await? {
+                tasks.spawn(wake_on_notify(state.clone(), listener));
             }
         }
         tasks.spawn(lease::reaper(state.clone()));

@@ -85,6 +85,43 @@ impl Dialect {
     }
 }
 
+/// The PostgreSQL channel on which every process announces jobs it queued (the payload
+/// is the kind), so that idle workers on other machines claim them at once.
+pub const QUEUED_CHANNEL: &str = "catapult_queued";
+
+impl super::Store {
+    /// Tell every process listening ([`Store::listen_queued`]) that jobs of `kinds` were
+    /// queued. PostgreSQL only (`pg_notify`); on SQLite the processes poll. Best effort:
+    /// a failed notification leaves the job to the next poll.
+    pub(crate) async fn announce_queued(&self, kinds: &[super::JobKind]) {
+        if let super::Pool::Postgres(pool) = self.backend() {
+            for kind in kinds {
+                let sent = sqlx::query("SELECT pg_notify($1, $2)")
+                    .bind(QUEUED_CHANNEL)
+                    .bind(kind.as_str())
+                    .execute(pool)
+                    .await;
+                if let Err(e) = sent {
+                    tracing::warn!(error = %e, "announcing a queued job failed");
+                }
+            }
+        }
+    }
+
+    /// PostgreSQL: a listener on [`QUEUED_CHANNEL`] (its own connection, re-established
+    /// by sqlx when lost). None on SQLite.
+    pub async fn listen_queued(
+        &self,
+    ) -> Result<Option<sqlx::postgres::PgListener>, super::StoreError> {
+        let super::Pool::Postgres(pool) = self.backend() else {
+            return Ok(None);
+        };
+        let mut listener = sqlx::postgres::PgListener::connect_with(pool).await?;
+        listener.listen(QUEUED_CHANNEL).await?;
+        Ok(Some(listener))
+    }
+}
+
 /// Whether `e` is SQLite's "database is locked" or "database table is locked" (any of
 /// their extended codes: `SQLITE_BUSY` 5, `SQLITE_LOCKED` 6 and their variants such as
 /// `SQLITE_BUSY_SNAPSHOT` 517): another process held the lock past the busy timeout, or a

@@ -207,7 +207,7 @@ impl Store {
         let kind = job.payload.kind().as_str();
         // The write comes first, so the transaction holds the write lock from its start.
         // SQLite busy past the timeout: the transaction did nothing; run it again.
-        super::dialect::retry_busy(|| async move { with_pool!(self, pool => {
+        let inserted = super::dialect::retry_busy(|| async move { with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
             let status: Option<String> = sqlx::query_scalar(
                 "INSERT INTO jobs (id, kind, name, document, status, progress,
@@ -277,9 +277,13 @@ impl Store {
                 }
             }
             tx.commit().await?;
-            Ok(Insert::Recorded(status.parse()?))
+            Ok::<_, StoreError>(Insert::Recorded(status.parse()?))
         }) })
-        .await
+        .await?;
+        if inserted == Insert::Recorded(JobStatus::Queued) {
+            self.announce_queued(&[job.payload.kind()]).await;
+        }
+        Ok(inserted)
     }
 
     /// One job of the payload's kind, with its document.

@@ -242,6 +242,9 @@ impl Store {
         .rows_affected()))
         })
         .await?;
+        if done > 0 {
+            self.announce_queued(&JobKind::ALL).await;
+        }
         Ok(done)
     }
 
@@ -259,6 +262,9 @@ impl Store {
         .rows_affected()))
         })
         .await?;
+        if done > 0 {
+            self.announce_queued(&JobKind::ALL).await;
+        }
         Ok(done)
     }
 

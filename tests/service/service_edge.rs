@@ -378,9 +378,9 @@ async fn three_worker_processes_share_one_sqlite_file_and_nothing_is_locked() {
     let started: Vec<_> = std::thread::scope(|s| {
         let mut handles = vec![s.spawn(|| spawn_on(&db, &serve_args, &log("serve")))];
         for w in 0..3 {
-            let log = log(&format!("worker-{w}"));
+            let path = log(&format!("worker-{w}"));
             let db = &db;
-            handles.push(s.spawn(move || spawn_on(db, &worker_args, &log)));
+            handles.push(s.spawn(move || spawn_on(db, &worker_args, &path)));
         }
         handles.into_iter().map(|h| h.join().unwrap()).collect()
     });

@@ -87,6 +87,25 @@ fn spread(sorted: &[Duration]) -> String {
     )
 }
 
+/// GET `url` and its JSON body.
+async fn get_json(client: &reqwest::Client, url: &str) -> Value {
+    client.get(url).send().await.unwrap().json().await.unwrap()
+}
+
+/// A queued case job with its own hash (nothing stored for it) and a document that is
+/// no case: a worker claims it and fails it at once.
+fn queued_job(id: String) -> NewJob {
+    NewJob {
+        name: id.clone(),
+        document: "{}".into(),
+        payload: NewPayload::Case {
+            case_hash: format!("hash-{id}"),
+            fidelity: "lumped".into(),
+        },
+        id,
+    }
+}
+
 fn case(i: usize) -> Value {
     let mut case: Value = serde_json::from_str(catapult::case::REFERENCE_CASE_JSON).unwrap();
     // Distinct hashes (no cache hits), and long enough runs to keep the workers busy.
@@ -365,14 +384,7 @@ async fn api(args: &Args, db: &Database) {
     );
 
     // Reads while the workers are saturated (the queue holds all of the above).
-    let health: Value = client
-        .get(format!("{base}/healthz"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let health: Value = get_json(&client, &format!("{base}/healthz")).await;
     println!(
         "api/reads ({}): while {} running on {workers} workers ({:?} priority), {} queued",
         db.label(),
@@ -388,14 +400,11 @@ async fn api(args: &Args, db: &Database) {
         "store: a succeeded case's row and result (no HTTP)",
     ];
     let done = loop {
-        let page: Value = client
-            .get(format!("{base}/api/v1/cases?status=succeeded&limit=1"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let page: Value = get_json(
+            &client,
+            &format!("{base}/api/v1/cases?status=succeeded&limit=1"),
+        )
+        .await;
         if let Some(id) = page["items"][0]["id"].as_str() {
             break id.to_string();
         }
@@ -421,14 +430,7 @@ async fn api(args: &Args, db: &Database) {
     }
     println!("api/runtime 1 ms timer, lateness: {}", spread(&late));
     print_schedstat(&before, &after);
-    let health: Value = client
-        .get(format!("{base}/healthz"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let health: Value = get_json(&client, &format!("{base}/healthz")).await;
     println!(
         "api/reads: after them {} running, {} queued",
         health["running"], health["queued"]
@@ -441,15 +443,7 @@ async fn api(args: &Args, db: &Database) {
 /// `jobs` queued cases with distinct hashes (nothing stored for them).
 async fn fill(store: &Store, run: usize, jobs: usize) {
     for i in 0..jobs {
-        let job = NewJob {
-            id: format!("claims-{run}-{i:06}"),
-            name: format!("job {i}"),
-            document: "{}".into(),
-            payload: NewPayload::Case {
-                case_hash: format!("hash-{run}-{i}"),
-                fidelity: "lumped".into(),
-            },
-        };
+        let job = queued_job(format!("claims-{run}-{i:06}"));
         store
             .insert(&job, i64::MAX, i64::MAX)
             .await
@@ -561,16 +555,7 @@ async fn wakeup(args: &Args, db: &Database) {
     let mut delays = Vec::new();
     for i in 0..args.wakeups {
         let id = format!("wake-{i:03}");
-        let job = NewJob {
-            id: id.clone(),
-            name: id.clone(),
-            // Unreadable as a case: the worker claims it and fails it at once.
-            document: "{}".into(),
-            payload: NewPayload::Case {
-                case_hash: format!("wake-{i}"),
-                fidelity: "lumped".into(),
-            },
-        };
+        let job = queued_job(id.clone());
         let t0 = catapult::store::now_ms();
         store.insert(&job, i64::MAX, i64::MAX).await.expect("queue");
         let started = loop {

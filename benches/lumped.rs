@@ -12,6 +12,10 @@
 //! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N --rtol K]`
 //! (`--rtol K`: the in-process runs of the reference case at rtol 1e-K).
 //!
+//! `cargo bench --bench lumped -- --score [--detail]` prints what the converged-values test checks:
+//! each oracle case's worst error at the default tolerance as a multiple of its bar, and
+//! the steps and right-hand sides of the eleven cases.
+//!
 //! `cargo bench --bench lumped -- --converge [--from K]` instead tabulates the metrics of
 //! the reference case and of the lumped oracle variants at rtol 1e-8 (or 1e-K) … 1e-12, as
 //! relative distances from the value at 1e-12 (docs/performance.md, "The converged reference").
@@ -66,7 +70,55 @@ fn report(what: &str, n: usize, unit: &str, (wall, cpu): (f64, f64)) {
 
 #[path = "../tests/physics/oracle_cases.rs"]
 mod oracle_cases;
-use oracle_cases::oracle_cases;
+use oracle_cases::{converged_tolerance, oracle_cases};
+
+/// `--score`: what `metrics_agree_with_their_converged_values` checks, as numbers: each
+/// case's metrics at the default tolerance against the same case at rtol 1e-11, the
+/// worst error as a multiple of the test's bar (passes at ≤ 1), and the steps and
+/// right-hand sides the eleven cases take at the default tolerance.
+fn score() {
+    // `--detail` also lists every metric above 0.3 of its bar.
+    let detail = std::env::args().any(|a| a == "--detail");
+    let mut workspace = batch::Workspace::default();
+    let (mut steps, mut rhs, mut cases) = (0, 0, 0);
+    let mut worst = (0.0f64, String::new());
+    for (name, case) in oracle_cases() {
+        let got = batch::run_metrics(&case, &mut workspace).expect("run");
+        let mut tight = case.clone();
+        tight.solver.rtol = 1e-11;
+        let want = batch::run_metrics(&tight, &mut workspace).expect("run");
+        let mut case_worst = (0.0f64, "");
+        for metric in catapult::solver::Metrics::NAMES
+            .into_iter()
+            .filter(|n| !n.ends_with("balance_error"))
+        {
+            let (Some(g), Some(w)) = (got.metrics.get(metric), want.metrics.get(metric)) else {
+                continue;
+            };
+            let ratio = (g - w).abs() / w.abs() / converged_tolerance(metric);
+            if detail && ratio > 0.3 {
+                println!("    {name:24} {metric:32} {ratio:6.2}");
+            }
+            if ratio > case_worst.0 {
+                case_worst = (ratio, metric);
+            }
+        }
+        println!(
+            "{name:24} steps/rhs {:5}/{:6}  worst {:5.2} of the bar ({})",
+            got.stats.steps, got.stats.rhs_evaluations, case_worst.0, case_worst.1
+        );
+        steps += got.stats.steps;
+        rhs += got.stats.rhs_evaluations;
+        cases += 1;
+        if case_worst.0 > worst.0 {
+            worst = (case_worst.0, format!("{name}: {}", case_worst.1));
+        }
+    }
+    println!(
+        "{cases} cases: {steps} steps, {rhs} right-hand sides; worst {:.3} of the bar ({})",
+        worst.0, worst.1
+    );
+}
 
 /// `--converge`: each oracle case's metrics at the default tolerance and at tighter
 /// ones, as relative differences from the tightest (the converged value).
@@ -107,6 +159,10 @@ fn converge() {
 }
 
 fn main() {
+    if std::env::args().any(|a| a == "--score") {
+        score();
+        return;
+    }
     if std::env::args().any(|a| a == "--converge") {
         converge();
         return;

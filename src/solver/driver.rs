@@ -467,6 +467,9 @@ pub fn simulate_with(
     run.initial_energy = run.launcher.energy_invariant(&y, e0);
     let t_end = case.solver.t_end;
     let mut it = Integrator::new(&run.launcher, 0.0, y, tol);
+    if matches!(chambers, Chambers::Lumped) {
+        it.keep_step_memory();
+    }
     let s0 = run.launcher.piston(&y);
     run.check_physical(0.0, &s0, run.launcher.receiver_state(y[ix::RECEIVER_MASS]))?;
     let phase = run.phase();

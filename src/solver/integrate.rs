@@ -122,6 +122,11 @@ pub struct Integrator<const N: usize> {
     pub evaluations: u64,
     /// Rejected step attempts so far.
     pub rejected: u64,
+    /// The controller's memory (see [`Integrator::keep_step_memory`]): whether the last
+    /// attempt was rejected, and the last accepted step (0 before the first).
+    memory: bool,
+    last_rejected: bool,
+    last_h: f64,
 }
 
 impl<const N: usize> Integrator<N> {
@@ -135,19 +140,40 @@ impl<const N: usize> Integrator<N> {
             steps: 0,
             evaluations: 0,
             rejected: 0,
+            memory: false,
+            last_rejected: false,
+            last_h: 0.0,
         };
         me.restart(sys, t, y);
         me
     }
 
+    /// Give the step controller a memory (the lumped run's integrator; a field model's
+    /// coupling restarts every step and keeps today's controller):
+    /// - a step accepted right after a rejection does not grow the next one (Hairer's
+    ///   rule in DOPRI5: a step that has just failed is not followed by a bolder one),
+    ///   which saves the rejections of a step that grows back past where it failed;
+    /// - a restart after an event or a valve kink starts from the last accepted step
+    ///   instead of the starting-step heuristic (one right-hand side less per restart;
+    ///   the error control shrinks it where the new regime needs a shorter step).
+    pub fn keep_step_memory(&mut self) {
+        self.memory = true;
+    }
+
     /// Restart from a new state (after a discontinuity): re-evaluate the derivative and
-    /// guess a fresh initial step.
+    /// guess a fresh initial step (or, with [`Integrator::keep_step_memory`], take the
+    /// last accepted one).
     pub fn restart<S: System<N>>(&mut self, sys: &S, t: f64, y: [f64; N]) {
         self.t = t;
         self.y = y;
         sys.rhs(t, &self.y, &mut self.dy);
         self.evaluations += 1;
-        self.h = self.initial_step(sys);
+        self.last_rejected = false;
+        self.h = if self.memory && self.last_h > 0.0 {
+            self.last_h
+        } else {
+            self.initial_step(sys)
+        };
     }
 
     fn scale(&self, i: usize, a: f64, b: f64) -> f64 {
@@ -271,6 +297,13 @@ impl<const N: usize> Integrator<N> {
                 (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
             };
             if err <= 1.0 {
+                let factor = if self.memory && self.last_rejected {
+                    factor.min(1.0)
+                } else {
+                    factor
+                };
+                self.last_rejected = false;
+                self.last_h = h;
                 let mut r = [[0.0; N]; 5];
                 for i in 0..N {
                     let dy = y_new[i] - y[i];
@@ -295,6 +328,7 @@ impl<const N: usize> Integrator<N> {
                 return Ok(Dense { t0: t, h, r });
             }
             self.rejected += 1;
+            self.last_rejected = true;
             self.h = h * factor.min(1.0);
         }
     }
@@ -397,6 +431,34 @@ mod tests {
     fn root_location() {
         let r = locate_root(|t: f64| t.cos(), 0.0, 3.0, 1.0, 3f64.cos(), 1e-12);
         assert!((r - std::f64::consts::FRAC_PI_2).abs() < 1e-11);
+    }
+
+    #[test]
+    fn a_restart_with_memory_takes_the_last_step() {
+        // Without memory a restart costs two right-hand sides (the derivative and the
+        // starting-step probe); with it one, and the step is the last accepted one.
+        let mut plain = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol(1e-8));
+        let mut kept = plain.clone();
+        kept.keep_step_memory();
+        for it in [&mut plain, &mut kept] {
+            while it.t < 1.0 {
+                it.step(&Oscillator, 1.0).unwrap();
+            }
+        }
+        let last = kept.step(&Oscillator, 2.0).unwrap().h;
+        plain.step(&Oscillator, 2.0).unwrap();
+        let (e_plain, e_kept) = (plain.evaluations, kept.evaluations);
+        let (t, y) = (kept.t, kept.y);
+        plain.restart(&Oscillator, t, y);
+        kept.restart(&Oscillator, t, y);
+        assert_eq!(plain.evaluations - e_plain, 2);
+        assert_eq!(kept.evaluations - e_kept, 1);
+        assert_eq!(kept.step(&Oscillator, 10.0).unwrap().h, last);
+        // The answers stay within the tolerance either way.
+        while kept.t < 10.0 {
+            kept.step(&Oscillator, 10.0).unwrap();
+        }
+        assert!((kept.y[0] - 10f64.cos()).abs() < 1e-6, "{}", kept.y[0]);
     }
 
     #[test]

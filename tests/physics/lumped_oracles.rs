@@ -9,7 +9,7 @@ use serde_json::{json, Value};
 
 const GAMMA: f64 = 1.4;
 
-use super::oracle_cases::{case_with, iso6358_equivalent, oracle_cases};
+use super::oracle_cases::{case_with, converged_tolerance, iso6358_equivalent, oracle_cases};
 
 fn run(case: &Case) -> RunOutput {
     solver::run(case, &Default::default()).expect("run succeeds")
@@ -67,13 +67,6 @@ fn reference_agrees_with_independent_implementation() {
 /// step sequence at rtol 1e-8 leaves errors of 1e-6–1e-5.
 #[test]
 fn metrics_agree_with_their_converged_values() {
-    let tolerance = |name: &str| match name {
-        "bounce_back" => 1.1e-5,
-        "min_drive_pressure_after_switch" => 1.4e-5,
-        "final_position" => 1.0e-5,
-        "peak_cushion_pressure" => 5e-5,
-        _ => 1e-6,
-    };
     let mut workspace = batch::Workspace::default();
     for (case_name, case) in oracle_cases() {
         assert_eq!(case.solver.rtol, 1e-8, "the default tolerance");
@@ -89,7 +82,7 @@ fn metrics_agree_with_their_converged_values() {
             let (g, w) = (got.get(name).unwrap(), want.get(name).unwrap());
             let err = (g - w).abs() / w.abs();
             assert!(
-                err <= tolerance(name),
+                err <= converged_tolerance(name),
                 "{case_name}: {name} = {g} at rtol 1e-8, {w} converged: rel. error {err:.2e}"
             );
         }

@@ -35,6 +35,20 @@ pub fn iso6358_equivalent(d: f64, port_radius: f64) -> Value {
            "port_radius": port_radius})
 }
 
+/// The bar of `lumped_oracles::metrics_agree_with_their_converged_values` for a metric:
+/// the largest relative distance at the default tolerance from the value at rtol 1e-11
+/// (docs/performance.md, "The converged reference", says where each figure comes from).
+#[allow(dead_code)] // the bench includes this file too
+pub fn converged_tolerance(name: &str) -> f64 {
+    match name {
+        "bounce_back" => 1.1e-5,
+        "min_drive_pressure_after_switch" => 1.4e-5,
+        "final_position" => 1.0e-5,
+        "peak_cushion_pressure" => 5e-5,
+        _ => 1e-6,
+    }
+}
+
 /// The reference case and ten variants: the three other RV2 re-open triggers, the lock,
 /// the cap-side drive, ISO 6358 valves, a rail with friction and tackle losses, wall
 /// heat, braking lengths 0.35 and 2.0 m.

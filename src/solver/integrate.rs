@@ -461,6 +461,44 @@ mod tests {
         assert!((kept.y[0] - 10f64.cos()).abs() < 1e-6, "{}", kept.y[0]);
     }
 
+    /// y' = −k y with k jumping from 1 to 1000 at t = 0.5: the steps are rejected at the
+    /// jump and then at the explicit method's stability edge.
+    struct Stiffening;
+    impl System<1> for Stiffening {
+        fn rhs(&self, t: f64, y: &[f64; 1], dy: &mut [f64; 1]) {
+            dy[0] = -(if t < 0.5 { 1.0 } else { 1e3 }) * y[0];
+        }
+    }
+
+    #[test]
+    fn with_memory_a_step_after_a_rejection_does_not_grow() {
+        let tol = Tolerances {
+            atol: [1e-14; 32],
+            ..tol(1e-8)
+        };
+        let mut it = Integrator::new(&Stiffening, 0.0, [1.0], tol);
+        it.keep_step_memory();
+        let (mut checked, mut last, mut at_051) = (0, None, None);
+        while it.t < 1.0 {
+            let stop = if it.t < 0.51 { 0.51 } else { 1.0 };
+            let rejected = it.rejected;
+            let h = it.step(&Stiffening, stop).unwrap().h;
+            if let Some(h_prev) = last {
+                assert!(h <= h_prev * (1.0 + 1e-12), "{h} after {h_prev}");
+                checked += 1;
+            }
+            last = (it.rejected > rejected).then_some(h);
+            if it.t == 0.51 {
+                at_051 = Some(it.y[0]);
+            }
+        }
+        assert!(checked > 5, "the test needs rejections: {checked}");
+        // y(0.51) = e^(−0.5 − 1000·0.01).
+        let want = (-10.5f64).exp();
+        let got = at_051.expect("a step lands on 0.51");
+        assert!((got / want - 1.0).abs() < 1e-5, "{got} against {want}");
+    }
+
     #[test]
     fn lands_exactly_on_stop() {
         let mut it = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol(1e-6));

@@ -208,7 +208,8 @@ impl Store {
         let now = now_ms();
         let kind = job.payload.kind().as_str();
         // The write comes first, so the transaction holds the write lock from its start.
-        with_pool!(self, pool => {
+        // SQLite busy past the timeout: the transaction did nothing; run it again.
+        let inserted = super::dialect::retry_busy(|| async move { with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
             let status: Option<String> = sqlx::query_scalar(
                 "INSERT INTO jobs (id, kind, name, document, status, progress,
@@ -304,8 +305,13 @@ impl Store {
                 }
             }
             tx.commit().await?;
-            Ok(Insert::Recorded(status.parse()?))
-        })
+            Ok::<_, StoreError>(Insert::Recorded(status.parse()?))
+        }) })
+        .await?;
+        if inserted == Insert::Recorded(JobStatus::Queued) {
+            self.announce_queued(&[job.payload.kind()]).await;
+        }
+        Ok(inserted)
     }
 
     /// One job of the payload's kind, with its document.

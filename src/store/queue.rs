@@ -9,6 +9,7 @@
 //! `FOR UPDATE SKIP LOCKED` (concurrent claims skip each other's row); on SQLite the one
 //! statement runs under the single writer lock (with the busy timeout).
 
+use super::dialect::retry_busy;
 use super::{now_ms, with_pool, JobStatus, Store, StoreError};
 
 /// Which kind of job (the `kind` of its header, and the table of its payload).
@@ -125,7 +126,8 @@ impl Store {
         suspects: Suspects,
     ) -> Result<Option<ClaimedJob>, StoreError> {
         let now = now_ms();
-        let failed: Vec<String> = with_pool!(self, pool => sqlx::query_scalar(
+        let failed: Vec<String> = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query_scalar(
             "UPDATE jobs SET status = 'failed', finished_at = $1, lease_owner = NULL,
                  lease_expires_at = NULL,
                  error = CASE WHEN crashes >= $3
@@ -140,7 +142,9 @@ impl Store {
         .bind(kind.max_crashes())
         .bind(kind.as_str())
         .fetch_all(pool)
-        .await?);
+        .await?))
+        })
+        .await?;
         for id in &failed {
             tracing::warn!(%id, ?kind, "a job that crashed its process failed");
             self.settle(id).await?;
@@ -158,13 +162,17 @@ impl Store {
             dialect.arrival(),
             dialect.skip_locked()
         );
-        Ok(with_pool!(self, pool => sqlx::query_as(&sql)
+        let sql = &sql;
+        retry_busy(|| async move {
+            Ok(with_pool!(self, pool => sqlx::query_as(sql)
         .bind(owner)
         .bind(now + lease_ms)
         .bind(now)
         .bind(kind.as_str())
         .fetch_optional(pool)
         .await?))
+        })
+        .await
     }
 
     /// The heartbeat: renew the lease and record progress (0..1). False when the job is no
@@ -176,7 +184,8 @@ impl Store {
         lease_ms: i64,
         progress: f64,
     ) -> Result<bool, StoreError> {
-        let done = with_pool!(self, pool => sqlx::query(
+        let done = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET lease_expires_at = $1, progress = $2
              WHERE id = $3 AND status = 'running' AND lease_owner = $4",
         )
@@ -186,7 +195,9 @@ impl Store {
         .bind(owner)
         .execute(pool)
         .await?
-        .rows_affected());
+        .rows_affected()))
+        })
+        .await?;
         Ok(done == 1)
     }
 
@@ -200,7 +211,8 @@ impl Store {
         status: JobStatus,
         error: Option<&str>,
     ) -> Result<bool, StoreError> {
-        let done = with_pool!(self, pool => sqlx::query(
+        let done = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET status = $1, error = $2, finished_at = $3,
                  progress = CASE WHEN $1 = 'succeeded' THEN 1.0 ELSE progress END,
                  lease_owner = NULL, lease_expires_at = NULL
@@ -213,7 +225,9 @@ impl Store {
         .bind(owner)
         .execute(pool)
         .await?
-        .rows_affected());
+        .rows_affected()))
+        })
+        .await?;
         if done == 1 {
             self.settle(id).await?;
         }
@@ -263,7 +277,8 @@ impl Store {
     /// attempt, and runs alone next time. Jobs with a live lease are never touched, so
     /// any number of processes may share the database and call this at any time.
     pub async fn requeue_stale(&self) -> Result<u64, StoreError> {
-        let done = with_pool!(self, pool => sqlx::query(
+        let done = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
                  crashes = crashes + 1,
                  attempts = CASE WHEN attempts > 1 THEN attempts - 1 ELSE 0 END
@@ -272,13 +287,19 @@ impl Store {
         .bind(now_ms())
         .execute(pool)
         .await?
-        .rows_affected());
+        .rows_affected()))
+        })
+        .await?;
+        if done > 0 {
+            self.announce_queued(&JobKind::ALL).await;
+        }
         Ok(done)
     }
 
     /// Put back into the queue the running jobs of `owner` (graceful shutdown).
     pub async fn release_owned(&self, owner: &str) -> Result<u64, StoreError> {
-        let done = with_pool!(self, pool => sqlx::query(
+        let done = retry_busy(|| async move {
+            Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
                  attempts = CASE WHEN attempts > 1 THEN attempts - 1 ELSE 0 END
              WHERE status = 'running' AND lease_owner = $1",
@@ -286,7 +307,12 @@ impl Store {
         .bind(owner)
         .execute(pool)
         .await?
-        .rows_affected());
+        .rows_affected()))
+        })
+        .await?;
+        if done > 0 {
+            self.announce_queued(&JobKind::ALL).await;
+        }
         Ok(done)
     }
 

@@ -57,11 +57,13 @@ impl Chamber {
         [0.0, self.gas.wall_pressure(&w, into), 0.0, 0.0]
     }
 
-    /// The ALE flux through the piston face (a wall moving at `piston_velocity`) in
-    /// ring `ir`, in +z: momentum from the wall problem now, energy from the frozen
+    /// The ALE flux through the piston face (a wall moving at `piston_velocity`, its
+    /// mean speed over the sweep) in ring `ir`, in +z: momentum from the wall problem
+    /// at that mean speed (the speed at the sweep's start would leave an error of the
+    /// first order in the step on an accelerating piston), energy from the frozen
     /// pressure when `frozen`.
     fn piston_flux(&self, ir: usize, piston_velocity: f64, frozen: bool) -> Conserved {
-        let p = self.piston_ring_pressure(ir, self.piston_speed);
+        let p = self.piston_ring_pressure(ir, piston_velocity);
         let p_work = if frozen { self.frozen_piston[ir] } else { p };
         [0.0, p, 0.0, p_work * piston_velocity]
     }

@@ -2,10 +2,11 @@
 //!
 //! - **one machine:** one `catapult serve --workers W` (W = `QUEUE_BENCH_THREADS`, default
 //!   2) on a SQLite file runs a sweep study of `QUEUE_BENCH_SAMPLES` (default 4000) lumped
-//!   designs (examples/study-sweep.json): wall time, the server's CPU time, and runs per
-//!   CPU second — what the queue's evaluation batches cost over solving in-process;
+//!   designs (examples/study-sweep.json), with `--distribute-studies off` (the local solver
+//!   pool) and `on` (batch jobs in the queue): wall time, the server's CPU time, and runs
+//!   per CPU second — what the queue's evaluation batches cost over solving in-process;
 //! - **1 and 2 workers:** one `serve --workers 0` and 1, then 2, `catapult worker
-//!   --workers 1` processes run a sweep of `QUEUE_BENCH_SPREAD` (default 24) lumped
+//!   --workers 1 --distribute-studies on` processes run a sweep of `QUEUE_BENCH_SPREAD` (default 24) lumped
 //!   designs of 2 s simulated each (hundreds of ms of solver each): wall time, and the
 //!   speed-up. On SQLite, and on PostgreSQL too when `CATAPULT_TEST_PG_URL` names a
 //!   cluster (each run on a fresh database).
@@ -137,6 +138,14 @@ async fn base_of(client: &reqwest::Client, serve: &Proc) -> String {
     base
 }
 
+/// The 1-minute load average (Linux `/proc/loadavg`), as text.
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|l| l.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "unknown".into())
+}
+
 /// A fresh database for one run: a SQLite file in `dir`, or a new database on the cluster.
 async fn fresh_database(kind: &str, dir: &std::path::Path, n: usize) -> String {
     if kind == "sqlite" {
@@ -163,25 +172,37 @@ async fn main() {
     let client = reqwest::Client::new();
     let dir = tempfile::tempdir().expect("temp dir");
 
-    // One machine: the 4000-sample sweep in one serve process.
+    // One machine: the 4000-sample sweep in one serve process, on each route.
     let samples = env_or("QUEUE_BENCH_SAMPLES", 4000);
     let threads = env_or("QUEUE_BENCH_THREADS", 2).to_string();
-    let db = fresh_database("sqlite", dir.path(), 0).await;
-    let serve = Proc::spawn(
-        &["serve", "--bind", "127.0.0.1:0", "--workers", &threads],
-        &db,
-    );
-    let base = base_of(&client, &serve).await;
-    let cpu0 = serve.cpu_seconds();
-    let wall = run_study(&client, &base, &sweep(samples, 0.8)).await;
-    let cpu = serve.cpu_seconds() - cpu0;
-    println!(
-        "sweep study, {samples} lumped designs, one `serve --workers {threads}` on SQLite: \
-         {:.2} s wall, {cpu:.2} s CPU, {:.0} runs per CPU second",
-        wall.as_secs_f64(),
-        samples as f64 / cpu.max(1e-9)
-    );
-    serve.stop();
+    for (n, route) in ["off", "on"].into_iter().enumerate() {
+        let db = fresh_database("sqlite", dir.path(), n).await;
+        let serve = Proc::spawn(
+            &[
+                "serve",
+                "--bind",
+                "127.0.0.1:0",
+                "--workers",
+                &threads,
+                "--distribute-studies",
+                route,
+            ],
+            &db,
+        );
+        let base = base_of(&client, &serve).await;
+        let cpu0 = serve.cpu_seconds();
+        let wall = run_study(&client, &base, &sweep(samples, 0.8)).await;
+        let cpu = serve.cpu_seconds() - cpu0;
+        println!(
+            "sweep study, {samples} lumped designs, one `serve --workers {threads} \
+             --distribute-studies {route}` on SQLite: {:.2} s wall, {cpu:.2} s CPU, {:.0} runs \
+             per CPU second (load average before: {})",
+            wall.as_secs_f64(),
+            samples as f64 / cpu.max(1e-9),
+            load_average()
+        );
+        serve.stop();
+    }
 
     // The same study with 1 and 2 worker processes.
     let spread = env_or("QUEUE_BENCH_SPREAD", 24);
@@ -196,7 +217,12 @@ async fn main() {
             let serve = Proc::spawn(&["serve", "--bind", "127.0.0.1:0", "--workers", "0"], &db);
             let base = base_of(&client, &serve).await;
             let workers: Vec<Proc> = (0..n)
-                .map(|_| Proc::spawn(&["worker", "--workers", "1"], &db))
+                .map(|_| {
+                    Proc::spawn(
+                        &["worker", "--workers", "1", "--distribute-studies", "on"],
+                        &db,
+                    )
+                })
                 .collect();
             let wall = run_study(&client, &base, &sweep(spread, 2.0)).await;
             let cpu: f64 = workers.iter().map(Proc::cpu_seconds).sum();

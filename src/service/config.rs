@@ -54,6 +54,17 @@ pub enum SolverPriority {
     Normal,
 }
 
+/// Where a study's evaluations run (`--distribute-studies`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DistributeStudies {
+    /// `on` for PostgreSQL, `off` for SQLite.
+    Auto,
+    /// As batch jobs in the queue, claimed by every worker on the database.
+    On,
+    /// On the solver pool of the process that runs the study.
+    Off,
+}
+
 /// `catapult serve`: the REST API, the dashboard and the workers.
 #[derive(Debug, Clone, clap::Parser)]
 #[command(name = "serve")]
@@ -79,6 +90,13 @@ pub struct ServiceConfig {
     /// Studies run at once (their evaluations share the solver workers).
     #[arg(long, env = "CATAPULT_STUDY_RUNNERS", default_value_t = 2)]
     pub study_runners: usize,
+    /// Where a study's evaluations (its cache misses) run: `on`, as batch jobs in the
+    /// queue that every `serve` and `worker` on the database claims; `off`, on the solver
+    /// pool of the process running the study (the faster one on one machine); `auto`:
+    /// `on` for PostgreSQL, `off` for SQLite. Identical cases in flight are computed
+    /// once either way.
+    #[arg(long, env = "CATAPULT_DISTRIBUTE_STUDIES", value_enum, default_value_t = DistributeStudies::Auto)]
+    pub distribute_studies: DistributeStudies,
     /// Bearer token every POST must present; none = open. Prefer the environment
     /// variable or `--token-file`: a command-line argument shows in `ps`.
     #[arg(long, env = "CATAPULT_TOKEN", hide_env_values = true)]
@@ -170,6 +188,15 @@ impl ServiceConfig {
     /// The defaults (and environment) with another database.
     pub fn with_database(database: &str) -> ServiceConfig {
         <ServiceConfig as clap::Parser>::parse_from(["serve", "--database", database])
+    }
+
+    /// Whether studies run on this `dialect` send their evaluations to the queue.
+    pub fn distributes_studies(&self, dialect: crate::store::Dialect) -> bool {
+        match self.distribute_studies {
+            DistributeStudies::On => true,
+            DistributeStudies::Off => false,
+            DistributeStudies::Auto => dialect == crate::store::Dialect::Postgres,
+        }
     }
 
     /// The per-case work budget.

@@ -10,7 +10,7 @@ mod lease;
 pub mod pool;
 pub mod study;
 
-pub use config::{BearerToken, ServiceConfig, SolverPriority};
+pub use config::{BearerToken, DistributeStudies, ServiceConfig, SolverPriority};
 pub use events::{Events, ServerEvent};
 
 pub use lease::Wakes;

@@ -75,7 +75,7 @@ fn batch_len(cases: &[&Case]) -> usize {
 
 /// Where the cache misses of a [`CachedEvaluator`] run.
 enum Route {
-    /// On this process's solver pool (a robustness check).
+    /// On this process's solver pool (a robustness check; a study when not distributed).
     Local,
     /// As batch jobs in the queue, for the study of this id (its driver waits on them).
     Queue { study: String },
@@ -476,7 +476,8 @@ impl StudyProgress {
 
 type StudyOutcome = Result<Result<crate::optimise::StudyResult, StudyError>, String>;
 
-/// Run the study on a blocking thread (its evaluations go to the queue as batches).
+/// Run the study on a blocking thread (its evaluations go to the queue as batches, or to
+/// this process's solver pool: `--distribute-studies`).
 async fn run_blocking(
     study: Study,
     progress: Arc<StudyProgress>,
@@ -487,8 +488,16 @@ async fn run_blocking(
             state: &progress.state,
             runtime: progress.runtime.clone(),
             cancel: cancel.clone(),
-            route: Route::Queue {
-                study: progress.id.clone(),
+            route: if progress
+                .state
+                .config
+                .distributes_studies(progress.state.store.dialect())
+            {
+                Route::Queue {
+                    study: progress.id.clone(),
+                }
+            } else {
+                Route::Local
             },
             solved: AtomicUsize::new(0),
         };

@@ -10,6 +10,7 @@
 
 use crate::support::{app_with, slow_case, sweep_study, with_braking_length, Api, Watched};
 use catapult::case::Case;
+use catapult::service::DistributeStudies;
 use catapult::store::{JobKind, NewJob, NewPayload, Store, Suspects};
 use serde_json::Value;
 use sqlx::postgres::PgPool;
@@ -214,7 +215,8 @@ async fn three_workers_on_postgres_run_every_case_once_through_a_sigkill() {
     let Some(cluster) = cluster_url() else { return };
     let url = fresh_database(&cluster).await;
     let db = Db::Pg(PgPool::connect(&url).await.unwrap());
-    workers_run_every_case_once_through_a_sigkill(&url, 3, db).await;
+    // `--distribute-studies auto`: on, for PostgreSQL.
+    workers_run_every_case_once_through_a_sigkill(&url, 3, db, &[]).await;
 }
 
 /// The same on SQLite: two worker processes and the server share one file (WAL, the busy
@@ -231,7 +233,9 @@ async fn two_workers_on_one_sqlite_file_run_every_case_once_through_a_sigkill() 
             .await
             .unwrap(),
     );
-    workers_run_every_case_once_through_a_sigkill(&url, 2, db).await;
+    // On SQLite a study runs on its driver's solver pool unless asked otherwise.
+    workers_run_every_case_once_through_a_sigkill(&url, 2, db, &["--distribute-studies", "on"])
+        .await;
 }
 
 /// A lumped case of a few hundred ms (3 s simulated).
@@ -251,6 +255,8 @@ async fn identical_work_in_flight_is_computed_once(database: &str) {
             c.database = database.to_string();
             c.workers = Some(2);
             c.study_runners = 2;
+            // The studies' evaluations meet in flight only as queued batches.
+            c.distribute_studies = DistributeStudies::On;
         },
         watched.solver(),
     )
@@ -324,7 +330,13 @@ fn batch_hashes(document: &str) -> Vec<String> {
 /// their lease lapsed (not before, and within 2 s after); another worker replays the
 /// study, joining its evaluations in flight; every case and the study succeed, every job
 /// ran once, every design was queued and solved once, and the study holds 60 evaluations.
-async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: Db) {
+/// `worker_args` are added to each worker's command line.
+async fn workers_run_every_case_once_through_a_sigkill(
+    url: &str,
+    n: usize,
+    db: Db,
+    worker_args: &[&str],
+) {
     let url = url.to_string();
     let mut serve = spawn(&["serve", "--bind", "127.0.0.1:0", "--workers", "0"], &url);
     let base = serve
@@ -334,7 +346,9 @@ async fn workers_run_every_case_once_through_a_sigkill(url: &str, n: usize, db: 
         .to_string();
     let mut workers: Vec<(String, Proc)> = (0..n)
         .map(|_| {
-            let p = spawn(&["worker", "--workers", "1", "--study-runners", "1"], &url);
+            let mut args = vec!["worker", "--workers", "1", "--study-runners", "1"];
+            args.extend_from_slice(worker_args);
+            let p = spawn(&args, &url);
             let owner = p
                 .first_line
                 .strip_prefix("catapult worker ")

@@ -443,8 +443,9 @@ async fn workers_run_every_case_once_through_a_sigkill(
     // The dead worker keeps the study until its lease lapses; then another takes it. The
     // wait is wide (90 s) because on SQLite under a loaded machine this was seen to exceed
     // 30 s (once in seven runs beside a benchmark, after pgedge's busy retries too; the
-    // cause is not found): the reapers' take-back write waits its turn behind the other
-    // processes' writes. How soon after the lapse it happens is asserted below.
+    // cause is not found; presumably the reapers' take-back write waiting behind the
+    // other processes' writes). A take-back that late still fails the 2 s bound below,
+    // which then says by how much it was late.
     let deadline = Instant::now() + Duration::from_secs(90);
     let taken_back_at = loop {
         let (status, owner): (String, Option<String>) = on_db!(&db, pool => sqlx::query_as("SELECT status, lease_owner FROM jobs WHERE id = $1")

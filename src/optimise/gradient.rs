@@ -345,8 +345,20 @@ pub fn minimise(session: &Session, options: &GradientOptions) -> Result<(), Stri
         return super::global::run(
             session,
             &plan,
-            &|s| super::nelder_mead::local(s, &explore),
-            &|s| local(s, &local_options),
+            &|s| {
+                if super::trust_region::exp("explore") {
+                    super::trust_region::explore(s)
+                } else {
+                    super::nelder_mead::local(s, &explore)
+                }
+            },
+            &|s| {
+                if super::trust_region::exp("polish") {
+                    super::trust_region::explore(s)
+                } else {
+                    local(s, &local_options)
+                }
+            },
         );
     }
     super::sweep::presample(session, options.start_samples);

@@ -26,6 +26,7 @@ pub mod robust;
 pub mod spec;
 pub mod study;
 pub mod sweep;
+pub mod trust_region;
 
 pub use gradient::{Difference, GradientOptions};
 pub use local::LocalEvaluator;

@@ -121,8 +121,21 @@ pub fn minimise(session: &Session, options: &NelderMeadOptions) -> Result<(), St
         let plan =
             super::global::Plan::new(session, options.start_samples, options.seed, 10 * (n + 1));
         let local_options = explore_options(options);
-        let run = |s: &Session| local(s, &local_options);
-        return super::global::run(session, &plan, &run, &run);
+        let run = |s: &Session| {
+            if super::trust_region::exp("explore") {
+                super::trust_region::explore(s)
+            } else {
+                local(s, &local_options)
+            }
+        };
+        let pol = |s: &Session| {
+            if super::trust_region::exp("polish") {
+                super::trust_region::explore(s)
+            } else {
+                local(s, &local_options)
+            }
+        };
+        return super::global::run(session, &plan, &run, &pol);
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)

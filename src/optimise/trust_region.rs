@@ -1,0 +1,109 @@
+//! A model-based local run: COBYLA (Powell's Constrained Optimisation BY Linear
+//! Approximations, the `cobyla` crate's port of NLopt's implementation).
+//!
+//! COBYLA keeps a simplex of `n + 1` designs, interpolates a linear model of the
+//! objective and of every constraint through it, and steps to the best point of the
+//! linearised feasible set inside a trust region of radius ρ (a merit function with an
+//! adaptive penalty decides between the objective and the violation). On the damper's
+//! thin feasible sheets that is what a simplex method lacks: a step of the linear model
+//! of the impact speed and the bounce-back lands on the sheet (feasibility restoration)
+//! and then moves *along* it, instead of shrinking onto it and crawling. ρ shrinks from
+//! `rhobeg` to `rhoend` as the model stops predicting well.
+//!
+//! The run works in unit coordinates (the box is `[0, 1]ⁿ`), asks the session for each
+//! design (memo, cap, stall window and cancel as for every method) and sees the
+//! objective scaled by its start value and the normalised constraints `g ≤ 0`. A design
+//! the session refuses (budget, stall, cancel) or a failed run reads as heavily
+//! infeasible, so COBYLA ends its run on its own within `maxeval` calls.
+
+use super::problem::{Score, Session};
+use std::cell::Cell;
+
+/// Value a failed or refused design reads as: a violation far beyond any real one.
+const REFUSED: f64 = 1e3;
+
+/// Trust-region radius at which a run ends, relative to its first one.
+const RHO_END: f64 = 1e-4;
+
+/// One COBYLA run from the session's start with a first trust-region radius `rhobeg`
+/// (unit coordinates), until it converges or the session stops taking designs.
+pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
+    let start = session.initial_unit();
+    let Ok(first) = session.score_one(&start) else {
+        return Ok(());
+    };
+    let m = first.constraints.len();
+    let scale = if first.objective.is_finite() && first.objective != 0.0 {
+        first.objective.abs()
+    } else {
+        1.0
+    };
+    // Once the session refuses, every later call is answered without asking it.
+    let refused = Cell::new(false);
+    let read = |z: &[f64]| -> Option<Score> {
+        if refused.get() {
+            return None;
+        }
+        let score = session.score_one(z).ok();
+        refused.set(score.is_none());
+        score
+    };
+    let objective = |z: &[f64], _: &mut ()| -> f64 {
+        match read(z) {
+            Some(s) if !s.failed && s.objective.is_finite() => s.objective / scale,
+            _ => REFUSED,
+        }
+    };
+    // COBYLA's constraints hold when c(z) ≥ 0: c = −g.
+    let constraint = |i: usize| {
+        move |z: &[f64], _: &mut ()| -> f64 {
+            match read(z) {
+                Some(s) if !s.failed => {
+                    let g = s.constraints[i];
+                    if g.is_finite() {
+                        -g
+                    } else {
+                        -REFUSED
+                    }
+                }
+                _ => -REFUSED,
+            }
+        }
+    };
+    let constraints: Vec<_> = (0..m).map(constraint).collect();
+    let bounds = vec![(0.0, 1.0); start.len()];
+    // The session's own share and stall window end the run; this only bounds the calls
+    // COBYLA makes after the session has refused (each answered at once).
+    let maxeval = session.max_evaluations().saturating_mul(4).max(64);
+    let tolerances = cobyla::StopTols {
+        xtol_abs: vec![rhobeg * RHO_END; start.len()],
+        ..Default::default()
+    };
+    let _ = cobyla::minimize(
+        objective,
+        &start,
+        &bounds,
+        &constraints,
+        (),
+        maxeval,
+        cobyla::RhoBeg::All(rhobeg),
+        Some(tolerances),
+    );
+    Ok(())
+}
+
+/// Experiment switch (temporary).
+pub fn exp(what: &str) -> bool {
+    std::env::var("CATAPULT_EXP").is_ok_and(|v| v.split(',').any(|w| w == what))
+}
+
+/// A run from the session's start with radius by the start's feasibility.
+pub fn explore(session: &Session) -> Result<(), String> {
+    let start = session.initial_unit();
+    let Ok(first) = session.score_one(&start) else {
+        return Ok(());
+    };
+    let feas: f64 = std::env::var("CATAPULT_RF").ok().and_then(|v| v.parse().ok()).unwrap_or(0.02);
+    let inf: f64 = std::env::var("CATAPULT_RI").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1);
+    local(session, if first.feasible() { feas } else { inf })
+}

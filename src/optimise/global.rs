@@ -82,15 +82,33 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
         .sqrt()
 }
 
-/// The best scored design (Deb's rules) at least `radius` from every point of `taken`.
-fn next_start(session: &Session, taken: &[Vec<f64>], mut radius: f64) -> Option<Vec<f64>> {
+/// The best scored design (Deb's rules) at least `radius` from every point of `taken`:
+/// first among the space-filling `samples` (a local run's own designs belong to the basin
+/// it explored), then among all designs, halving the radius while none is far enough.
+fn next_start(
+    session: &Session,
+    samples: &[Vec<f64>],
+    taken: &[Vec<f64>],
+    mut radius: f64,
+) -> Option<Vec<f64>> {
     let mut scored = session.scored_unit();
     scored.sort_by(|a, b| a.1.deb_cmp(&b.1).then(Ordering::Equal));
+    let far = |z: &Vec<f64>, radius: f64| taken.iter().all(|t| distance(z, t) >= radius);
+    let from_samples = std::env::var("CATAPULT_SAMPLESTART").is_ok();
+    if from_samples {
+        if let Some((z, _)) = scored
+            .iter()
+            .filter(|(z, s)| !s.failed && samples.contains(z))
+            .find(|(z, _)| far(z, radius))
+        {
+            return Some(z.clone());
+        }
+    }
     while radius >= MIN_RADIUS {
         if let Some((z, _)) = scored
             .iter()
             .filter(|(_, s)| !s.failed)
-            .find(|(z, _)| taken.iter().all(|t| distance(z, t) >= radius))
+            .find(|(z, _)| far(z, radius))
         {
             return Some(z.clone());
         }
@@ -117,6 +135,11 @@ pub fn run(
     if session.score_unit(&points).is_err() {
         return Ok(());
     }
+    // The samples as the session sees them (clamped into the box, as scored).
+    let samples: Vec<Vec<f64>> = points
+        .iter()
+        .map(|z| session.unit_of(&session.design_at(z)))
+        .collect();
     let mut taken: Vec<Vec<f64>> = Vec::new();
     // A polish that converges before the budget ends leaves designs over: they go to
     // another round of exploring runs (from starts not taken yet) and another polish.
@@ -125,13 +148,19 @@ pub fn run(
         let before = session.evaluations();
         let explore_until = session.max_evaluations().saturating_sub(polish_share);
         while !session.finished() && session.evaluations() < explore_until {
-            let Some(start) = next_start(session, &taken, plan.radius) else {
+            let Some(start) = next_start(session, &samples, &taken, plan.radius) else {
                 break;
             };
             taken.push(start.clone());
             let room = plan.room.min(explore_until - session.evaluations());
-            session.begin_local(start, plan.stall, room);
+            session.begin_local(start.clone(), plan.stall, room);
+            let e0 = session.evaluations();
+            let sc0 = session.score_unit(std::slice::from_ref(&start)).ok().and_then(|v| v.into_iter().next());
             let outcome = explore(session);
+            if std::env::var("CATAPULT_TRACE").is_ok() {
+                let b = session.best_unit();
+                eprintln!("start {:?} {:?} -> evals {}..{} best {:?}", start.iter().map(|x| (x*1000.0).round()/1000.0).collect::<Vec<_>>(), sc0.map(|s| (s.objective, s.worst_violation())), e0, session.evaluations(), b.map(|(z,s)| (z.iter().map(|x| (x*1000.0).round()/1000.0).collect::<Vec<_>>(), s.objective, s.worst_violation())));
+            }
             if let Some(end) = session.end_local() {
                 taken.push(end);
             }

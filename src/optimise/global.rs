@@ -3,17 +3,23 @@
 //!
 //! 1. The start design and a Latin hypercube of `samples` designs are scored in one
 //!    parallel batch.
-//! 2. Every design scored so far is ranked by Deb's rules (feasible first, by objective;
+//! 2. The space-filling designs are ranked by Deb's rules (feasible first, by objective;
 //!    then infeasible by violation). The best one farther than `radius` (unit
 //!    coordinates, Euclidean) from every earlier start and every earlier run's end starts
-//!    the next local run.
-//! 3. The local runs of this phase are Nelder–Mead runs whatever the method (a simplex of
-//!    a fifth of the method's default edge, so it fits a thin feasible sheet at once): on
-//!    the damper's thin sheets a finite-difference model crawls, the simplex does not.
-//!    A local run ends when it converges, or when it stalls: `stall` fresh
-//!    evaluations without a significant gain (objective by 10⁻⁴ relative, violation by
-//!    1%), or `room` fresh evaluations in all. The search goes back to 2 until the budget
-//!    is used up but for a quarter; when no candidate is far enough, the radius halves.
+//!    the next local run. A local run's own designs are not starts while a sample is
+//!    left: they lie in the basin that run explored (on a sheet it followed, a start
+//!    0.1 along it would only follow the same sheet again). When no sample is far
+//!    enough, every design scored is a candidate, the radius halving while none is.
+//! 3. The local runs of this phase are model steps whatever the method
+//!    ([`super::trust_region`], COBYLA: linear models of the objective and the
+//!    constraints from the run's simplex, solved in a trust region), a small first radius
+//!    from a feasible start, a wide one from an infeasible start. On the damper's thin
+//!    sheets the model step lands on a sheet and follows it; a simplex method shrinks
+//!    onto it and crawls, and a finite-difference model holds over a step of the sheet's
+//!    thickness only. A local run ends when it converges, or when it stalls: `stall`
+//!    fresh evaluations without a significant gain (objective by 10⁻⁴ relative,
+//!    violation by 1%), or `room` fresh evaluations in all. The search goes back to 2
+//!    until the budget is used up but for a quarter.
 //! 4. The polish: a run of the study's own method from the best design found, to its
 //!    own convergence or the end of the budget (no stall window: an augmented-Lagrangian
 //!    run approaches the constraint from outside, which Deb's rules do not count as
@@ -94,15 +100,12 @@ fn next_start(
     let mut scored = session.scored_unit();
     scored.sort_by(|a, b| a.1.deb_cmp(&b.1).then(Ordering::Equal));
     let far = |z: &Vec<f64>, radius: f64| taken.iter().all(|t| distance(z, t) >= radius);
-    let from_samples = std::env::var("CATAPULT_SAMPLESTART").is_ok();
-    if from_samples {
-        if let Some((z, _)) = scored
-            .iter()
-            .filter(|(z, s)| !s.failed && samples.contains(z))
-            .find(|(z, _)| far(z, radius))
-        {
-            return Some(z.clone());
-        }
+    if let Some((z, _)) = scored
+        .iter()
+        .filter(|(z, s)| !s.failed && samples.contains(z))
+        .find(|(z, _)| far(z, radius))
+    {
+        return Some(z.clone());
     }
     while radius >= MIN_RADIUS {
         if let Some((z, _)) = scored
@@ -153,14 +156,8 @@ pub fn run(
             };
             taken.push(start.clone());
             let room = plan.room.min(explore_until - session.evaluations());
-            session.begin_local(start.clone(), plan.stall, room);
-            let e0 = session.evaluations();
-            let sc0 = session.score_unit(std::slice::from_ref(&start)).ok().and_then(|v| v.into_iter().next());
+            session.begin_local(start, plan.stall, room);
             let outcome = explore(session);
-            if std::env::var("CATAPULT_TRACE").is_ok() {
-                let b = session.best_unit();
-                eprintln!("start {:?} {:?} -> evals {}..{} best {:?}", start.iter().map(|x| (x*1000.0).round()/1000.0).collect::<Vec<_>>(), sc0.map(|s| (s.objective, s.worst_violation())), e0, session.evaluations(), b.map(|(z,s)| (z.iter().map(|x| (x*1000.0).round()/1000.0).collect::<Vec<_>>(), s.objective, s.worst_violation())));
-            }
             if let Some(end) = session.end_local() {
                 taken.push(end);
             }

@@ -332,34 +332,9 @@ pub fn minimise(session: &Session, options: &GradientOptions) -> Result<(), Stri
             options.seed,
             6 * (2 * n + 1),
         );
-        let local_options = GradientOptions {
-            global: false,
-            start_samples: 0,
-            ..options.clone()
-        };
-        // The exploring runs are Nelder–Mead's (see [`super::global`]); the polish is ours.
-        let explore = super::nelder_mead::explore_options(&super::NelderMeadOptions {
-            seed: options.seed,
-            ..Default::default()
-        });
-        return super::global::run(
-            session,
-            &plan,
-            &|s| {
-                if super::trust_region::exp("explore") {
-                    super::trust_region::explore(s)
-                } else {
-                    super::nelder_mead::local(s, &explore)
-                }
-            },
-            &|s| {
-                if super::trust_region::exp("polish") {
-                    super::trust_region::explore(s)
-                } else {
-                    local(s, &local_options)
-                }
-            },
-        );
+        // Exploring runs and the polish are model steps (see [`super::global`]).
+        let run = super::trust_region::explore;
+        return super::global::run(session, &plan, &run, &run);
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)

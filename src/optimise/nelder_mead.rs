@@ -42,10 +42,6 @@ pub struct NelderMeadOptions {
     /// Seed of the space-filling start: the study's `seed`.
     #[serde(skip)]
     pub seed: u64,
-    /// The simplex edge of a run that starts from a feasible design, when it differs from
-    /// `initial_step` (the global search's runs: [`explore_options`]).
-    #[serde(skip)]
-    pub feasible_step: Option<f64>,
 }
 
 impl Default for NelderMeadOptions {
@@ -57,7 +53,6 @@ impl Default for NelderMeadOptions {
             start_samples: 0,
             global: true,
             seed: 0,
-            feasible_step: None,
         }
     }
 }
@@ -120,41 +115,12 @@ pub fn minimise(session: &Session, options: &NelderMeadOptions) -> Result<(), St
         let n = session.dimension();
         let plan =
             super::global::Plan::new(session, options.start_samples, options.seed, 10 * (n + 1));
-        let local_options = explore_options(options);
-        let run = |s: &Session| {
-            if super::trust_region::exp("explore") {
-                super::trust_region::explore(s)
-            } else {
-                local(s, &local_options)
-            }
-        };
-        let pol = |s: &Session| {
-            if super::trust_region::exp("polish") {
-                super::trust_region::explore(s)
-            } else {
-                local(s, &local_options)
-            }
-        };
-        return super::global::run(session, &plan, &run, &pol);
+        // Exploring runs and the polish are model steps ([`super::trust_region`]).
+        let run = super::trust_region::explore;
+        return super::global::run(session, &plan, &run, &run);
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)
-}
-
-/// Fraction of the simplex edge the global search's exploring runs use.
-const EXPLORE_STEP: f64 = 0.2;
-
-/// The options of the global search's local runs (the polish too): `options`' own, but a
-/// run that starts from a feasible design uses a simplex [`EXPLORE_STEP`] times as large:
-/// such a start lies on a thin feasible sheet that the full simplex steps over, while a
-/// run from an infeasible start has far to go to reach one.
-pub fn explore_options(options: &NelderMeadOptions) -> NelderMeadOptions {
-    NelderMeadOptions {
-        global: false,
-        start_samples: 0,
-        feasible_step: Some(options.initial_step * EXPLORE_STEP),
-        ..options.clone()
-    }
 }
 
 /// Nelder–Mead rounds from the session's start.
@@ -169,10 +135,7 @@ pub fn local(session: &Session, options: &NelderMeadOptions) -> Result<(), Strin
     } else {
         1.0
     };
-    let initial_step = match options.feasible_step {
-        Some(step) if first.feasible() => step,
-        _ => options.initial_step,
-    };
+    let initial_step = options.initial_step;
     let mut step = initial_step.clamp(1e-6, 0.5);
     for _round in 0..=options.restarts {
         let vertices: Vec<DVector<f64>> = initial_simplex(&start, step)

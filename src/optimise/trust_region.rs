@@ -92,18 +92,26 @@ pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
     Ok(())
 }
 
-/// Experiment switch (temporary).
-pub fn exp(what: &str) -> bool {
-    std::env::var("CATAPULT_EXP").is_ok_and(|v| v.split(',').any(|w| w == what))
-}
+/// First trust-region radius of a run from a feasible start: such a start lies on a thin
+/// sheet, and a small first simplex keeps the model's designs on it.
+pub const FEASIBLE_RHO: f64 = 0.02;
 
-/// A run from the session's start with radius by the start's feasibility.
+/// First trust-region radius of a run from an infeasible start: it may have far to go to
+/// reach a sheet, and a wide first simplex sees the constraints' trend, not their kinks.
+pub const INFEASIBLE_RHO: f64 = 0.25;
+
+/// The global search's exploring run from the session's start: [`local`] with a first
+/// radius by the start's feasibility ([`FEASIBLE_RHO`], [`INFEASIBLE_RHO`]).
 pub fn explore(session: &Session) -> Result<(), String> {
-    let start = session.initial_unit();
-    let Ok(first) = session.score_one(&start) else {
+    let Ok(first) = session.score_one(&session.initial_unit()) else {
         return Ok(());
     };
-    let feas: f64 = std::env::var("CATAPULT_RF").ok().and_then(|v| v.parse().ok()).unwrap_or(0.02);
-    let inf: f64 = std::env::var("CATAPULT_RI").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1);
-    local(session, if first.feasible() { feas } else { inf })
+    local(
+        session,
+        if first.feasible() {
+            FEASIBLE_RHO
+        } else {
+            INFEASIBLE_RHO
+        },
+    )
 }

@@ -315,3 +315,34 @@ fn start_samples_lead_both_methods_to_the_global_basin() {
         );
     }
 }
+
+/// A thin feasible sheet, 0.01 thick (`1.495 ≤ x + y + z ≤ 1.505` in the unit cube), and
+/// an objective that pulls along it: the optimum of `−(x + y/2)` on it is the corner
+/// (1, 0.505, 0), f = −1.2525 (x at its bound, then y takes the sheet's upper face).
+fn thin_sheet() -> Analytic {
+    let mut p = Analytic::new(&[(0.0, 1.0); 3], &[0.2, 0.2, 0.2], |x| -(x[0] + 0.5 * x[1]));
+    p.constraints = |x| {
+        let s = x[0] + x[1] + x[2];
+        vec![(s - 1.505) / 1.505, (1.495 - s) / 1.495]
+    };
+    p
+}
+
+// The model step (COBYLA) from an infeasible start: restores feasibility on a sheet far
+// thinner than its first step (0.1) and follows it to the corner. Tolerance 1e-3 in x.
+#[test]
+fn the_model_step_restores_feasibility_and_follows_a_thin_sheet() {
+    let p = thin_sheet();
+    let session = catapult::optimise::Session::new(&p, 200, None);
+    catapult::optimise::trust_region::local(&session, 0.1).expect("no fault");
+    let (z, score) = session.best_unit().expect("some design");
+    let n = session.evaluations();
+    assert!(score.feasible(), "{score:?} after {n} evaluations");
+    assert!(
+        distance(&z, &[1.0, 0.505, 0.0]) < 1e-3,
+        "z = {z:?}, {n} evaluations"
+    );
+    assert!((score.objective + 1.2525).abs() < 1e-3, "f = {}", score.objective);
+    assert!(p.out_of_bounds().is_empty());
+    assert!(n < 200, "{n} evaluations: it should converge well within the cap");
+}

@@ -332,9 +332,26 @@ pub fn minimise(session: &Session, options: &GradientOptions) -> Result<(), Stri
             options.seed,
             6 * (2 * n + 1),
         );
-        // Exploring runs and the polish are model steps (see [`super::global`]).
-        let run = super::trust_region::explore;
-        return super::global::run(session, &plan, &run, &run);
+        // Exploring runs are model steps (see [`super::global`]); the polish is a model
+        // run to its convergence, then the augmented Lagrangian from its best.
+        let own = GradientOptions {
+            global: false,
+            start_samples: 0,
+            ..options.clone()
+        };
+        // Without constraints the linear model has nothing to follow: the own method.
+        let explore = |s: &Session| match super::trust_region::constrained(s) {
+            true => super::trust_region::explore(s),
+            false => local(s, &own),
+        };
+        let polish = |s: &Session| {
+            if super::trust_region::constrained(s) {
+                super::trust_region::explore(s)?;
+                s.start_from_best();
+            }
+            local(s, &own)
+        };
+        return super::global::run(session, &plan, &explore, &polish);
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)

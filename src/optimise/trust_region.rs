@@ -28,6 +28,7 @@ const RHO_END: f64 = 1e-4;
 /// One COBYLA run from the session's start with a first trust-region radius `rhobeg`
 /// (unit coordinates), until it converges or the session stops taking designs.
 pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
+
     let start = session.initial_unit();
     let Ok(first) = session.score_one(&start) else {
         return Ok(());
@@ -114,4 +115,11 @@ pub fn explore(session: &Session) -> Result<(), String> {
             INFEASIBLE_RHO
         },
     )
+}
+
+/// Whether the session's problem has constraints (judged by its first scored design).
+pub fn constrained(session: &Session) -> bool {
+    session
+        .score_one(&session.initial_unit())
+        .is_ok_and(|s| !s.constraints.is_empty())
 }

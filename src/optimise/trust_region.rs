@@ -28,7 +28,6 @@ const RHO_END: f64 = 1e-4;
 /// One COBYLA run from the session's start with a first trust-region radius `rhobeg`
 /// (unit coordinates), until it converges or the session stops taking designs.
 pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
-
     let start = session.initial_unit();
     let Ok(first) = session.score_one(&start) else {
         return Ok(());

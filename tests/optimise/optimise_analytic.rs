@@ -342,7 +342,14 @@ fn the_model_step_restores_feasibility_and_follows_a_thin_sheet() {
         distance(&z, &[1.0, 0.505, 0.0]) < 1e-3,
         "z = {z:?}, {n} evaluations"
     );
-    assert!((score.objective + 1.2525).abs() < 1e-3, "f = {}", score.objective);
+    assert!(
+        (score.objective + 1.2525).abs() < 1e-3,
+        "f = {}",
+        score.objective
+    );
     assert!(p.out_of_bounds().is_empty());
-    assert!(n < 200, "{n} evaluations: it should converge well within the cap");
+    assert!(
+        n < 200,
+        "{n} evaluations: it should converge well within the cap"
+    );
 }

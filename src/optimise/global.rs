@@ -3,17 +3,23 @@
 //!
 //! 1. The start design and a Latin hypercube of `samples` designs are scored in one
 //!    parallel batch.
-//! 2. Every design scored so far is ranked by Deb's rules (feasible first, by objective;
+//! 2. The space-filling designs are ranked by Deb's rules (feasible first, by objective;
 //!    then infeasible by violation). The best one farther than `radius` (unit
 //!    coordinates, Euclidean) from every earlier start and every earlier run's end starts
-//!    the next local run.
-//! 3. The local runs of this phase are Nelder–Mead runs whatever the method (a simplex of
-//!    a fifth of the method's default edge, so it fits a thin feasible sheet at once): on
-//!    the damper's thin sheets a finite-difference model crawls, the simplex does not.
-//!    A local run ends when it converges, or when it stalls: `stall` fresh
-//!    evaluations without a significant gain (objective by 10⁻⁴ relative, violation by
-//!    1%), or `room` fresh evaluations in all. The search goes back to 2 until the budget
-//!    is used up but for a quarter; when no candidate is far enough, the radius halves.
+//!    the next local run. A local run's own designs are not starts while a sample is
+//!    left: they lie in the basin that run explored (on a sheet it followed, a start
+//!    0.1 along it would only follow the same sheet again). When no sample is far
+//!    enough, every design scored is a candidate, the radius halving while none is.
+//! 3. The local runs of this phase are model steps whatever the method
+//!    ([`super::trust_region`], COBYLA: linear models of the objective and the
+//!    constraints from the run's simplex, solved in a trust region), a small first radius
+//!    from a feasible start, a wide one from an infeasible start. On the damper's thin
+//!    sheets the model step lands on a sheet and follows it; a simplex method shrinks
+//!    onto it and crawls, and a finite-difference model holds over a step of the sheet's
+//!    thickness only. A local run ends when it converges, or when it stalls: `stall`
+//!    fresh evaluations without a significant gain (objective by 10⁻⁴ relative,
+//!    violation by 1%), or `room` fresh evaluations in all. The search goes back to 2
+//!    until the budget is used up but for a quarter.
 //! 4. The polish: a run of the study's own method from the best design found, to its
 //!    own convergence or the end of the budget (no stall window: an augmented-Lagrangian
 //!    run approaches the constraint from outside, which Deb's rules do not count as
@@ -82,15 +88,30 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
         .sqrt()
 }
 
-/// The best scored design (Deb's rules) at least `radius` from every point of `taken`.
-fn next_start(session: &Session, taken: &[Vec<f64>], mut radius: f64) -> Option<Vec<f64>> {
+/// The best scored design (Deb's rules) at least `radius` from every point of `taken`:
+/// first among the space-filling `samples` (a local run's own designs belong to the basin
+/// it explored), then among all designs, halving the radius while none is far enough.
+fn next_start(
+    session: &Session,
+    samples: &[Vec<f64>],
+    taken: &[Vec<f64>],
+    mut radius: f64,
+) -> Option<Vec<f64>> {
     let mut scored = session.scored_unit();
     scored.sort_by(|a, b| a.1.deb_cmp(&b.1).then(Ordering::Equal));
+    let far = |z: &Vec<f64>, radius: f64| taken.iter().all(|t| distance(z, t) >= radius);
+    if let Some((z, _)) = scored
+        .iter()
+        .filter(|(z, s)| !s.failed && samples.contains(z))
+        .find(|(z, _)| far(z, radius))
+    {
+        return Some(z.clone());
+    }
     while radius >= MIN_RADIUS {
         if let Some((z, _)) = scored
             .iter()
             .filter(|(_, s)| !s.failed)
-            .find(|(z, _)| taken.iter().all(|t| distance(z, t) >= radius))
+            .find(|(z, _)| far(z, radius))
         {
             return Some(z.clone());
         }
@@ -117,6 +138,11 @@ pub fn run(
     if session.score_unit(&points).is_err() {
         return Ok(());
     }
+    // The samples as the session sees them (clamped into the box, as scored).
+    let samples: Vec<Vec<f64>> = points
+        .iter()
+        .map(|z| session.unit_of(&session.design_at(z)))
+        .collect();
     let mut taken: Vec<Vec<f64>> = Vec::new();
     // A polish that converges before the budget ends leaves designs over: they go to
     // another round of exploring runs (from starts not taken yet) and another polish.
@@ -125,7 +151,7 @@ pub fn run(
         let before = session.evaluations();
         let explore_until = session.max_evaluations().saturating_sub(polish_share);
         while !session.finished() && session.evaluations() < explore_until {
-            let Some(start) = next_start(session, &taken, plan.radius) else {
+            let Some(start) = next_start(session, &samples, &taken, plan.radius) else {
                 break;
             };
             taken.push(start.clone());

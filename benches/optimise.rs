@@ -52,6 +52,13 @@ fn main() {
     robust_study(threads);
 }
 
+/// The 1-, 5- and 15-minute load averages (`/proc/loadavg`), to read the wall time by.
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
+}
+
 /// CPU seconds (user + system) of this process so far.
 fn cpu_seconds() -> f64 {
     let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
@@ -82,9 +89,12 @@ fn robust_study(threads: usize) {
     let (seconds, cpu) = (started.elapsed().as_secs_f64(), cpu_seconds() - cpu);
     let runs = evaluator.solver_runs();
     println!(
-        "robust study: {} designs, {runs} lumped runs in {seconds:.2} s wall, {cpu:.2} s CPU          ({:.0} runs per CPU second)",
+        "robust study: {} designs, {runs} lumped runs in {seconds:.2} s wall, {cpu:.2} s CPU \
+         ({:.0} runs per CPU second), load average {} (wall time is shared with whatever \
+         else runs on the machine; CPU time is this process's own)",
         result.evaluations.len(),
-        runs as f64 / cpu
+        runs as f64 / cpu,
+        load_average()
     );
     println!("{}", result.message);
 }

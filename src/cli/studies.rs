@@ -112,7 +112,7 @@ pub struct BenchArgs {
     /// Trials without the global search (`"global": false`, the local method alone).
     #[arg(long)]
     pub local_only: bool,
-    /// Designs per trial.
+    /// Designs per trial (at most: a problem whose study asks for fewer keeps its own).
     #[arg(long, default_value_t = 600)]
     pub max_evaluations: usize,
     /// Only the problems whose name contains this.

@@ -5,7 +5,9 @@
 //! A reference is a seeded Latin hypercube of the problem's box (every sample a lumped
 //! run), whose best distinct designs (Deb's rules, at least 0.05 apart in unit
 //! coordinates) are then refined by local Nelder–Mead runs. The best of all of it is the
-//! reference's best feasible objective.
+//! reference's best feasible objective. A robust problem (a study with a `robustness`
+//! block) is referenced the same way with every design judged over its scenarios: the
+//! samples and the refinements are robust evaluations (designs × scenarios lumped runs).
 
 use super::{run_study, Evaluator, Method, Sense, Study, StudyError, StudyHooks, SweepKind};
 use serde::{Deserialize, Serialize};
@@ -67,7 +69,6 @@ pub fn reference(
     sweep.samples = Some(samples);
     sweep.max_evaluations = samples;
     sweep.seed = seed;
-    sweep.robustness = None;
     let swept = run_study(&sweep, evaluator, &StudyHooks::default())?;
     let sense = study.objective.sense;
     let mut ranked: Vec<&super::Evaluation> = swept
@@ -123,7 +124,6 @@ pub fn reference(
     for start in &starts {
         let mut local = study.clone();
         local.method = Method::NelderMead;
-        local.robustness = None;
         local.max_evaluations = REFINE_EVALUATIONS;
         local.nelder_mead.global = false;
         local.nelder_mead.start_samples = 0;
@@ -175,8 +175,9 @@ pub struct Trial {
     pub pass: bool,
 }
 
-/// Run `study` with `method` and its default options, `max_evaluations` designs, `seed`
-/// (`global = false`: the local method alone, as before the global search).
+/// Run `study` with `method` and its default options, `seed`, at most `max_evaluations`
+/// designs: a problem whose study asks for fewer (its own `max_evaluations`) keeps its own
+/// budget (`global = false`: the local method alone, as before the global search).
 #[allow(clippy::too_many_arguments)]
 pub fn trial(
     name: &str,
@@ -192,7 +193,7 @@ pub fn trial(
     let mut s = study.clone();
     s.method = method;
     s.seed = seed;
-    s.max_evaluations = max_evaluations;
+    s.max_evaluations = max_evaluations.min(study.max_evaluations);
     s.nelder_mead = Default::default();
     s.gradient = Default::default();
     s.nelder_mead.global = global;

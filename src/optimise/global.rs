@@ -183,3 +183,36 @@ pub fn run(
     }
     Ok(())
 }
+
+/// The global search of both methods. Exploring runs are model steps
+/// ([`super::trust_region`]). The polish from a feasible best is a model run to its
+/// convergence and then `own` (the study's own method) from its best; from an infeasible
+/// best (no run has found a feasible design yet) it is `restore` and then `own`:
+/// a thin sheet behind a cliff in the constraints (the bounce-back jumps where the impact
+/// speed falls below its limit) defeats a linear model, which a simplex method steps
+/// onto. A problem without constraints keeps `own` throughout (a linear model has no
+/// curvature to follow a valley with).
+pub fn run_with_models(
+    session: &Session,
+    plan: &Plan,
+    own: &dyn Fn(&Session) -> Result<(), String>,
+    restore: &dyn Fn(&Session) -> Result<(), String>,
+) -> Result<(), String> {
+    use super::trust_region::{constrained, explore as model};
+    let explore = |s: &Session| match constrained(s) {
+        true => model(s),
+        false => own(s),
+    };
+    let polish = |s: &Session| {
+        if constrained(s) {
+            let feasible = s.score_one(&s.initial_unit()).is_ok_and(|f| f.feasible());
+            match feasible {
+                true => model(s)?,
+                false => restore(s)?,
+            }
+            s.start_from_best();
+        }
+        own(s)
+    };
+    run(session, plan, &explore, &polish)
+}

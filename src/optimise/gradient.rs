@@ -332,26 +332,19 @@ pub fn minimise(session: &Session, options: &GradientOptions) -> Result<(), Stri
             options.seed,
             6 * (2 * n + 1),
         );
-        // Exploring runs are model steps (see [`super::global`]); the polish is a model
-        // run to its convergence, then the augmented Lagrangian from its best.
         let own = GradientOptions {
             global: false,
             start_samples: 0,
             ..options.clone()
         };
-        // Without constraints the linear model has nothing to follow: the own method.
-        let explore = |s: &Session| match super::trust_region::constrained(s) {
-            true => super::trust_region::explore(s),
-            false => local(s, &own),
+        // Feasibility restoration for the polish: Nelder–Mead with its defaults.
+        let restore = super::NelderMeadOptions {
+            global: false,
+            ..Default::default()
         };
-        let polish = |s: &Session| {
-            if super::trust_region::constrained(s) {
-                super::trust_region::explore(s)?;
-                s.start_from_best();
-            }
-            local(s, &own)
-        };
-        return super::global::run(session, &plan, &explore, &polish);
+        return super::global::run_with_models(session, &plan, &|s| local(s, &own), &|s| {
+            super::nelder_mead::local(s, &restore)
+        });
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)
@@ -420,6 +413,7 @@ mod tests {
             objective: 3.0,
             constraints: vec![-0.5],
             failed: false,
+            parts: Vec::new(),
         };
         assert_eq!(merit.value(&holds), 1.5);
         let violated = Score {

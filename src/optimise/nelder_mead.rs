@@ -115,26 +115,13 @@ pub fn minimise(session: &Session, options: &NelderMeadOptions) -> Result<(), St
         let n = session.dimension();
         let plan =
             super::global::Plan::new(session, options.start_samples, options.seed, 10 * (n + 1));
-        // Exploring runs are model steps ([`super::trust_region`]); the polish is a model
-        // run to its convergence, then Nelder–Mead from its best.
         let own = NelderMeadOptions {
             global: false,
             start_samples: 0,
             ..options.clone()
         };
-        // Without constraints the linear model has nothing to follow: the own method.
-        let explore = |s: &Session| match super::trust_region::constrained(s) {
-            true => super::trust_region::explore(s),
-            false => local(s, &own),
-        };
-        let polish = |s: &Session| {
-            if super::trust_region::constrained(s) {
-                super::trust_region::explore(s)?;
-                s.start_from_best();
-            }
-            local(s, &own)
-        };
-        return super::global::run(session, &plan, &explore, &polish);
+        let run = |s: &Session| local(s, &own);
+        return super::global::run_with_models(session, &plan, &run, &run);
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)
@@ -217,11 +204,13 @@ mod tests {
             objective: f,
             constraints: vec![-1.0],
             failed: false,
+            parts: Vec::new(),
         };
         let infeasible = |g| Score {
             objective: -1e9,
             constraints: vec![g],
             failed: false,
+            parts: Vec::new(),
         };
         let ordered = [
             feasible(-1e6),

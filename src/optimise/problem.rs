@@ -53,6 +53,12 @@ pub struct Score {
     pub constraints: Vec<f64>,
     /// The evaluation failed (solver error, invalid design, objective missing).
     pub failed: bool,
+    /// A robust design's constraint values per scenario (scenario-major,
+    /// `constraints.len()` a scenario), whose maximum per constraint is `constraints`;
+    /// empty for a design without scenarios. A model-based run models each part (as
+    /// smooth as the nominal problem) rather than their maximum (kinked where the binding
+    /// scenario changes).
+    pub parts: Vec<f64>,
 }
 
 impl Score {
@@ -62,6 +68,7 @@ impl Score {
             objective: f64::NAN,
             constraints: vec![f64::INFINITY; constraint_count],
             failed: true,
+            parts: Vec::new(),
         }
     }
 
@@ -494,6 +501,7 @@ mod tests {
                     objective: d.iter().map(|x| x * x).sum(),
                     constraints: vec![],
                     failed: false,
+                    parts: Vec::new(),
                 })
                 .collect()
         }
@@ -538,11 +546,13 @@ mod tests {
             objective: f,
             constraints: vec![-0.1],
             failed: false,
+            parts: Vec::new(),
         };
         let infeas = |g: f64| Score {
             objective: -100.0,
             constraints: vec![g],
             failed: false,
+            parts: Vec::new(),
         };
         assert_eq!(feas(5.0).deb_cmp(&infeas(0.01)), Ordering::Less);
         assert_eq!(feas(1.0).deb_cmp(&feas(2.0)), Ordering::Less);

@@ -32,7 +32,14 @@ pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
     let Ok(first) = session.score_one(&start) else {
         return Ok(());
     };
-    let m = first.constraints.len();
+    // A robust design's constraints are modelled per scenario (each part as smooth as
+    // the nominal problem), not as their maximum.
+    let parts = !first.parts.is_empty();
+    let m = if parts {
+        first.parts.len()
+    } else {
+        first.constraints.len()
+    };
     let scale = if first.objective.is_finite() && first.objective != 0.0 {
         first.objective.abs()
     } else {
@@ -59,7 +66,8 @@ pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
         move |z: &[f64], _: &mut ()| -> f64 {
             match read(z) {
                 Some(s) if !s.failed => {
-                    let g = s.constraints[i];
+                    let values = if parts { &s.parts } else { &s.constraints };
+                    let g = values.get(i).copied().unwrap_or(f64::INFINITY);
                     if g.is_finite() {
                         -g
                     } else {

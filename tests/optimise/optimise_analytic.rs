@@ -64,6 +64,7 @@ impl Problem for Analytic {
                         objective: (self.objective)(d),
                         constraints,
                         failed: false,
+                        parts: Vec::new(),
                     }
                 }
             })

@@ -94,6 +94,8 @@ pub struct Margin {
 pub struct Assessment {
     /// Normalised constraint values, each the worst scenario's (`g ≤ 0` holds).
     pub constraints: Vec<f64>,
+    /// Every scenario's normalised constraint values (scenario-major).
+    pub parts: Vec<f64>,
     /// Each constraint's worst case.
     pub margins: Vec<Margin>,
     /// The first failed scenario's reason (a failed scenario fails the design).
@@ -118,6 +120,14 @@ pub fn assess(constraints: &[ConstraintSpec], runs: &[ScenarioRun]) -> Assessmen
             )),
             (Some(_), _) => None,
         });
+    let parts = runs
+        .iter()
+        .flat_map(|r| {
+            constraints
+                .iter()
+                .map(|c| c.normalised_violation(r.metrics.as_ref().and_then(|m| m.get(&c.metric))))
+        })
+        .collect();
     let mut values = Vec::with_capacity(constraints.len());
     let mut margins = Vec::with_capacity(constraints.len());
     for c in constraints {
@@ -148,6 +158,7 @@ pub fn assess(constraints: &[ConstraintSpec], runs: &[ScenarioRun]) -> Assessmen
     }
     Assessment {
         constraints: values,
+        parts,
         margins,
         failure,
     }

@@ -95,6 +95,7 @@ impl<'a> CaseProblem<'a> {
             self.study.objective.sense,
             objective,
             judged.constraints,
+            judged.parts,
             error.is_some(),
         );
         let nominal = runs.first();
@@ -161,6 +162,7 @@ impl<'a> CaseProblem<'a> {
                 })
                 .collect(),
             failed: !launched && self.constraints.is_empty(),
+            parts: Vec::new(),
         }
     }
 
@@ -171,6 +173,7 @@ impl<'a> CaseProblem<'a> {
                 self.study.objective.sense,
                 e.objective,
                 judged.constraints,
+                judged.parts,
                 e.error.is_some(),
             );
         }
@@ -249,6 +252,7 @@ fn robust_score(
     sense: Sense,
     objective: Option<f64>,
     constraints: Vec<f64>,
+    parts: Vec<f64>,
     failed: bool,
 ) -> Score {
     match (objective, failed) {
@@ -259,6 +263,7 @@ fn robust_score(
             },
             constraints,
             failed: false,
+            parts,
         },
         _ => Score::failure(constraints.len()),
     }

@@ -16,14 +16,16 @@
 //!    from a feasible start, a wide one from an infeasible start. On the damper's thin
 //!    sheets the model step lands on a sheet and follows it; a simplex method shrinks
 //!    onto it and crawls, and a finite-difference model holds over a step of the sheet's
-//!    thickness only. A local run ends when it converges, or when it stalls: `stall`
-//!    fresh evaluations without a significant gain (objective by 10⁻⁴ relative,
-//!    violation by 1%), or `room` fresh evaluations in all. The search goes back to 2
+//!    thickness only. A robust design's constraints are modelled per scenario
+//!    ([`super::problem::Score::parts`]). A local run ends when it converges, or when
+//!    it stalls: `stall` fresh evaluations without a significant gain (objective by
+//!    10⁻⁴ relative, violation by 1%), or `room` fresh evaluations in all. The search goes back to 2
 //!    until the budget is used up but for a quarter.
-//! 4. The polish: a run of the study's own method from the best design found, to its
-//!    own convergence or the end of the budget (no stall window: an augmented-Lagrangian
-//!    run approaches the constraint from outside, which Deb's rules do not count as
-//!    progress).
+//! 4. The polish from the best design found, to its own convergence or the end of the
+//!    budget (no stall window: an augmented-Lagrangian run approaches the constraint from
+//!    outside, which Deb's rules do not count as progress): see [`run_with_models`] for
+//!    which runs (a model run then the study's own method from a feasible best,
+//!    Nelder–Mead then the own method from an infeasible one).
 //! 5. A polish that converges before the budget ends hands the rest back: back to 2 with
 //!    a quarter of what is left kept for the next polish, until the budget is used up or
 //!    a round asks for no new design.

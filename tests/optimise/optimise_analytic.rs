@@ -354,3 +354,62 @@ fn the_model_step_restores_feasibility_and_follows_a_thin_sheet() {
         "{n} evaluations: it should converge well within the cap"
     );
 }
+
+/// A robust problem in closed form: maximise `x + y` in the unit square under one
+/// constraint with two scenarios, `x + 2y ≤ 1.5` and `2x + y ≤ 1.5`. The design's
+/// constraint value is the worst scenario's (kinked along `x = y`); its `parts` are the
+/// two scenarios' (each linear). The robust optimum is where both hold with equality:
+/// (0.5, 0.5), f = −1.
+struct TwoScenarios;
+
+impl Problem for TwoScenarios {
+    fn bounds(&self) -> &[Bounds] {
+        const B: [Bounds; 2] = [
+            Bounds {
+                lower: 0.0,
+                upper: 1.0,
+            },
+            Bounds {
+                lower: 0.0,
+                upper: 1.0,
+            },
+        ];
+        &B
+    }
+    fn initial(&self) -> Vec<f64> {
+        vec![0.1, 0.2]
+    }
+    fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score> {
+        designs
+            .iter()
+            .map(|d| {
+                let parts = vec![
+                    (d[0] + 2.0 * d[1] - 1.5) / 1.5,
+                    (2.0 * d[0] + d[1] - 1.5) / 1.5,
+                ];
+                Score {
+                    objective: -(d[0] + d[1]),
+                    constraints: vec![parts[0].max(parts[1])],
+                    failed: false,
+                    parts,
+                }
+            })
+            .collect()
+    }
+}
+
+// The model step models each scenario's constraint (`Score::parts`), not their kinked
+// maximum: from (0.1, 0.2) it reaches the robust optimum (0.5, 0.5), where both
+// scenarios bind, to 1e-3, feasible, well within its cap.
+#[test]
+fn the_model_step_meets_every_scenarios_constraint_at_the_robust_optimum() {
+    let p = TwoScenarios;
+    let session = catapult::optimise::Session::new(&p, 200, None);
+    catapult::optimise::trust_region::local(&session, 0.1).expect("no fault");
+    let (z, score) = session.best_unit().expect("some design");
+    let n = session.evaluations();
+    assert!(score.feasible(), "{score:?} after {n} evaluations");
+    assert!(distance(&z, &[0.5, 0.5]) < 1e-3, "z = {z:?}, {n} evaluations");
+    assert!((score.objective + 1.0).abs() < 1e-3, "f = {}", score.objective);
+    assert!(n < 200, "{n} evaluations: it should converge well within the cap");
+}

@@ -332,22 +332,19 @@ pub fn minimise(session: &Session, options: &GradientOptions) -> Result<(), Stri
             options.seed,
             6 * (2 * n + 1),
         );
-        let local_options = GradientOptions {
+        let own = GradientOptions {
             global: false,
             start_samples: 0,
             ..options.clone()
         };
-        // The exploring runs are Nelder–Mead's (see [`super::global`]); the polish is ours.
-        let explore = super::nelder_mead::explore_options(&super::NelderMeadOptions {
-            seed: options.seed,
+        // Feasibility restoration for the polish: Nelder–Mead with its defaults.
+        let restore = super::NelderMeadOptions {
+            global: false,
             ..Default::default()
+        };
+        return super::global::run_with_models(session, &plan, &|s| local(s, &own), &|s| {
+            super::nelder_mead::local(s, &restore)
         });
-        return super::global::run(
-            session,
-            &plan,
-            &|s| super::nelder_mead::local(s, &explore),
-            &|s| local(s, &local_options),
-        );
     }
     super::sweep::presample(session, options.start_samples);
     local(session, options)
@@ -416,6 +413,7 @@ mod tests {
             objective: 3.0,
             constraints: vec![-0.5],
             failed: false,
+            parts: Vec::new(),
         };
         assert_eq!(merit.value(&holds), 1.5);
         let violated = Score {

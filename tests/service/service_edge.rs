@@ -6,7 +6,7 @@
 use super::service_bounded::with;
 use crate::support::{reference, start, Api};
 use serde_json::{json, Value};
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 /// Raw request bytes over a fresh connection; the whole answer as text.
@@ -354,11 +354,17 @@ fn spawn_on(db: &std::path::Path, args: &[&str], log: &std::path::Path) -> (Chil
         .stderr(std::fs::File::create(log).unwrap())
         .spawn()
         .expect("spawn catapult");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .expect("read stdout");
-    (child, line.trim().to_string())
+    let line = crate::support::first_line(&mut child);
+    (child, line)
+}
+
+/// The body of `r`, asserted to have `status` and not to say "locked".
+async fn unlocked_reply(r: reqwest::Response, status: u16, what: &str) -> String {
+    let got = r.status();
+    let body = r.text().await.unwrap();
+    assert_eq!(got, status, "{what}: {body}");
+    assert!(!body.to_lowercase().contains("locked"), "{what}: {body}");
+    body
 }
 
 /// Issue 17, several processes on one SQLite file: one `serve --workers 0` and three
@@ -417,10 +423,7 @@ async fn three_worker_processes_share_one_sqlite_file_and_nothing_is_locked() {
                         .send()
                         .await
                         .expect("submit reaches the server");
-                    let status = r.status();
-                    let body = r.text().await.unwrap();
-                    assert_eq!(status, 202, "submit {i}: {body}");
-                    assert!(!body.to_lowercase().contains("locked"), "{body}");
+                    let body = unlocked_reply(r, 202, &format!("submit {i}")).await;
                     let id: Value = serde_json::from_str(&body).unwrap();
                     ids.push(id["id"].as_str().unwrap().to_string());
                     let r = client
@@ -428,10 +431,7 @@ async fn three_worker_processes_share_one_sqlite_file_and_nothing_is_locked() {
                         .send()
                         .await
                         .expect("list reaches the server");
-                    let status = r.status();
-                    let body = r.text().await.unwrap();
-                    assert_eq!(status, 200, "list: {body}");
-                    assert!(!body.to_lowercase().contains("locked"), "{body}");
+                    unlocked_reply(r, 200, "list").await;
                 }
             })
         })

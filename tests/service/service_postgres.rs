@@ -10,7 +10,6 @@ use catapult::store::{JobKind, NewJob, NewPayload, Store, Suspects};
 use serde_json::Value;
 use sqlx::postgres::PgPool;
 use std::collections::{HashMap, HashSet};
-use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -168,14 +167,8 @@ fn spawn(args: &[&str], url: &str) -> Proc {
         .stderr(Stdio::null())
         .spawn()
         .expect("spawn catapult");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .expect("read stdout");
-    Proc {
-        child,
-        first_line: line.trim().to_string(),
-    }
+    let first_line = crate::support::first_line(&mut child);
+    Proc { child, first_line }
 }
 
 fn sigterm(p: &mut Proc) {

@@ -4,7 +4,6 @@
 
 use crate::support::{slow_case, with_braking_length};
 use serde_json::Value;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -33,12 +32,8 @@ fn serve(database: &Path) -> Serve {
         .stderr(Stdio::null())
         .spawn()
         .expect("spawn catapult serve");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .expect("read stdout");
+    let line = crate::support::first_line(&mut child);
     let base = line
-        .trim()
         .strip_prefix("catapult listening on ")
         .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
         .to_string();

@@ -411,3 +411,14 @@ pub async fn submit_cases(client: &reqwest::Client, base: &str, docs: &[Value]) 
     }
     ids
 }
+
+/// The first line a spawned `catapult` process prints on stdout ("catapult listening on
+/// URL" or "catapult worker OWNER ready"), trimmed; the rest of stdout is dropped.
+pub fn first_line(child: &mut std::process::Child) -> String {
+    use std::io::{BufRead, BufReader};
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().expect("stdout is piped"))
+        .read_line(&mut line)
+        .expect("read stdout");
+    line.trim().to_string()
+}

@@ -64,6 +64,7 @@ impl Problem for Analytic {
                         objective: (self.objective)(d),
                         constraints,
                         failed: false,
+                        parts: Vec::new(),
                     }
                 }
             })
@@ -314,4 +315,113 @@ fn start_samples_lead_both_methods_to_the_global_basin() {
             "the start is scored first"
         );
     }
+}
+
+/// A thin feasible sheet, 0.01 thick (`1.495 ≤ x + y + z ≤ 1.505` in the unit cube), and
+/// an objective that pulls along it: the optimum of `−(x + y/2)` on it is the corner
+/// (1, 0.505, 0), f = −1.2525 (x at its bound, then y takes the sheet's upper face).
+fn thin_sheet() -> Analytic {
+    let mut p = Analytic::new(&[(0.0, 1.0); 3], &[0.2, 0.2, 0.2], |x| -(x[0] + 0.5 * x[1]));
+    p.constraints = |x| {
+        let s = x[0] + x[1] + x[2];
+        vec![(s - 1.505) / 1.505, (1.495 - s) / 1.495]
+    };
+    p
+}
+
+// The model step (COBYLA) from an infeasible start: restores feasibility on a sheet far
+// thinner than its first step (0.1) and follows it to the corner. Tolerance 1e-3 in x.
+#[test]
+fn the_model_step_restores_feasibility_and_follows_a_thin_sheet() {
+    let p = thin_sheet();
+    let session = catapult::optimise::Session::new(&p, 200, None);
+    catapult::optimise::trust_region::local(&session, 0.1).expect("no fault");
+    let (z, score) = session.best_unit().expect("some design");
+    let n = session.evaluations();
+    assert!(score.feasible(), "{score:?} after {n} evaluations");
+    assert!(
+        distance(&z, &[1.0, 0.505, 0.0]) < 1e-3,
+        "z = {z:?}, {n} evaluations"
+    );
+    assert!(
+        (score.objective + 1.2525).abs() < 1e-3,
+        "f = {}",
+        score.objective
+    );
+    assert!(p.out_of_bounds().is_empty());
+    assert!(
+        n < 200,
+        "{n} evaluations: it should converge well within the cap"
+    );
+}
+
+/// A robust problem in closed form: maximise `x + y` in the unit square under one
+/// constraint with two scenarios, `x + 2y ≤ 1.5` and `2x + y ≤ 1.5`. The design's
+/// constraint value is the worst scenario's (kinked along `x = y`); its `parts` are the
+/// two scenarios' (each linear). The robust optimum is where both hold with equality:
+/// (0.5, 0.5), f = −1.
+struct TwoScenarios;
+
+impl Problem for TwoScenarios {
+    fn bounds(&self) -> &[Bounds] {
+        const B: [Bounds; 2] = [
+            Bounds {
+                lower: 0.0,
+                upper: 1.0,
+            },
+            Bounds {
+                lower: 0.0,
+                upper: 1.0,
+            },
+        ];
+        &B
+    }
+    fn initial(&self) -> Vec<f64> {
+        vec![0.1, 0.2]
+    }
+    fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score> {
+        designs
+            .iter()
+            .map(|d| {
+                let parts = vec![
+                    (d[0] + 2.0 * d[1] - 1.5) / 1.5,
+                    (2.0 * d[0] + d[1] - 1.5) / 1.5,
+                ];
+                Score {
+                    objective: -(d[0] + d[1]),
+                    constraints: vec![parts[0].max(parts[1])],
+                    failed: false,
+                    parts,
+                }
+            })
+            .collect()
+    }
+}
+
+// The model step models each scenario's constraint (`Score::parts`), not their kinked
+// maximum: from (0.1, 0.2) it ends feasible in both scenarios next to the robust optimum
+// (0.5, 0.5), where both bind, well within its cap. Tolerance 1e-2: COBYLA's own
+// stopping ends this run 5e-3 short along the active constraint (measured: 29
+// evaluations, (0.5001, 0.4954)).
+#[test]
+fn the_model_step_meets_every_scenarios_constraint_at_the_robust_optimum() {
+    let p = TwoScenarios;
+    let session = catapult::optimise::Session::new(&p, 200, None);
+    catapult::optimise::trust_region::local(&session, 0.1).expect("no fault");
+    let (z, score) = session.best_unit().expect("some design");
+    let n = session.evaluations();
+    assert!(score.feasible(), "{score:?} after {n} evaluations");
+    assert!(
+        distance(&z, &[0.5, 0.5]) < 1e-2,
+        "z = {z:?}, {n} evaluations"
+    );
+    assert!(
+        (score.objective + 1.0).abs() < 1e-2,
+        "f = {}",
+        score.objective
+    );
+    assert!(
+        n < 200,
+        "{n} evaluations: it should converge well within the cap"
+    );
 }

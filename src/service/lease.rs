@@ -4,7 +4,7 @@
 //! (`case.rs`, `study.rs`, which use this module).
 
 use super::ServiceState;
-use crate::store::{ClaimedJob, JobKind, JobStatus, StoreError, Suspects};
+use crate::store::{now_ms, ClaimedJob, JobKind, JobStatus, StoreError, Suspects};
 use std::future::Future;
 use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -69,10 +69,14 @@ impl Wakes {
 async fn claim(state: &ServiceState, kind: JobKind) -> Result<Option<ClaimedJob>, StoreError> {
     let lease = state.config.lease_ms();
     if !kind.runs_solver() {
-        return state
+        let job = state
             .store
             .claim(kind, &state.owner, lease, MAX_ATTEMPTS, Suspects::Any)
-            .await;
+            .await?;
+        if let Some(job) = &job {
+            tracing::debug!(id = %job.id, ?kind, expires = now_ms() + lease, "claimed");
+        }
+        return Ok(job);
     }
     let claims = &state.claims;
     let _gate = claims.gate.lock().await;
@@ -92,6 +96,7 @@ async fn claim(state: &ServiceState, kind: JobKind) -> Result<Option<ClaimedJob>
             .await?;
     }
     if let Some(job) = &job {
+        tracing::debug!(id = %job.id, ?kind, expires = now_ms() + lease, "claimed");
         claims.held.fetch_add(1, Ordering::AcqRel);
         if job.suspect.0 {
             tracing::warn!(id = %job.id, ?kind, "running alone a job whose process died under it");
@@ -143,7 +148,16 @@ pub(super) async fn reaper(state: Arc<ServiceState>) {
             _ = tokio::time::sleep(period) => {}
             _ = state.on_shutdown() => return,
         }
-        match state.store.requeue_stale().await {
+        let started = Instant::now();
+        let now = now_ms();
+        let requeued = state.store.requeue_stale().await;
+        tracing::debug!(
+            now,
+            took_ms = started.elapsed().as_millis() as u64,
+            ?requeued,
+            "reaper: took back lapsed leases"
+        );
+        match requeued {
             Ok(n) if n > 0 => {
                 tracing::warn!(jobs = n, "re-queued jobs whose lease lapsed");
                 state.wakes.all();
@@ -151,7 +165,14 @@ pub(super) async fn reaper(state: Arc<ServiceState>) {
             Ok(_) => {}
             Err(e) => tracing::error!(error = %e, "re-queueing lapsed jobs failed"),
         }
-        match state.store.settle_orphans().await {
+        let started = Instant::now();
+        let settled = state.store.settle_orphans().await;
+        tracing::debug!(
+            took_ms = started.elapsed().as_millis() as u64,
+            ?settled,
+            "reaper: settled orphans"
+        );
+        match settled {
             Ok(n) if n > 0 => {
                 tracing::warn!(jobs = n, "settled jobs whose process died as they ended");
                 state.wakes.settled().notify_waiters();
@@ -191,7 +212,10 @@ pub(super) async fn supervise<T>(
                 if !moved && last_renew.elapsed() < renew_every {
                     continue;
                 }
-                match state.store.renew(id, &state.owner, lease, p).await {
+                let asked = Instant::now();
+                let renewed = state.store.renew(id, &state.owner, lease, p).await;
+                tracing::debug!(id, expires = now_ms() + lease, took_ms = asked.elapsed().as_millis() as u64, ?renewed, "renewed");
+                match renewed {
                     Ok(true) => last_renew = Instant::now(),
                     Ok(false) => cancel.store(true, Ordering::Relaxed),
                     Err(e) => tracing::warn!(error = %e, id, "renewing a lease failed"),

@@ -15,6 +15,7 @@ use catapult::store::{JobKind, NewJob, NewPayload, Store, Suspects};
 use serde_json::Value;
 use sqlx::postgres::PgPool;
 use std::collections::{HashMap, HashSet};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -162,18 +163,48 @@ struct Proc {
     first_line: String,
 }
 
-fn spawn(args: &[&str], url: &str) -> Proc {
+/// Spawn `catapult ARGS` on `url` with 2 s leases, its log (debug: every claim, renewal
+/// and reaper pass, timestamped) in a file of `logs`.
+fn spawn(args: &[&str], url: &str, logs: &Path) -> Proc {
+    let n = std::fs::read_dir(logs).map(|d| d.count()).unwrap_or(0);
+    let log = std::fs::File::create(logs.join(format!("{n}-{}.log", args[0]))).expect("a log file");
     let mut child = Command::new(env!("CARGO_BIN_EXE_catapult"))
         .args(args)
         .args(["--database", url, "--lease-seconds", "2"])
         .env_remove("CATAPULT_TOKEN")
-        .env("RUST_LOG", "catapult=warn")
+        .env("RUST_LOG", "catapult=debug")
+        .env("NO_COLOR", "1")
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(log)
         .spawn()
         .expect("spawn catapult");
     let first_line = crate::support::first_line(&mut child);
     Proc { child, first_line }
+}
+
+/// The lines of the processes' logs (in `logs`) that say how leases moved: claims,
+/// renewals and reaper passes of job `id`, and every warning and error.
+fn lease_log(logs: &Path, id: &str) -> String {
+    let mut out = String::new();
+    let mut files: Vec<_> = std::fs::read_dir(logs)
+        .map(|d| d.filter_map(|e| e.ok()).map(|e| e.path()).collect())
+        .unwrap_or_default();
+    files.sort();
+    for file in files {
+        let text = std::fs::read_to_string(&file).unwrap_or_default();
+        out.push_str(&format!("--- {}\n", file.display()));
+        for line in text.lines() {
+            if line.contains(id)
+                || line.contains("reaper")
+                || line.contains("WARN")
+                || line.contains("ERROR")
+            {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    out
 }
 
 fn sigterm(p: &mut Proc) {
@@ -331,7 +362,13 @@ async fn workers_run_every_case_once_through_a_sigkill(
     worker_args: &[&str],
 ) {
     let url = url.to_string();
-    let mut serve = spawn(&["serve", "--bind", "127.0.0.1:0", "--workers", "0"], &url);
+    let logs = tempfile::tempdir().unwrap();
+    let logs = logs.path();
+    let mut serve = spawn(
+        &["serve", "--bind", "127.0.0.1:0", "--workers", "0"],
+        &url,
+        logs,
+    );
     let base = serve
         .first_line
         .strip_prefix("catapult listening on ")
@@ -341,7 +378,7 @@ async fn workers_run_every_case_once_through_a_sigkill(
         .map(|_| {
             let mut args = vec!["worker", "--workers", "1", "--study-runners", "1"];
             args.extend_from_slice(worker_args);
-            let p = spawn(&args, &url);
+            let p = spawn(&args, &url, logs);
             let owner = p
                 .first_line
                 .strip_prefix("catapult worker ")
@@ -433,13 +470,9 @@ async fn workers_run_every_case_once_through_a_sigkill(
             .await
             .unwrap());
 
-    // The dead worker keeps the study until its lease lapses; then another takes it. The
-    // wait is wide (90 s) because on SQLite under a loaded machine this was seen to exceed
-    // 30 s (once in seven runs beside a benchmark, after pgedge's busy retries too; the
-    // cause is not found; presumably the reapers' take-back write waiting behind the
-    // other processes' writes). A take-back that late still fails the 2 s bound below,
-    // which then says by how much it was late.
-    let deadline = Instant::now() + Duration::from_secs(90);
+    // The dead worker keeps the study until its lease lapses; then another takes it: the
+    // bound below is 2 s after the lapse; look for 10 s, then say what the logs say.
+    let deadline = expires_at + 10_000;
     let taken_back_at = loop {
         let (status, owner): (String, Option<String>) = on_db!(&db, pool => sqlx::query_as("SELECT status, lease_owner FROM jobs WHERE id = $1")
                 .bind(&study_id)
@@ -455,8 +488,9 @@ async fn workers_run_every_case_once_through_a_sigkill(
             break t;
         }
         assert!(
-            Instant::now() < deadline,
-            "the lapsed lease was not taken back"
+            t < deadline,
+            "the lapsed lease (until {expires_at}) was not taken back by {t}; the logs:\n{}",
+            lease_log(logs, &study_id)
         );
         tokio::time::sleep(Duration::from_millis(20)).await;
     };
@@ -468,8 +502,9 @@ async fn workers_run_every_case_once_through_a_sigkill(
     // The reaper looks every lease/3 (≈ 0.67 s) in each of the processes.
     assert!(
         taken_back_at - expires_at < 2_000,
-        "taken back {} ms after its lease lapsed",
-        taken_back_at - expires_at
+        "taken back {} ms after its lease lapsed; the logs:\n{}",
+        taken_back_at - expires_at,
+        lease_log(logs, &study_id)
     );
 
     // Every case ends, succeeded, once; and the study.

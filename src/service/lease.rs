@@ -186,6 +186,13 @@ pub(super) async fn reaper(state: Arc<ServiceState>) {
 /// Drive `work` to its end while renewing the job's lease every tick (or when progress
 /// moves) and calling `on_progress`. Raises `cancel` when the job stops being ours
 /// (cancelled by request, lease taken back) or the service shuts down.
+///
+/// The heartbeat is a future of its own beside `work`, both polled by one `select!`:
+/// a renewal waiting on the database never stops `work` from being polled. (Awaiting the
+/// renewal in a `select!` arm did: `work` could hold a write transaction — a batch
+/// stores its results as they arrive — while the renewal waited for that very write
+/// lock, SQLite's 30 s busy timeout and then the busy retries, and every other process's
+/// writes waited behind it, the reapers' take-back of a dead worker's lease included.)
 pub(super) async fn supervise<T>(
     state: &ServiceState,
     id: &str,
@@ -196,36 +203,44 @@ pub(super) async fn supervise<T>(
 ) -> T {
     let lease = state.config.lease_ms();
     let renew_every = Duration::from_millis((lease / 4).max(50) as u64);
-    let mut ticker = tokio::time::interval(TICK);
-    let mut last_progress = f64::NAN;
-    let mut last_renew = Instant::now();
-    tokio::pin!(work);
-    loop {
-        tokio::select! {
-            out = &mut work => return out,
-            _ = ticker.tick() => {
-                if state.shutting_down() {
-                    cancel.store(true, Ordering::Relaxed);
-                }
-                let p = progress();
-                let moved = p != last_progress;
-                if !moved && last_renew.elapsed() < renew_every {
-                    continue;
-                }
-                let asked = Instant::now();
-                let renewed = state.store.renew(id, &state.owner, lease, p).await;
-                tracing::debug!(id, expires = now_ms() + lease, took_ms = asked.elapsed().as_millis() as u64, ?renewed, "renewed");
-                match renewed {
-                    Ok(true) => last_renew = Instant::now(),
-                    Ok(false) => cancel.store(true, Ordering::Relaxed),
-                    Err(e) => tracing::warn!(error = %e, id, "renewing a lease failed"),
-                }
-                if moved {
-                    last_progress = p;
-                    on_progress(p);
-                }
+    let heartbeat = async {
+        let mut ticker = tokio::time::interval(TICK);
+        let mut last_progress = f64::NAN;
+        let mut last_renew = Instant::now();
+        loop {
+            ticker.tick().await;
+            if state.shutting_down() {
+                cancel.store(true, Ordering::Relaxed);
+            }
+            let p = progress();
+            let moved = p != last_progress;
+            if !moved && last_renew.elapsed() < renew_every {
+                continue;
+            }
+            let asked = Instant::now();
+            let renewed = state.store.renew(id, &state.owner, lease, p).await;
+            tracing::debug!(
+                id,
+                expires = now_ms() + lease,
+                took_ms = asked.elapsed().as_millis() as u64,
+                ?renewed,
+                "renewed"
+            );
+            match renewed {
+                Ok(true) => last_renew = Instant::now(),
+                Ok(false) => cancel.store(true, Ordering::Relaxed),
+                Err(e) => tracing::warn!(error = %e, id, "renewing a lease failed"),
+            }
+            if moved {
+                last_progress = p;
+                on_progress(p);
             }
         }
+    };
+    tokio::pin!(work, heartbeat);
+    tokio::select! {
+        out = &mut work => out,
+        _ = &mut heartbeat => unreachable!("the heartbeat loops for ever"),
     }
 }
 
@@ -255,6 +270,81 @@ pub(super) async fn finish(
 mod tests {
     use super::*;
     use futures::FutureExt;
+
+    /// A job whose work holds a SQLite write transaction across an await (a batch storing
+    /// a result) while the heartbeat renews its lease: the renewal waits for that lock, and
+    /// must not keep the work from being polled, or both wait out the busy timeout (30 s)
+    /// and the busy retries, holding every other process's writes.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_renewal_waiting_on_the_write_lock_does_not_stall_the_work_holding_it() {
+        use crate::store::{NewJob, NewPayload, Pool};
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("lease.db");
+        let mut config = crate::service::ServiceConfig::with_database(path.to_str().unwrap());
+        config.workers = Some(0);
+        config.lease_seconds = 2.0;
+        let service = crate::service::Service::start(config).await.unwrap();
+        let state = service.state();
+        let job = NewJob {
+            id: "held".into(),
+            name: "held".into(),
+            document: "{}".into(),
+            payload: NewPayload::Case {
+                case_hash: "h".into(),
+                fidelity: "lumped".into(),
+            },
+        };
+        state.store.insert(&job, 100, 100_000).await.unwrap();
+        let claimed = state
+            .store
+            .claim(JobKind::Case, &state.owner, 2_000, 5, Suspects::Exclude)
+            .await
+            .unwrap();
+        assert_eq!(claimed.map(|j| j.id).as_deref(), Some("held"));
+        let Pool::Sqlite(pool) = state.store.backend() else {
+            panic!("a SQLite store")
+        };
+        let ticks = std::sync::atomic::AtomicU32::new(0);
+        let cancel = AtomicBool::new(false);
+        // The work: a write transaction held over three heartbeat ticks.
+        let work = async {
+            let mut tx = pool.begin().await.unwrap();
+            sqlx::query("UPDATE jobs SET name = 'writing' WHERE id = 'held'")
+                .execute(&mut *tx)
+                .await
+                .unwrap();
+            tokio::time::sleep(TICK * 3).await;
+            tx.commit().await.unwrap();
+        };
+        let started = Instant::now();
+        let supervised = supervise(
+            &state,
+            "held",
+            &cancel,
+            // Progress moves at every tick, so every tick renews.
+            || ticks.fetch_add(1, Ordering::Relaxed) as f64 / 1000.0,
+            |_| {},
+            work,
+        );
+        tokio::time::timeout(Duration::from_secs(5), supervised)
+            .await
+            .expect("the work waited on its own renewal");
+        assert!(
+            started.elapsed() < Duration::from_secs(2),
+            "{:?}",
+            started.elapsed()
+        );
+        assert!(!cancel.load(Ordering::Relaxed), "the lease stayed ours");
+        // The renewal behind the lock went through once the work committed.
+        let (name, expires): (String, i64) =
+            sqlx::query_as("SELECT name, lease_expires_at FROM jobs WHERE id = 'held'")
+                .fetch_one(pool)
+                .await
+                .unwrap();
+        assert_eq!(name, "writing");
+        assert!(expires > now_ms() + 1_000, "renewed: {expires}");
+        service.shutdown().await;
+    }
 
     #[tokio::test]
     async fn queuing_a_case_wakes_a_case_loop_and_no_study_runner() {

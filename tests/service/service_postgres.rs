@@ -190,7 +190,17 @@ fn lease_log(logs: &Path, id: &str) -> String {
         .map(|d| d.filter_map(|e| e.ok()).map(|e| e.path()).collect())
         .unwrap_or_default();
     files.sort();
+    let kept = std::env::temp_dir().join(format!("catapult-sigkill-{}", now_ms()));
+    if std::fs::create_dir_all(&kept).is_ok() {
+        out.push_str(&format!(
+            "(the whole logs are kept in {})\n",
+            kept.display()
+        ));
+    }
     for file in files {
+        if let Some(name) = file.file_name() {
+            let _ = std::fs::copy(&file, kept.join(name));
+        }
         let text = std::fs::read_to_string(&file).unwrap_or_default();
         out.push_str(&format!("--- {}\n", file.display()));
         for line in text.lines() {
@@ -481,9 +491,12 @@ async fn workers_run_every_case_once_through_a_sigkill(
                 .unwrap());
         let t = now_ms();
         if owner.as_deref() != Some(victim_owner.as_str()) {
-            assert_ne!(
-                status, "succeeded",
-                "the killed worker's study cannot finish"
+            // Replayed from stored evaluations, the study may have ended on another worker
+            // between two looks; that it was taken back (not finished by the dead one) is
+            // checked below (`crashes = 1`).
+            assert!(
+                status == "queued" || status == "running" || status == "succeeded",
+                "{status}"
             );
             break t;
         }

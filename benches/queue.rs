@@ -6,13 +6,15 @@
 //!   pool) and `on` (batch jobs in the queue): wall time, the server's CPU time, and runs
 //!   per CPU second — what the queue's evaluation batches cost over solving in-process;
 //! - **1 and 2 workers:** one `serve --workers 0` and 1, then 2, `catapult worker
-//!   --workers 1 --distribute-studies on` processes run a sweep of `QUEUE_BENCH_SPREAD` (default 24) lumped
-//!   designs of 2 s simulated each (hundreds of ms of solver each): wall time, and the
-//!   speed-up. On SQLite, and on PostgreSQL too when `CATAPULT_TEST_PG_URL` names a
-//!   cluster (each run on a fresh database).
+//!   --workers 1 --distribute-studies on` processes run a sweep of `QUEUE_BENCH_SPREAD`
+//!   (default 24) designs that run axisymmetric (2-D) on a coarse grid (a few hundred ms
+//!   of solver each, so the evaluations, not the queue, cost the time): wall time, the
+//!   workers' CPU time, and the speed-up. On SQLite, and on PostgreSQL too when
+//!   `CATAPULT_TEST_PG_URL` names a cluster (each run on a fresh database).
 //!
 //! `cargo bench --bench queue` (`QUEUE_BENCH_BIN` runs another `catapult` binary, e.g.
-//! an older build to compare with). Wall times on a shared machine vary with its load; the
+//! an older build to compare with; `QUEUE_BENCH_PARTS=sweep` or `spread` runs one part).
+//! Wall times on a shared machine vary with its load (the load average is printed); the
 //! CPU times are the steadier figure.
 
 use serde_json::Value;
@@ -88,6 +90,20 @@ fn sweep(samples: usize, t_end: f64) -> Value {
     study["samples"] = samples.into();
     study["max_evaluations"] = samples.into();
     study["case"]["solver"]["t_end"] = t_end.into();
+    study
+}
+
+/// The sweep of `samples` designs run axisymmetric on a coarse grid (6 radial cells of
+/// 5 cm, first order, 0.8 s simulated).
+fn sweep_2d(samples: usize) -> Value {
+    let mut study = sweep(samples, 0.8);
+    study["case"]["solver"] = serde_json::json!({
+        "fidelity": "axisymmetric",
+        "t_end": 0.8,
+        "cells_radial": 6,
+        "cell_size": 0.05,
+        "order": 1
+    });
     study
 }
 
@@ -175,7 +191,13 @@ async fn main() {
     // One machine: the 4000-sample sweep in one serve process, on each route.
     let samples = env_or("QUEUE_BENCH_SAMPLES", 4000);
     let threads = env_or("QUEUE_BENCH_THREADS", 2).to_string();
-    for (n, route) in ["off", "on"].into_iter().enumerate() {
+    let parts = std::env::var("QUEUE_BENCH_PARTS").unwrap_or_else(|_| "sweep,spread".into());
+    let routes = if parts.contains("sweep") {
+        vec!["off", "on"]
+    } else {
+        Vec::new()
+    };
+    for (n, route) in routes.into_iter().enumerate() {
         let db = fresh_database("sqlite", dir.path(), n).await;
         let serve = Proc::spawn(
             &[
@@ -191,6 +213,7 @@ async fn main() {
         );
         let base = base_of(&client, &serve).await;
         let cpu0 = serve.cpu_seconds();
+        let load = load_average();
         let wall = run_study(&client, &base, &sweep(samples, 0.8)).await;
         let cpu = serve.cpu_seconds() - cpu0;
         println!(
@@ -199,7 +222,7 @@ async fn main() {
              per CPU second (load average before: {})",
             wall.as_secs_f64(),
             samples as f64 / cpu.max(1e-9),
-            load_average()
+            load
         );
         serve.stop();
     }
@@ -207,7 +230,9 @@ async fn main() {
     // The same study with 1 and 2 worker processes.
     let spread = env_or("QUEUE_BENCH_SPREAD", 24);
     let mut stores = vec!["sqlite"];
-    if std::env::var("CATAPULT_TEST_PG_URL").is_ok_and(|u| !u.is_empty()) {
+    if !parts.contains("spread") {
+        stores.clear();
+    } else if std::env::var("CATAPULT_TEST_PG_URL").is_ok_and(|u| !u.is_empty()) {
         stores.push("postgres");
     }
     for (s, store) in stores.into_iter().enumerate() {
@@ -224,11 +249,13 @@ async fn main() {
                     )
                 })
                 .collect();
-            let wall = run_study(&client, &base, &sweep(spread, 2.0)).await;
+            let load = load_average();
+            let wall = run_study(&client, &base, &sweep_2d(spread)).await;
             let cpu: f64 = workers.iter().map(Proc::cpu_seconds).sum();
             println!(
-                "sweep study, {spread} lumped designs of 2 s simulated, {store}, {n} worker \
-                 process(es) of 1 solver thread: {:.2} s wall, {cpu:.2} s CPU in the workers",
+                "sweep study, {spread} axisymmetric designs (coarse grid), {store}, {n} worker \
+                 process(es) of 1 solver thread: {:.2} s wall, {cpu:.2} s CPU in the workers \
+                 (load average before: {load})",
                 wall.as_secs_f64()
             );
             walls.push(wall.as_secs_f64());

@@ -228,7 +228,8 @@ async fn main() {
     }
 
     // The same study with 1 and 2 worker processes.
-    let spread = env_or("QUEUE_BENCH_SPREAD", 24);
+    let spread = env_or("QUEUE_BENCH_SPREAD", 32);
+    let repeats = env_or("QUEUE_BENCH_REPEATS", 3).max(1);
     let mut stores = vec!["sqlite"];
     if !parts.contains("spread") {
         stores.clear();
@@ -236,35 +237,70 @@ async fn main() {
         stores.push("postgres");
     }
     for (s, store) in stores.into_iter().enumerate() {
-        let mut walls = Vec::new();
-        for n in [1usize, 2] {
-            let db = fresh_database(store, dir.path(), 10 * (s + 1) + n).await;
-            let serve = Proc::spawn(&["serve", "--bind", "127.0.0.1:0", "--workers", "0"], &db);
-            let base = base_of(&client, &serve).await;
-            let workers: Vec<Proc> = (0..n)
-                .map(|_| {
-                    Proc::spawn(
-                        &["worker", "--workers", "1", "--distribute-studies", "on"],
-                        &db,
-                    )
-                })
-                .collect();
-            let load = load_average();
-            let wall = run_study(&client, &base, &sweep_2d(spread)).await;
-            let cpu: f64 = workers.iter().map(Proc::cpu_seconds).sum();
-            println!(
-                "sweep study, {spread} axisymmetric designs (coarse grid), {store}, {n} worker \
-                 process(es) of 1 solver thread: {:.2} s wall, {cpu:.2} s CPU in the workers \
-                 (load average before: {load})",
-                wall.as_secs_f64()
-            );
-            walls.push(wall.as_secs_f64());
-            workers.into_iter().for_each(Proc::stop);
-            serve.stop();
+        // Per worker count: wall times, and the busiest worker's CPU time (what the wall
+        // time would be with a free core per worker), over interleaved repeats.
+        let mut walls: [Vec<f64>; 2] = Default::default();
+        let mut busiest: [Vec<f64>; 2] = Default::default();
+        for r in 0..repeats {
+            for n in [1usize, 2] {
+                let db = fresh_database(store, dir.path(), 100 * (s + 1) + 10 * r + n).await;
+                let serve = Proc::spawn(&["serve", "--bind", "127.0.0.1:0", "--workers", "0"], &db);
+                let base = base_of(&client, &serve).await;
+                // Normal priority: SCHED_IDLE solver threads (the default) would get only
+                // what the other sessions of a shared machine leave.
+                let workers: Vec<Proc> = (0..n)
+                    .map(|_| {
+                        Proc::spawn(
+                            &[
+                                "worker",
+                                "--workers",
+                                "1",
+                                "--distribute-studies",
+                                "on",
+                                "--solver-priority",
+                                "normal",
+                            ],
+                            &db,
+                        )
+                    })
+                    .collect();
+                let load = load_average();
+                let wall = run_study(&client, &base, &sweep_2d(spread)).await;
+                let cpus: Vec<f64> = workers.iter().map(Proc::cpu_seconds).collect();
+                let max_cpu = cpus.iter().copied().fold(0.0, f64::max);
+                println!(
+                    "sweep study, {spread} axisymmetric designs (coarse grid), {store}, {n} \
+                     worker process(es) of 1 solver thread: {:.2} s wall, CPU per worker {} s \
+                     (load average before: {load})",
+                    wall.as_secs_f64(),
+                    cpus.iter()
+                        .map(|c| format!("{c:.2}"))
+                        .collect::<Vec<_>>()
+                        .join(" + ")
+                );
+                walls[n - 1].push(wall.as_secs_f64());
+                busiest[n - 1].push(max_cpu);
+                workers.into_iter().for_each(Proc::stop);
+                serve.stop();
+            }
         }
         println!(
-            "speed-up with 2 workers on {store}: {:.2}x (wall time)",
-            walls[0] / walls[1]
+            "speed-up with 2 workers on {store}: {:.2}x (median wall time, {repeats} interleaved \
+             runs each), {:.2}x (median busiest worker's CPU time)",
+            median(&walls[0]) / median(&walls[1]),
+            median(&busiest[0]) / median(&busiest[1])
         );
+    }
+}
+
+/// The median of `v` (not empty).
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        (v[m - 1] + v[m]) / 2.0
     }
 }

@@ -126,6 +126,9 @@ impl Store {
         suspects: Suspects,
     ) -> Result<Option<ClaimedJob>, StoreError> {
         let now = now_ms();
+        // `attempts > 0 OR crashes > 0` (implied by the bounds, both at least 1) is the
+        // condition of the partial index `jobs_requeued` (migration 0005): with it, this
+        // pass reads only the jobs that went back to the queue, not every queued one.
         let failed: Vec<String> = retry_busy(|| async move {
             Ok::<_, StoreError>(with_pool!(self, pool => sqlx::query_scalar(
             "UPDATE jobs SET status = 'failed', finished_at = $1, lease_owner = NULL,
@@ -134,11 +137,12 @@ impl Store {
                      THEN 'the run ended its process ' || crashes || ' times (it was killed, \
                            aborted or ran out of memory); not retried'
                      ELSE 'abandoned: the job was interrupted ' || attempts || ' times' END
-             WHERE kind = $4 AND status = 'queued' AND (attempts >= $2 OR crashes >= $3)
+             WHERE kind = $4 AND status = 'queued' AND (attempts > 0 OR crashes > 0)
+               AND (attempts >= $2 OR crashes >= $3)
              RETURNING id",
         )
         .bind(now)
-        .bind(max_attempts)
+        .bind(max_attempts.max(1))
         .bind(kind.max_crashes())
         .bind(kind.as_str())
         .fetch_all(pool)

@@ -9,15 +9,19 @@
 //! `ON CONFLICT`), and what differs between the two written once, in [`Dialect`].
 
 mod dialect;
+mod inflight;
 mod jobs;
 mod queue;
 mod results;
 
+pub use inflight::{Ended, Queued};
 pub use jobs::{
     CasePayload, CaseRow, Insert, Job, JobHeader, NewJob, NewPayload, Payload, StudyPayload,
     StudyRow,
 };
-pub use queue::{CancelOutcome, ClaimedJob, Crashed, JobKind, Suspects, MAX_CRASHES};
+pub use queue::{
+    CancelOutcome, ClaimedJob, Crashed, JobKind, Suspects, MAX_CRASHES, MAX_DRIVER_CRASHES,
+};
 pub use results::{ResultPart, StoredOutput};
 
 pub(crate) use dialect::with_pool;

@@ -16,6 +16,9 @@
 //! each oracle case's worst error at the default tolerance as a multiple of its bar, and
 //! the steps and right-hand sides of the eleven cases.
 //!
+//! `cargo bench --bench lumped -- --metrics` prints every metric of the eleven cases to the
+//! last bit (`{:?}`), to diff before and after a change that should move no answer.
+//!
 //! `cargo bench --bench lumped -- --converge [--from K]` instead tabulates the metrics of
 //! the reference case and of the lumped oracle variants at rtol 1e-8 (or 1e-K) … 1e-12, as
 //! relative distances from the value at 1e-12 (docs/performance.md, "The converged reference").
@@ -120,6 +123,22 @@ fn score() {
     );
 }
 
+/// `--metrics`: every metric, the steps and the right-hand sides of each oracle case at the
+/// default tolerance, to the last bit (`{:?}`), to check that a change moves no answer.
+fn dump_metrics() {
+    let mut workspace = batch::Workspace::default();
+    for (name, case) in oracle_cases() {
+        let got = batch::run_metrics(&case, &mut workspace).expect("run");
+        println!(
+            "## {name}: steps/rhs {}/{}",
+            got.stats.steps, got.stats.rhs_evaluations
+        );
+        for metric in catapult::solver::Metrics::NAMES {
+            println!("{metric:32} {:?}", got.metrics.get(metric));
+        }
+    }
+}
+
 /// `--converge`: each oracle case's metrics at the default tolerance and at tighter
 /// ones, as relative differences from the tightest (the converged value).
 fn converge() {
@@ -161,6 +180,10 @@ fn converge() {
 fn main() {
     if std::env::args().any(|a| a == "--score") {
         score();
+        return;
+    }
+    if std::env::args().any(|a| a == "--metrics") {
+        dump_metrics();
         return;
     }
     if std::env::args().any(|a| a == "--converge") {

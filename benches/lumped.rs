@@ -12,9 +12,10 @@
 //! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N --rtol K]`
 //! (`--rtol K`: the in-process runs of the reference case at rtol 1e-K).
 //!
-//! `cargo bench --bench lumped -- --score [--detail]` prints what the converged-values test checks:
-//! each oracle case's worst error at the default tolerance as a multiple of its bar, and
-//! the steps and right-hand sides of the eleven cases.
+//! `cargo bench --bench lumped -- --score [--detail] [--family]` prints what the
+//! converged-values test checks: each oracle case's worst error at the default tolerance
+//! as a multiple of its bar, and the steps and right-hand sides of the eleven cases
+//! (`--family`: the same at ten multiples of the cases' rtol, 0.6 … 1.5).
 //!
 //! `cargo bench --bench lumped -- --metrics` prints every metric of the eleven cases to the
 //! last bit (`{:?}`), to diff before and after a change that should move no answer.
@@ -25,7 +26,7 @@
 
 use catapult::case::{Budget, Case};
 use catapult::optimise::{run_study, LocalEvaluator, Study, StudyHooks};
-use catapult::solver::{self, batch};
+use catapult::solver::{self, batch, RunResult};
 use std::hint::black_box;
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -75,21 +76,35 @@ fn report(what: &str, n: usize, unit: &str, (wall, cpu): (f64, f64)) {
 mod oracle_cases;
 use oracle_cases::{converged_tolerance, oracle_cases};
 
-/// `--score`: what `metrics_agree_with_their_converged_values` checks, as numbers: each
-/// case's metrics at the default tolerance against the same case at rtol 1e-11, the
-/// worst error as a multiple of the test's bar (passes at ≤ 1), and the steps and
-/// right-hand sides the eleven cases take at the default tolerance.
-fn score() {
-    // `--detail` also lists every metric above 0.3 of its bar.
-    let detail = std::env::args().any(|a| a == "--detail");
-    let mut workspace = batch::Workspace::default();
-    let (mut steps, mut rhs, mut cases) = (0, 0, 0);
+/// Each case's metrics at rtol 1e-11, the converged values the score compares against.
+fn converged(cases: &[(&'static str, Case)], workspace: &mut batch::Workspace) -> Vec<RunResult> {
+    cases
+        .iter()
+        .map(|(_, case)| {
+            let mut tight = case.clone();
+            tight.solver.rtol = 1e-11;
+            batch::run_metrics(&tight, workspace).expect("run")
+        })
+        .collect()
+}
+
+/// The score of the eleven cases at `multiplier` × their rtol: (steps, right-hand sides,
+/// worst error / bar, where). `print` lists each case's line, `detail` every metric above
+/// 0.3 of its bar.
+fn score_at(
+    cases: &[(&'static str, Case)],
+    want: &[RunResult],
+    multiplier: f64,
+    print: bool,
+    detail: bool,
+    workspace: &mut batch::Workspace,
+) -> (u64, u64, f64, String) {
+    let (mut steps, mut rhs) = (0, 0);
     let mut worst = (0.0f64, String::new());
-    for (name, case) in oracle_cases() {
-        let got = batch::run_metrics(&case, &mut workspace).expect("run");
-        let mut tight = case.clone();
-        tight.solver.rtol = 1e-11;
-        let want = batch::run_metrics(&tight, &mut workspace).expect("run");
+    for ((name, case), want) in cases.iter().zip(want) {
+        let mut case = case.clone();
+        case.solver.rtol *= multiplier;
+        let got = batch::run_metrics(&case, workspace).expect("run");
         let mut case_worst = (0.0f64, "");
         for metric in catapult::solver::Metrics::NAMES
             .into_iter()
@@ -106,20 +121,49 @@ fn score() {
                 case_worst = (ratio, metric);
             }
         }
-        println!(
-            "{name:24} steps/rhs {:5}/{:6}  worst {:5.2} of the bar ({})",
-            got.stats.steps, got.stats.rhs_evaluations, case_worst.0, case_worst.1
-        );
+        if print {
+            println!(
+                "{name:24} steps/rhs {:5}/{:6}  worst {:5.2} of the bar ({})",
+                got.stats.steps, got.stats.rhs_evaluations, case_worst.0, case_worst.1
+            );
+        }
         steps += got.stats.steps;
         rhs += got.stats.rhs_evaluations;
-        cases += 1;
         if case_worst.0 > worst.0 {
             worst = (case_worst.0, format!("{name}: {}", case_worst.1));
         }
     }
+    (steps, rhs, worst.0, worst.1)
+}
+
+/// `--score`: what `metrics_agree_with_their_converged_values` checks, as numbers: each
+/// case's metrics at the default tolerance against the same case at rtol 1e-11, the
+/// worst error as a multiple of the test's bar (passes at ≤ 1), and the steps and
+/// right-hand sides the eleven cases take at the default tolerance. `--family` instead
+/// scores the cases with their rtol scaled by each of 0.6 … 1.5 (the bar is a lottery
+/// at one tolerance: docs/performance.md, "Fourth session").
+fn score() {
+    // `--detail` also lists every metric above 0.3 of its bar.
+    let detail = std::env::args().any(|a| a == "--detail");
+    let mut workspace = batch::Workspace::default();
+    let cases = oracle_cases();
+    let want = converged(&cases, &mut workspace);
+    if std::env::args().any(|a| a == "--family") {
+        let (mut passed, mut total, mut worst) = (0, 0, 0.0f64);
+        for m in [0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.1, 1.2, 1.5] {
+            let (steps, rhs, w, at) = score_at(&cases, &want, m, false, detail, &mut workspace);
+            println!("rtol x {m:4}: {steps} steps, {rhs} right-hand sides; worst {w:6.2} of the bar ({at})");
+            passed += usize::from(w <= 1.0);
+            total += rhs;
+            worst = worst.max(w);
+        }
+        println!("family: passes at {passed} of 10 multipliers, worst {worst:.2}, {total} right-hand sides in all");
+        return;
+    }
+    let (steps, rhs, worst, at) = score_at(&cases, &want, 1.0, true, detail, &mut workspace);
     println!(
-        "{cases} cases: {steps} steps, {rhs} right-hand sides; worst {:.3} of the bar ({})",
-        worst.0, worst.1
+        "{} cases: {steps} steps, {rhs} right-hand sides; worst {worst:.3} of the bar ({at})",
+        cases.len()
     );
 }
 

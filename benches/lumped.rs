@@ -20,6 +20,9 @@
 //! `cargo bench --bench lumped -- --metrics` prints every metric of the eleven cases to the
 //! last bit (`{:?}`), to diff before and after a change that should move no answer.
 //!
+//! `cargo bench --bench lumped -- --trace [NAME [M]]` shows where the oracle case NAME run
+//! at M × its rtol leaves its converged run: events and series differences over time.
+//!
 //! `cargo bench --bench lumped -- --converge [--from K]` instead tabulates the metrics of
 //! the reference case and of the lumped oracle variants at rtol 1e-8 (or 1e-K) … 1e-12, as
 //! relative distances from the value at 1e-12 (docs/performance.md, "The converged reference").
@@ -221,7 +224,65 @@ fn converge() {
     }
 }
 
+/// `--trace [NAME [M]]`: where a run at M × its rtol (default 0.85) leaves the converged
+/// one (rtol 1e-11), for the oracle case NAME (default "rail losses"): both runs' logged
+/// events side by side, then the differences of their series at every 40th row (and
+/// every other row from 8 to 30 ms, the piston's start off the drive cover).
+fn trace() {
+    let args: Vec<String> = std::env::args().collect();
+    let at = args.iter().position(|a| a == "--trace").unwrap_or(0);
+    let which = args.get(at + 1).cloned().unwrap_or("rail losses".into());
+    let m: f64 = args
+        .get(at + 2)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.85);
+    let (_, case) = oracle_cases()
+        .into_iter()
+        .find(|(n, _)| *n == which)
+        .expect("an oracle case's name");
+    let mut a = case.clone();
+    a.solver.rtol *= m;
+    let mut b = case.clone();
+    b.solver.rtol = 1e-11;
+    let ra = solver::run(&a, &Default::default()).expect("run");
+    let rb = solver::run(&b, &Default::default()).expect("run");
+    for (ea, eb) in ra.result.events.iter().zip(&rb.result.events) {
+        println!(
+            "event {:>16} {:.12} {:>16} {:.12} dt {:9.1e}",
+            ea.detail,
+            ea.t,
+            eb.detail,
+            eb.t,
+            ea.t - eb.t
+        );
+    }
+    let (sa, sb) = (&ra.series, &rb.series);
+    let mut i = 0;
+    let mut j = 0;
+    while i < sa.t.len() && j < sb.t.len() {
+        if (sa.t[i] - sb.t[j]).abs() < 1e-12 {
+            if i % 40 == 0 || (sa.t[i] > 0.008 && sa.t[i] < 0.03 && i % 2 == 0) {
+                println!("t {:.4} dx {:9.1e} dv {:9.1e} dpd {:9.1e} dpc {:9.1e} dpr {:9.1e} dTd {:9.1e} dTc {:9.1e} x {:.4} v {:8.3} pd {:8.0} pc {:8.0} fr2 {:.3}",
+                    sa.t[i], sa.x[i]-sb.x[j], sa.v[i]-sb.v[j], (sa.p_drive[i]-sb.p_drive[j])/sb.p_drive[j],
+                    (sa.p_cushion[i]-sb.p_cushion[j])/sb.p_cushion[j], (sa.p_receiver[i]-sb.p_receiver[j])/sb.p_receiver[j],
+                    (sa.T_drive[i]-sb.T_drive[j])/sb.T_drive[j], (sa.T_cushion[i]-sb.T_cushion[j])/sb.T_cushion[j],
+                    sb.x[j], sb.v[j], sb.p_drive[j], sb.p_cushion[j], sb.f_rv2[j]);
+            }
+            i += 1;
+            j += 1;
+        } else if sa.t[i] < sb.t[j] {
+            i += 1;
+        } else {
+            j += 1;
+        }
+    }
+}
+
 fn main() {
+    if std::env::args().any(|a| a == "--trace") {
+        trace();
+        return;
+    }
     if std::env::args().any(|a| a == "--score") {
         score();
         return;

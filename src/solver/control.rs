@@ -19,6 +19,10 @@ pub enum Trigger {
     ReopenPosition,
     ContactStart(Cover),
     ContactEnd(Cover),
+    /// The end stop's push crosses zero inside a contact (the piston leaves the
+    /// damper, or presses into it again): a kink of the force law, located so that no
+    /// step straddles it. It changes nothing but the integrator's restart.
+    Push(Cover),
     Reverse,
 }
 
@@ -40,6 +44,11 @@ pub struct Controller {
     /// (time, position) of the first stop after the switch.
     pub stop: Option<(f64, f64)>,
     pub reopened: bool,
+    /// Whether the end stop in contact pushes (its unclamped force is positive).
+    pushing: bool,
+    /// Whether [`Trigger::Push`] is located (the lumped run; a field model's coupling
+    /// steps keep their own sequence).
+    pub locate_push: bool,
     /// Largest piston speed at a contact onset (m/s).
     pub impact_speed: f64,
     /// Kinetic energy the UAV took away (J).
@@ -65,6 +74,8 @@ impl Controller {
             switch_time: None,
             stop: None,
             reopened: false,
+            pushing: false,
+            locate_push: false,
             impact_speed: 0.0,
             exported_energy: 0.0,
             events: Vec::with_capacity(16),
@@ -77,6 +88,10 @@ impl Controller {
         self.log(0.0, y, EventKind::Valve, "supply open");
         if y[ix::X] <= 0.0 {
             launcher.mode.contact = Some(Cover::Drive);
+            self.pushing = launcher
+                .mechanics
+                .stop_push(Cover::Drive, y[ix::X], y[ix::V])
+                > 0.0;
         }
     }
 
@@ -116,7 +131,12 @@ impl Controller {
                 out.push(Trigger::ContactStart(Cover::Drive));
                 out.push(Trigger::ContactStart(Cover::Cushion));
             }
-            Some(c) => out.push(Trigger::ContactEnd(c)),
+            Some(c) => {
+                out.push(Trigger::ContactEnd(c));
+                if self.locate_push {
+                    out.push(Trigger::Push(c));
+                }
+            }
         }
         if self.reverse_matters {
             out.push(Trigger::Reverse);
@@ -146,6 +166,14 @@ impl Controller {
             Trigger::ContactStart(Cover::Cushion) => x - self.stroke,
             Trigger::ContactEnd(Cover::Drive) => x,
             Trigger::ContactEnd(Cover::Cushion) => self.stroke - x,
+            Trigger::Push(cover) => {
+                let push = launcher.mechanics.stop_push(cover, x, v);
+                if self.pushing {
+                    -push
+                } else {
+                    push
+                }
+            }
             Trigger::Reverse => {
                 if launcher.mode.forward {
                     -v
@@ -223,6 +251,7 @@ impl Controller {
             Trigger::ReopenPosition => self.reopen_rv2(launcher, t, y),
             Trigger::ContactStart(cover) => {
                 launcher.mode.contact = Some(cover);
+                self.pushing = launcher.mechanics.stop_push(cover, y[ix::X], v) > 0.0;
                 self.impact_speed = self.impact_speed.max(v.abs());
                 // Resting on a cover (re-touching it at zero speed) is no impact to report.
                 if v.abs() > 1e-6 {
@@ -231,6 +260,7 @@ impl Controller {
                 }
             }
             Trigger::ContactEnd(_) => launcher.mode.contact = None,
+            Trigger::Push(_) => self.pushing = !self.pushing,
             Trigger::Reverse => launcher.mode.forward = !launcher.mode.forward,
         }
     }

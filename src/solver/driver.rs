@@ -79,7 +79,19 @@ struct Run<'a> {
     meter: Meter<'a>,
 }
 
-fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N]) -> Tolerances {
+/// The lumped run's error weights (see [`Tolerances::weight`]): every component is held to
+/// `FREE_WEIGHT` times its tolerance, and the piston's position and speed to
+/// `CONTACT_WEIGHT` times theirs while it is in contact with a cover. On the end-stop
+/// spring the piston moves by micrometres (a rest on the drive cover before the launch,
+/// the stop after the impact): the phase and amplitude of that motion set the launch's
+/// start and the rebound, and a position tolerance scaled to the stroke leaves them to
+/// the step sequence (docs/performance.md, "Fifth session"). Measured over the rtol
+/// family 0.6 … 1.5 of the eleven oracle cases: the converged-values bar passes at all
+/// ten multipliers (4 before), at the same number of right-hand sides.
+const FREE_WEIGHT: f64 = 1.5;
+const CONTACT_WEIGHT: f64 = 0.1;
+
+fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N], lumped: bool) -> Tolerances {
     let mut atol = [0.0; 32];
     let rtol = case.solver.rtol;
     let mass = y0[ix::RECEIVER_MASS] + y0[ix::DRIVE_MASS] + y0[ix::CUSHION_MASS];
@@ -121,6 +133,7 @@ fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N]) -> Tolerances {
     Tolerances {
         rtol,
         atol,
+        weight: [if lumped { FREE_WEIGHT } else { 1.0 }; 32],
         max_step: (0.5 * contact).min(5e-3).min(case.solver.t_end / 20.0),
         min_step: 1e-13,
     }
@@ -371,6 +384,9 @@ impl<'a> Run<'a> {
             self.check_physical(end, &last, receiver)?;
             if let Some(te) = event {
                 self.fire_events(true, te, &y)?;
+                if self.control.locate_push {
+                    self.contact_weights(it);
+                }
                 it.restart(&self.launcher, te, y);
                 return Ok(true);
             }
@@ -386,6 +402,17 @@ impl<'a> Run<'a> {
             }
         }
         Ok(false)
+    }
+
+    /// The lumped run's weights of the piston's position and speed for the contact
+    /// mode now ([`CONTACT_WEIGHT`] on a cover, else [`FREE_WEIGHT`]).
+    fn contact_weights(&self, it: &mut Integrator<N>) {
+        let w = match self.launcher.mode.contact {
+            Some(_) => CONTACT_WEIGHT,
+            None => FREE_WEIGHT,
+        };
+        it.tol.weight[ix::X] = w;
+        it.tol.weight[ix::V] = w;
     }
 
     fn chamber_books(&self, y: &[f64; N], chambers: &Chambers) -> (f64, f64) {
@@ -431,8 +458,10 @@ pub fn simulate_with(
     let mut launcher = Launcher::new(case);
     let y = launcher.initial_state(case);
     let mut control = Controller::new(case);
+    let lumped = matches!(chambers, Chambers::Lumped);
+    control.locate_push = lumped;
     control.start(&mut launcher, &y);
-    let tol = tolerances(case, &launcher, &y);
+    let tol = tolerances(case, &launcher, &y, lumped);
     let recording = !options.metrics_only;
     // The regular rows, counted up front so the columns never reallocate.
     let rows = if recording {
@@ -467,8 +496,9 @@ pub fn simulate_with(
     run.initial_energy = run.launcher.energy_invariant(&y, e0);
     let t_end = case.solver.t_end;
     let mut it = Integrator::new(&run.launcher, 0.0, y, tol);
-    if matches!(chambers, Chambers::Lumped) {
+    if lumped {
         it.keep_step_memory();
+        run.contact_weights(&mut it);
     }
     let s0 = run.launcher.piston(&y);
     run.check_physical(0.0, &s0, run.launcher.receiver_state(y[ix::RECEIVER_MASS]))?;

@@ -20,6 +20,9 @@ pub struct Tolerances {
     pub rtol: f64,
     /// Absolute tolerance per component (units of that component).
     pub atol: [f64; 32],
+    /// Per-component weight of both tolerances: component i is held to
+    /// weight[i] · (atol[i] + rtol · |y_i|) (1 for all: the plain mixed tolerance).
+    pub weight: [f64; 32],
     /// Largest step (s).
     pub max_step: f64,
     /// Smallest step before giving up (s).
@@ -177,7 +180,7 @@ impl<const N: usize> Integrator<N> {
     }
 
     fn scale(&self, i: usize, a: f64, b: f64) -> f64 {
-        self.tol.atol[i] + self.tol.rtol * a.abs().max(b.abs())
+        self.tol.weight[i] * (self.tol.atol[i] + self.tol.rtol * a.abs().max(b.abs()))
     }
 
     fn initial_step<S: System<N>>(&mut self, sys: &S) -> f64 {
@@ -394,6 +397,7 @@ mod tests {
         Tolerances {
             rtol,
             atol: [rtol; 32],
+            weight: [1.0; 32],
             max_step: 1.0,
             min_step: 1e-14,
         }

@@ -140,6 +140,15 @@ impl Mechanics {
         }
     }
 
+    /// The end stop's spring-and-damper force on the piston while in contact with
+    /// `cover`, before it is clamped at zero (N, positive pushing the piston out): it
+    /// crosses zero where the piston leaves the damper while still inside the cover's
+    /// depth, a kink in the force law the run locates as an event.
+    pub fn stop_push(&self, cover: Cover, x: f64, v: f64) -> f64 {
+        let (depth, rate) = self.penetration(cover, x, v);
+        self.stiffness * depth + self.damping * rate
+    }
+
     /// Forces at position `x` (m), speed `v` (m/s), face pressures (Pa), in `mode`.
     pub fn forces(
         &self,
@@ -162,8 +171,7 @@ impl Mechanics {
         let stop = match mode.contact {
             None => 0.0,
             Some(cover) => {
-                let (depth, rate) = self.penetration(cover, x, v);
-                let push = (self.stiffness * depth + self.damping * rate).max(0.0);
+                let push = self.stop_push(cover, x, v).max(0.0);
                 match cover {
                     Cover::Drive => push,
                     Cover::Cushion => -push,

@@ -415,6 +415,31 @@ mod tests {
         assert!(it.y[1].abs() < 1e-8);
     }
 
+    /// A component's weight scales its tolerance: at weight 0.01 on both components the
+    /// oscillator takes more steps and ends closer to cos t than at weight 1.
+    #[test]
+    fn a_weight_below_one_tightens_the_error_control() {
+        let t_end = 20.0 * std::f64::consts::PI;
+        let solve = |weight: f64| {
+            let tol = Tolerances {
+                weight: [weight; 32],
+                ..tol(1e-7)
+            };
+            let mut it = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol);
+            while it.t < t_end {
+                it.step(&Oscillator, t_end).unwrap();
+            }
+            (it.steps, (it.y[0] - 1.0).abs())
+        };
+        let (loose_steps, loose_err) = solve(1.0);
+        let (tight_steps, tight_err) = solve(0.01);
+        assert!(tight_steps > loose_steps, "{tight_steps} vs {loose_steps}");
+        assert!(
+            tight_err < 0.1 * loose_err,
+            "{tight_err:e} vs {loose_err:e}"
+        );
+    }
+
     #[test]
     fn dense_output_is_accurate_inside_steps() {
         let mut it = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol(1e-9));

@@ -280,4 +280,18 @@ mod tests {
         let f = m.forces(1.39 + 1e-6, -5.0, p, p, &mode);
         assert_eq!(f.stop, 0.0);
     }
+
+    /// The unclamped push k·depth + c·rate, whose zero inside the cover's depth the run
+    /// locates: leaving the cushion cover at 5 m/s it is zero at depth c·5/k = 0.5 mm.
+    #[test]
+    fn the_push_crosses_zero_inside_the_depth() {
+        let case = Case::reference();
+        let m = Mechanics::new(&case);
+        let depth = 2e4 * 5.0 / 2e8;
+        assert!(m.stop_push(Cover::Cushion, 1.39 + depth, -5.0).abs() < 1e-6);
+        assert!(m.stop_push(Cover::Cushion, 1.39 + 1.01 * depth, -5.0) > 0.0);
+        assert!(m.stop_push(Cover::Cushion, 1.39 + 0.99 * depth, -5.0) < 0.0);
+        // The drive cover mirrors it.
+        assert!(m.stop_push(Cover::Drive, -depth, 5.0).abs() < 1e-9);
+    }
 }

@@ -70,21 +70,30 @@ fn metrics_agree_with_their_converged_values() {
     let mut workspace = batch::Workspace::default();
     for (case_name, case) in oracle_cases() {
         assert_eq!(case.solver.rtol, 1e-8, "the default tolerance");
-        let got = batch::run_metrics(&case, &mut workspace).unwrap().metrics;
         let mut tight = case.clone();
         tight.solver.rtol = 1e-11;
         let want = batch::run_metrics(&tight, &mut workspace).unwrap().metrics;
-        // The balance errors are round-off measures, checked on their own above.
-        for name in catapult::solver::Metrics::NAMES
-            .into_iter()
-            .filter(|n| !n.ends_with("balance_error"))
-        {
-            let (g, w) = (got.get(name).unwrap(), want.get(name).unwrap());
-            let err = (g - w).abs() / w.abs();
-            assert!(
-                err <= converged_tolerance(name),
-                "{case_name}: {name} = {g} at rtol 1e-8, {w} converged: rel. error {err:.2e}"
-            );
+        // Not only at the default: the step sequence sets the rebound's last digits, so
+        // the bar is also held at nearby tolerances (0.85 and 1.5 × the default were
+        // 4.5 and 1.4 times the bar before the end stop's kink was located;
+        // docs/performance.md, "Fifth session").
+        for multiplier in [1.0, 0.85, 1.5] {
+            let mut c = case.clone();
+            c.solver.rtol *= multiplier;
+            let got = batch::run_metrics(&c, &mut workspace).unwrap().metrics;
+            // The balance errors are round-off measures, checked on their own above.
+            for name in catapult::solver::Metrics::NAMES
+                .into_iter()
+                .filter(|n| !n.ends_with("balance_error"))
+            {
+                let (g, w) = (got.get(name).unwrap(), want.get(name).unwrap());
+                let err = (g - w).abs() / w.abs();
+                assert!(
+                    err <= converged_tolerance(name),
+                    "{case_name}: {name} = {g} at rtol {multiplier} × 1e-8, {w} converged: \
+                     rel. error {err:.2e}"
+                );
+            }
         }
     }
 }

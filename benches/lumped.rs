@@ -12,9 +12,16 @@
 //! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N --rtol K]`
 //! (`--rtol K`: the in-process runs of the reference case at rtol 1e-K).
 //!
-//! `cargo bench --bench lumped -- --score [--detail]` prints what the converged-values test checks:
-//! each oracle case's worst error at the default tolerance as a multiple of its bar, and
-//! the steps and right-hand sides of the eleven cases.
+//! `cargo bench --bench lumped -- --score [--detail] [--family]` prints what the
+//! converged-values test checks: each oracle case's worst error at the default tolerance
+//! as a multiple of its bar, and the steps and right-hand sides of the eleven cases
+//! (`--family`: the same at ten multiples of the cases' rtol, 0.6 … 1.5).
+//!
+//! `cargo bench --bench lumped -- --metrics` prints every metric of the eleven cases to the
+//! last bit (`{:?}`), to diff before and after a change that should move no answer.
+//!
+//! `cargo bench --bench lumped -- --trace [NAME [M]]` shows where the oracle case NAME run
+//! at M × its rtol leaves its converged run: events and series differences over time.
 //!
 //! `cargo bench --bench lumped -- --converge [--from K]` instead tabulates the metrics of
 //! the reference case and of the lumped oracle variants at rtol 1e-8 (or 1e-K) … 1e-12, as
@@ -22,7 +29,7 @@
 
 use catapult::case::{Budget, Case};
 use catapult::optimise::{run_study, LocalEvaluator, Study, StudyHooks};
-use catapult::solver::{self, batch};
+use catapult::solver::{self, batch, RunResult};
 use std::hint::black_box;
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -72,21 +79,35 @@ fn report(what: &str, n: usize, unit: &str, (wall, cpu): (f64, f64)) {
 mod oracle_cases;
 use oracle_cases::{converged_tolerance, oracle_cases};
 
-/// `--score`: what `metrics_agree_with_their_converged_values` checks, as numbers: each
-/// case's metrics at the default tolerance against the same case at rtol 1e-11, the
-/// worst error as a multiple of the test's bar (passes at ≤ 1), and the steps and
-/// right-hand sides the eleven cases take at the default tolerance.
-fn score() {
-    // `--detail` also lists every metric above 0.3 of its bar.
-    let detail = std::env::args().any(|a| a == "--detail");
-    let mut workspace = batch::Workspace::default();
-    let (mut steps, mut rhs, mut cases) = (0, 0, 0);
+/// Each case's metrics at rtol 1e-11, the converged values the score compares against.
+fn converged(cases: &[(&'static str, Case)], workspace: &mut batch::Workspace) -> Vec<RunResult> {
+    cases
+        .iter()
+        .map(|(_, case)| {
+            let mut tight = case.clone();
+            tight.solver.rtol = 1e-11;
+            batch::run_metrics(&tight, workspace).expect("run")
+        })
+        .collect()
+}
+
+/// The score of the eleven cases at `multiplier` × their rtol: (steps, right-hand sides,
+/// worst error / bar, where). `print` lists each case's line, `detail` every metric above
+/// 0.3 of its bar.
+fn score_at(
+    cases: &[(&'static str, Case)],
+    want: &[RunResult],
+    multiplier: f64,
+    print: bool,
+    detail: bool,
+    workspace: &mut batch::Workspace,
+) -> (u64, u64, f64, String) {
+    let (mut steps, mut rhs) = (0, 0);
     let mut worst = (0.0f64, String::new());
-    for (name, case) in oracle_cases() {
-        let got = batch::run_metrics(&case, &mut workspace).expect("run");
-        let mut tight = case.clone();
-        tight.solver.rtol = 1e-11;
-        let want = batch::run_metrics(&tight, &mut workspace).expect("run");
+    for ((name, case), want) in cases.iter().zip(want) {
+        let mut case = case.clone();
+        case.solver.rtol *= multiplier;
+        let got = batch::run_metrics(&case, workspace).expect("run");
         let mut case_worst = (0.0f64, "");
         for metric in catapult::solver::Metrics::NAMES
             .into_iter()
@@ -103,21 +124,66 @@ fn score() {
                 case_worst = (ratio, metric);
             }
         }
-        println!(
-            "{name:24} steps/rhs {:5}/{:6}  worst {:5.2} of the bar ({})",
-            got.stats.steps, got.stats.rhs_evaluations, case_worst.0, case_worst.1
-        );
+        if print {
+            println!(
+                "{name:24} steps/rhs {:5}/{:6}  worst {:5.2} of the bar ({})",
+                got.stats.steps, got.stats.rhs_evaluations, case_worst.0, case_worst.1
+            );
+        }
         steps += got.stats.steps;
         rhs += got.stats.rhs_evaluations;
-        cases += 1;
         if case_worst.0 > worst.0 {
             worst = (case_worst.0, format!("{name}: {}", case_worst.1));
         }
     }
+    (steps, rhs, worst.0, worst.1)
+}
+
+/// `--score`: what `metrics_agree_with_their_converged_values` checks, as numbers: each
+/// case's metrics at the default tolerance against the same case at rtol 1e-11, the
+/// worst error as a multiple of the test's bar (passes at ≤ 1), and the steps and
+/// right-hand sides the eleven cases take at the default tolerance. `--family` instead
+/// scores the cases with their rtol scaled by each of 0.6 … 1.5 (the bar is a lottery
+/// at one tolerance: docs/performance.md, "Fourth session").
+fn score() {
+    // `--detail` also lists every metric above 0.3 of its bar.
+    let detail = std::env::args().any(|a| a == "--detail");
+    let mut workspace = batch::Workspace::default();
+    let cases = oracle_cases();
+    let want = converged(&cases, &mut workspace);
+    if std::env::args().any(|a| a == "--family") {
+        let (mut passed, mut total, mut worst) = (0, 0, 0.0f64);
+        for m in [0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.1, 1.2, 1.5] {
+            let (steps, rhs, w, at) = score_at(&cases, &want, m, false, detail, &mut workspace);
+            println!("rtol x {m:4}: {steps} steps, {rhs} right-hand sides; worst {w:6.2} of the bar ({at})");
+            passed += usize::from(w <= 1.0);
+            total += rhs;
+            worst = worst.max(w);
+        }
+        println!("family: passes at {passed} of 10 multipliers, worst {worst:.2}, {total} right-hand sides in all");
+        return;
+    }
+    let (steps, rhs, worst, at) = score_at(&cases, &want, 1.0, true, detail, &mut workspace);
     println!(
-        "{cases} cases: {steps} steps, {rhs} right-hand sides; worst {:.3} of the bar ({})",
-        worst.0, worst.1
+        "{} cases: {steps} steps, {rhs} right-hand sides; worst {worst:.3} of the bar ({at})",
+        cases.len()
     );
+}
+
+/// `--metrics`: every metric, the steps and the right-hand sides of each oracle case at the
+/// default tolerance, to the last bit (`{:?}`), to check that a change moves no answer.
+fn dump_metrics() {
+    let mut workspace = batch::Workspace::default();
+    for (name, case) in oracle_cases() {
+        let got = batch::run_metrics(&case, &mut workspace).expect("run");
+        println!(
+            "## {name}: steps/rhs {}/{}",
+            got.stats.steps, got.stats.rhs_evaluations
+        );
+        for metric in catapult::solver::Metrics::NAMES {
+            println!("{metric:32} {:?}", got.metrics.get(metric));
+        }
+    }
 }
 
 /// `--converge`: each oracle case's metrics at the default tolerance and at tighter
@@ -158,9 +224,71 @@ fn converge() {
     }
 }
 
+/// `--trace [NAME [M]]`: where a run at M × its rtol (default 0.85) leaves the converged
+/// one (rtol 1e-11), for the oracle case NAME (default "rail losses"): both runs' logged
+/// events side by side, then the differences of their series at every 40th row (and
+/// every other row from 8 to 30 ms, the piston's start off the drive cover).
+fn trace() {
+    let args: Vec<String> = std::env::args().collect();
+    let at = args.iter().position(|a| a == "--trace").unwrap_or(0);
+    let which = args.get(at + 1).cloned().unwrap_or("rail losses".into());
+    let m: f64 = args
+        .get(at + 2)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.85);
+    let (_, case) = oracle_cases()
+        .into_iter()
+        .find(|(n, _)| *n == which)
+        .expect("an oracle case's name");
+    let mut a = case.clone();
+    a.solver.rtol *= m;
+    let mut b = case.clone();
+    b.solver.rtol = 1e-11;
+    let ra = solver::run(&a, &Default::default()).expect("run");
+    let rb = solver::run(&b, &Default::default()).expect("run");
+    for (ea, eb) in ra.result.events.iter().zip(&rb.result.events) {
+        println!(
+            "event {:>16} {:.12} {:>16} {:.12} dt {:9.1e}",
+            ea.detail,
+            ea.t,
+            eb.detail,
+            eb.t,
+            ea.t - eb.t
+        );
+    }
+    let (sa, sb) = (&ra.series, &rb.series);
+    let mut i = 0;
+    let mut j = 0;
+    while i < sa.t.len() && j < sb.t.len() {
+        if (sa.t[i] - sb.t[j]).abs() < 1e-12 {
+            if i % 40 == 0 || (sa.t[i] > 0.008 && sa.t[i] < 0.03 && i % 2 == 0) {
+                println!("t {:.4} dx {:9.1e} dv {:9.1e} dpd {:9.1e} dpc {:9.1e} dpr {:9.1e} dTd {:9.1e} dTc {:9.1e} x {:.4} v {:8.3} pd {:8.0} pc {:8.0} fr2 {:.3}",
+                    sa.t[i], sa.x[i]-sb.x[j], sa.v[i]-sb.v[j], (sa.p_drive[i]-sb.p_drive[j])/sb.p_drive[j],
+                    (sa.p_cushion[i]-sb.p_cushion[j])/sb.p_cushion[j], (sa.p_receiver[i]-sb.p_receiver[j])/sb.p_receiver[j],
+                    (sa.T_drive[i]-sb.T_drive[j])/sb.T_drive[j], (sa.T_cushion[i]-sb.T_cushion[j])/sb.T_cushion[j],
+                    sb.x[j], sb.v[j], sb.p_drive[j], sb.p_cushion[j], sb.f_rv2[j]);
+            }
+            i += 1;
+            j += 1;
+        } else if sa.t[i] < sb.t[j] {
+            i += 1;
+        } else {
+            j += 1;
+        }
+    }
+}
+
 fn main() {
+    if std::env::args().any(|a| a == "--trace") {
+        trace();
+        return;
+    }
     if std::env::args().any(|a| a == "--score") {
         score();
+        return;
+    }
+    if std::env::args().any(|a| a == "--metrics") {
+        dump_metrics();
         return;
     }
     if std::env::args().any(|a| a == "--converge") {

@@ -20,6 +20,9 @@ pub struct Tolerances {
     pub rtol: f64,
     /// Absolute tolerance per component (units of that component).
     pub atol: [f64; 32],
+    /// Per-component weight of both tolerances: component i is held to
+    /// weight[i] · (atol[i] + rtol · |y_i|) (1 for all: the plain mixed tolerance).
+    pub weight: [f64; 32],
     /// Largest step (s).
     pub max_step: f64,
     /// Smallest step before giving up (s).
@@ -177,7 +180,7 @@ impl<const N: usize> Integrator<N> {
     }
 
     fn scale(&self, i: usize, a: f64, b: f64) -> f64 {
-        self.tol.atol[i] + self.tol.rtol * a.abs().max(b.abs())
+        self.tol.weight[i] * (self.tol.atol[i] + self.tol.rtol * a.abs().max(b.abs()))
     }
 
     fn initial_step<S: System<N>>(&mut self, sys: &S) -> f64 {
@@ -394,6 +397,7 @@ mod tests {
         Tolerances {
             rtol,
             atol: [rtol; 32],
+            weight: [1.0; 32],
             max_step: 1.0,
             min_step: 1e-14,
         }
@@ -409,6 +413,31 @@ mod tests {
         }
         assert!((it.y[0] - 1.0).abs() < 1e-8, "{}", it.y[0]);
         assert!(it.y[1].abs() < 1e-8);
+    }
+
+    /// A component's weight scales its tolerance: at weight 0.01 on both components the
+    /// oscillator takes more steps and ends closer to cos t than at weight 1.
+    #[test]
+    fn a_weight_below_one_tightens_the_error_control() {
+        let t_end = 20.0 * std::f64::consts::PI;
+        let solve = |weight: f64| {
+            let tol = Tolerances {
+                weight: [weight; 32],
+                ..tol(1e-7)
+            };
+            let mut it = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol);
+            while it.t < t_end {
+                it.step(&Oscillator, t_end).unwrap();
+            }
+            (it.steps, (it.y[0] - 1.0).abs())
+        };
+        let (loose_steps, loose_err) = solve(1.0);
+        let (tight_steps, tight_err) = solve(0.01);
+        assert!(tight_steps > loose_steps, "{tight_steps} vs {loose_steps}");
+        assert!(
+            tight_err < 0.1 * loose_err,
+            "{tight_err:e} vs {loose_err:e}"
+        );
     }
 
     #[test]

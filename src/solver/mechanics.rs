@@ -140,6 +140,15 @@ impl Mechanics {
         }
     }
 
+    /// The end stop's spring-and-damper force on the piston while in contact with
+    /// `cover`, before it is clamped at zero (N, positive pushing the piston out): it
+    /// crosses zero where the piston leaves the damper while still inside the cover's
+    /// depth, a kink in the force law the run locates as an event.
+    pub fn stop_push(&self, cover: Cover, x: f64, v: f64) -> f64 {
+        let (depth, rate) = self.penetration(cover, x, v);
+        self.stiffness * depth + self.damping * rate
+    }
+
     /// Forces at position `x` (m), speed `v` (m/s), face pressures (Pa), in `mode`.
     pub fn forces(
         &self,
@@ -162,8 +171,7 @@ impl Mechanics {
         let stop = match mode.contact {
             None => 0.0,
             Some(cover) => {
-                let (depth, rate) = self.penetration(cover, x, v);
-                let push = (self.stiffness * depth + self.damping * rate).max(0.0);
+                let push = self.stop_push(cover, x, v).max(0.0);
                 match cover {
                     Cover::Drive => push,
                     Cover::Cushion => -push,
@@ -271,5 +279,19 @@ mod tests {
         // Leaving fast: spring + damper would pull, the stop does not.
         let f = m.forces(1.39 + 1e-6, -5.0, p, p, &mode);
         assert_eq!(f.stop, 0.0);
+    }
+
+    /// The unclamped push k·depth + c·rate, whose zero inside the cover's depth the run
+    /// locates: leaving the cushion cover at 5 m/s it is zero at depth c·5/k = 0.5 mm.
+    #[test]
+    fn the_push_crosses_zero_inside_the_depth() {
+        let case = Case::reference();
+        let m = Mechanics::new(&case);
+        let depth = 2e4 * 5.0 / 2e8;
+        assert!(m.stop_push(Cover::Cushion, 1.39 + depth, -5.0).abs() < 1e-6);
+        assert!(m.stop_push(Cover::Cushion, 1.39 + 1.01 * depth, -5.0) > 0.0);
+        assert!(m.stop_push(Cover::Cushion, 1.39 + 0.99 * depth, -5.0) < 0.0);
+        // The drive cover mirrors it.
+        assert!(m.stop_push(Cover::Drive, -depth, 5.0).abs() < 1e-9);
     }
 }

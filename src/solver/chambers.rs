@@ -92,6 +92,21 @@ pub trait FieldChambers: Send {
         piston: &PistonMotion,
         deliveries: &PortDeliveries,
     ) -> Result<u64, SolverError>;
+    /// The velocity-Verlet close of the last step (see [`super::coupling`]), for a
+    /// model that takes it: the piston's end speed is corrected to `speed` (m/s) and
+    /// each chamber does the work of the change of its face pressure over the step,
+    /// (p_end − p_start)·A·`work_length` (`work_length`, m: half the step times the
+    /// piston's mean speed over the correction), so the energy books stay closed.
+    /// Returns whether the model took it; the default does not, and the coupling of
+    /// that model stays of the first order in time.
+    fn close_step(
+        &mut self,
+        _t: f64,
+        _work_length: f64,
+        _speed: f64,
+    ) -> Result<bool, SolverError> {
+        Ok(false)
+    }
     /// A snapshot of both chambers for the dashboard.
     fn frame(&self, t: f64, piston_position: f64) -> FieldFrame;
     /// (drive, cushion) totals.

@@ -10,6 +10,7 @@ use super::budget::{Meter, RunBudget};
 use super::chambers::GasState;
 use super::chambers::{Delivery, FieldChambers, PistonMotion, PortDeliveries};
 use super::control::{Controller, Trigger};
+use super::coupling::{close_step, LastStep};
 use super::integrate::{locate_root, Dense, Integrator, StepError, Tolerances};
 use super::launcher::{ix, Launcher, Piston, Snapshot, N};
 use super::metrics::{Phase, Recorder};
@@ -477,6 +478,7 @@ pub fn simulate_with(
     let mut frames = FrameLog::new(case, &chambers);
     frames.capture(&chambers, 0.0, 0.0, &mut run.meter)?;
     let mut next_progress = 0.0;
+    let mut last_step: Option<LastStep> = None;
     while it.t < t_end {
         match &mut chambers {
             Chambers::Lumped => {
@@ -489,11 +491,22 @@ pub fn simulate_with(
             }
             Chambers::Field(field) => {
                 let t0 = it.t;
-                let until = run.next_stop(t0).min(t0 + field.max_dt());
+                // `y0` as the last step ended (the deliveries count from it), `start`
+                // after its second-order close (see [`super::coupling`]).
                 let y0 = it.y;
-                run.launcher.field = Some(field.view());
-                it.restart(&run.launcher, t0, y0);
-                run.advance(&mut it, until, hooks)?;
+                let mut start = y0;
+                if let Some(last) = last_step.take() {
+                    close_step(&mut run.launcher, field.as_mut(), &last, t0, &mut start)?;
+                }
+                let until = run.next_stop(t0).min(t0 + field.max_dt());
+                let view = field.view();
+                run.launcher.field = Some(view);
+                it.restart(&run.launcher, t0, start);
+                let fired = run.advance(&mut it, until, hooks)?;
+                last_step = (!fired).then_some(LastStep {
+                    view,
+                    dt: it.t - t0,
+                });
                 let y1 = it.y;
                 let delivered = |m: usize, e: usize| Delivery {
                     mass: y1[m] - y0[m],
@@ -505,9 +518,9 @@ pub fn simulate_with(
                     rv2: delivered(ix::RV2_MASS, ix::RV2_ENERGY),
                 };
                 let motion = PistonMotion {
-                    x0: y0[ix::X],
+                    x0: start[ix::X],
                     x1: y1[ix::X],
-                    v0: y0[ix::V],
+                    v0: start[ix::V],
                     v1: y1[ix::V],
                 };
                 run.cell_updates += field.advance(t0, it.t - t0, &motion, &deliveries)?;

@@ -10,6 +10,7 @@ pub mod axisym;
 pub mod batch;
 pub mod budget;
 pub mod chambers;
+pub mod coupling;
 pub mod control;
 pub mod converge;
 pub mod driver;

@@ -270,6 +270,12 @@ impl FieldChambers for AxisymChambers {
         Ok(drive_updates? + cushion_updates?)
     }
 
+    fn close_step(&mut self, t: f64, work_length: f64, speed: f64) -> Result<bool, SolverError> {
+        self.drive.close_piston_work(t, work_length, speed)?;
+        self.cushion.close_piston_work(t, work_length, speed)?;
+        Ok(true)
+    }
+
     fn frame(&self, t: f64, piston_position: f64) -> FieldFrame {
         FieldFrame {
             t,

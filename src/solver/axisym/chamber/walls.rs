@@ -3,6 +3,11 @@
 use super::{Chamber, PistonEnd};
 use crate::solver::axisym::euler::{Conserved, Primitive};
 use crate::solver::axisym::muscl::{HI, LO};
+use crate::solver::SolverError;
+
+/// Least fraction of its internal energy a piston-face cell keeps through
+/// [`Chamber::close_piston_work`].
+pub const MIN_KEPT_INTERNAL: f64 = 0.5;
 
 impl Chamber {
     /// Gas speed into the piston relative to it (m/s), for the wall problem.
@@ -30,6 +35,45 @@ impl Chamber {
             .map(|ir| self.piston_ring_pressure(ir, self.piston_speed) * self.ring_area[ir])
             .sum();
         force / self.ring_area.iter().sum::<f64>()
+    }
+
+    /// The velocity-Verlet close of a coupling step (second order in time): the piston
+    /// force the mechanics held at the step's start pressure is replaced by the mean of
+    /// the start and end pressures, so the gas does the matching extra work on the
+    /// piston. Each ring's piston-face cell gains `±(p₁ − p₀)·a·work_length`, with p₀
+    /// the ring's frozen start pressure, p₁ its wall pressure now and `work_length`
+    /// (m) half the step times the piston's mean speed over the kick, the sign that of
+    /// the work the gas receives (the cushion, whose piston is its low end, gains when
+    /// the piston moves +z). A cell keeps at least [`MIN_KEPT_INTERNAL`] of its
+    /// internal energy (the rest of the work is not taken; never met in the studies).
+    /// Then the piston's speed is set to `speed` (m/s, its corrected end speed) and the
+    /// primitives recomputed. Returns the energy added (J).
+    pub fn close_piston_work(
+        &mut self,
+        t: f64,
+        work_length: f64,
+        speed: f64,
+    ) -> Result<f64, SolverError> {
+        let sign = match self.piston_end {
+            PistonEnd::High => -1.0,
+            PistonEnd::Low => 1.0,
+        };
+        let (row, dz) = (self.piston_row(), self.dz());
+        let mut added = 0.0;
+        for ir in 0..self.nr {
+            let p1 = self.piston_ring_pressure(ir, self.piston_speed);
+            let p0 = self.frozen_piston.get(ir).copied().unwrap_or(p1);
+            let work = sign * (p1 - p0) * self.ring_area[ir] * work_length;
+            let volume = self.cell_volume(ir, dz);
+            let idx = row * self.nr + ir;
+            let internal = self.sides.view().primitive(idx).p / (self.gas.gamma - 1.0) * volume;
+            let work = work.max(-(1.0 - MIN_KEPT_INTERNAL) * internal);
+            self.cons[idx][3] += work / volume;
+            added += work;
+        }
+        self.piston_speed = speed;
+        self.refresh::<true>(t)?;
+        Ok(added)
     }
 
     /// The state cell `idx` presents at its low (`LO`) or high (`HI`) face in the

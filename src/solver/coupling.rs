@@ -1,0 +1,75 @@
+//! The second-order (velocity-Verlet) coupling of a field model with the launcher.
+//!
+//! Over a coupling step the driver holds the chambers' view (the piston-face pressures,
+//! the ports' states) at the step's start: the launcher's ODE then moves the piston as
+//! the half kick and the drift of a kick–drift–kick step do (x₁ = x₀ + v₀Δt + ½a₀Δt²,
+//! the face speed the gas sees over the step is v₀ + ½a₀Δt on average), and the gas
+//! is advanced with the piston on that path, with no extrapolated pressure in it.
+//! Left so, the end speed and the ports' deliveries are of the first order in Δt (the
+//! force and the flows lag through the step). [`close_step`] is the second half kick,
+//! read from the gas after its step: at the start of the next step the piston's speed
+//! gets ½Δt (a(end view) − a(start view)), each port's flow the trapezoid's
+//! ½Δt (ṁ(end) − ṁ(start)) (on the receiver and the ports' books at once, into the
+//! chamber with the next step's delivery), and the model does the matching piston work
+//! ([`FieldChambers::close_step`]), so the energy books stay closed. Both differences
+//! are taken at the step's end state (time, valve openings, position, speed), so they
+//! hold only the change of the gas over the step.
+//!
+//! A step is closed so only when no event cut it short (a release changes the reduced
+//! mass, a reversal or a stop is located on the speed the correction would change) and
+//! the correction does not move the speed across zero: such a step keeps its first-
+//! order end, one step's O(Δt²) error.
+
+use super::chambers::{ChambersView, FieldChambers};
+use super::launcher::{ix, Launcher, N};
+use super::SolverError;
+
+/// What [`close_step`] needs of the step before: the view it held, and its length (s).
+#[derive(Debug, Clone, Copy)]
+pub struct LastStep {
+    pub view: ChambersView,
+    pub dt: f64,
+}
+
+/// Close the last step at (t, y) (y: the launcher's state the step ended in), as the
+/// module says: `y`'s speed, receiver mass and port books are corrected in place when
+/// the model takes the close. Returns whether it did.
+pub fn close_step(
+    launcher: &mut Launcher,
+    field: &mut dyn FieldChambers,
+    last: &LastStep,
+    t: f64,
+    y: &mut [f64; N],
+) -> Result<bool, SolverError> {
+    if std::env::var_os("CATAPULT_FIRST_ORDER").is_some() {
+        return Ok(false); // TEMPORARY A/B switch, removed before the hand-back
+    }
+    let end_view = field.view();
+    let held = launcher.field;
+    launcher.field = Some(last.view);
+    let start = launcher.snapshot(t, y);
+    launcher.field = Some(end_view);
+    let end = launcher.snapshot(t, y);
+    launcher.field = held;
+    let half = 0.5 * last.dt;
+    let v = y[ix::V];
+    let dv = half * (end.acceleration - start.acceleration);
+    let speed = v + dv;
+    if !(speed.is_finite() && dv.is_finite()) || v * speed < 0.0 {
+        return Ok(false);
+    }
+    if !field.close_step(t, half * (v + 0.5 * dv), speed)? {
+        return Ok(false);
+    }
+    let trapezoid = |a: f64, b: f64| half * (b - a);
+    let supply = trapezoid(start.mdot_supply, end.mdot_supply);
+    y[ix::V] = speed;
+    y[ix::RECEIVER_MASS] -= supply;
+    y[ix::SUPPLY_MASS] += supply;
+    y[ix::SUPPLY_ENERGY] += trapezoid(start.hdot_supply, end.hdot_supply);
+    y[ix::RV1_MASS] += trapezoid(start.mdot_rv1, end.mdot_rv1);
+    y[ix::RV1_ENERGY] += trapezoid(start.hdot_rv1, end.hdot_rv1);
+    y[ix::RV2_MASS] += trapezoid(start.mdot_rv2, end.mdot_rv2);
+    y[ix::RV2_ENERGY] += trapezoid(start.hdot_rv2, end.hdot_rv2);
+    Ok(true)
+}

@@ -99,12 +99,7 @@ pub trait FieldChambers: Send {
     /// piston's mean speed over the correction), so the energy books stay closed.
     /// Returns whether the model took it; the default does not, and the coupling of
     /// that model stays of the first order in time.
-    fn close_step(
-        &mut self,
-        _t: f64,
-        _work_length: f64,
-        _speed: f64,
-    ) -> Result<bool, SolverError> {
+    fn close_step(&mut self, _t: f64, _work_length: f64, _speed: f64) -> Result<bool, SolverError> {
         Ok(false)
     }
     /// A snapshot of both chambers for the dashboard.

@@ -61,15 +61,54 @@ pub fn close_step(
     if !field.close_step(t, half * (v + 0.5 * dv), speed)? {
         return Ok(false);
     }
-    let trapezoid = |a: f64, b: f64| half * (b - a);
-    let supply = trapezoid(start.mdot_supply, end.mdot_supply);
     y[ix::V] = speed;
-    y[ix::RECEIVER_MASS] -= supply;
-    y[ix::SUPPLY_MASS] += supply;
-    y[ix::SUPPLY_ENERGY] += trapezoid(start.hdot_supply, end.hdot_supply);
-    y[ix::RV1_MASS] += trapezoid(start.mdot_rv1, end.mdot_rv1);
-    y[ix::RV1_ENERGY] += trapezoid(start.hdot_rv1, end.hdot_rv1);
-    y[ix::RV2_MASS] += trapezoid(start.mdot_rv2, end.mdot_rv2);
-    y[ix::RV2_ENERGY] += trapezoid(start.hdot_rv2, end.hdot_rv2);
+    let supply = port_close(
+        half,
+        (start.mdot_supply, start.hdot_supply),
+        (end.mdot_supply, end.hdot_supply),
+    );
+    y[ix::RECEIVER_MASS] -= supply.0;
+    y[ix::SUPPLY_MASS] += supply.0;
+    y[ix::SUPPLY_ENERGY] += supply.1;
+    let rv1 = port_close(
+        half,
+        (start.mdot_rv1, start.hdot_rv1),
+        (end.mdot_rv1, end.hdot_rv1),
+    );
+    y[ix::RV1_MASS] += rv1.0;
+    y[ix::RV1_ENERGY] += rv1.1;
+    let rv2 = port_close(
+        half,
+        (start.mdot_rv2, start.hdot_rv2),
+        (end.mdot_rv2, end.hdot_rv2),
+    );
+    y[ix::RV2_MASS] += rv2.0;
+    y[ix::RV2_ENERGY] += rv2.1;
     Ok(true)
+}
+
+/// Largest port close ([`port_close`]) against the step's own delivery (–).
+pub const MAX_PORT_CLOSE: f64 = 0.5;
+
+/// A port's trapezoid close over a step of `2·half` (s): the mass (kg) and enthalpy (J)
+/// ½Δt (ṁ₁ − ṁ₀), ½Δt (Ḣ₁ − Ḣ₀) from its flow (ṁ, Ḣ) at the start and the end view.
+/// None when the flow reverses over the step (a mass and an enthalpy of different
+/// upstream states would be deposited together), and at most [`MAX_PORT_CLOSE`] of
+/// the step's own delivery (a flow that changes so much within one step, as through
+/// the squeeze film, is not resolved by it anyway).
+fn port_close(half: f64, start: (f64, f64), end: (f64, f64)) -> (f64, f64) {
+    if std::env::var_os("CATAPULT_NO_PORT_CLOSE").is_some() {
+        return (0.0, 0.0); // TEMPORARY A/B switch
+    }
+    if start.0 * end.0 <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let (mass, enthalpy) = (half * (end.0 - start.0), half * (end.1 - start.1));
+    let bound = MAX_PORT_CLOSE * (2.0 * half * start.0).abs();
+    let scale = if mass.abs() > bound {
+        bound / mass.abs()
+    } else {
+        1.0
+    };
+    (scale * mass, scale * enthalpy)
 }

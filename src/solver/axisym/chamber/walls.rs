@@ -5,9 +5,9 @@ use crate::solver::axisym::euler::{Conserved, Primitive};
 use crate::solver::axisym::muscl::{HI, LO};
 use crate::solver::SolverError;
 
-/// Least fraction of its internal energy a piston-face cell keeps through
+/// Largest fraction of its internal energy a piston-row cell gives up to
 /// [`Chamber::close_piston_work`].
-pub const MIN_KEPT_INTERNAL: f64 = 0.5;
+pub const MAX_CLOSE_FRACTION: f64 = 0.1;
 
 impl Chamber {
     /// Gas speed into the piston relative to it (m/s), for the wall problem.
@@ -40,14 +40,16 @@ impl Chamber {
     /// The velocity-Verlet close of a coupling step (second order in time): the piston
     /// force the mechanics held at the step's start pressure is replaced by the mean of
     /// the start and end pressures, so the gas does the matching extra work on the
-    /// piston. Each ring's piston-face cell gains `±(p₁ − p₀)·a·work_length`, with p₀
-    /// the ring's frozen start pressure, p₁ its wall pressure now and `work_length`
-    /// (m) half the step times the piston's mean speed over the kick, the sign that of
-    /// the work the gas receives (the cushion, whose piston is its low end, gains when
-    /// the piston moves +z). A cell keeps at least [`MIN_KEPT_INTERNAL`] of its
-    /// internal energy (the rest of the work is not taken; never met in the studies).
-    /// Then the piston's speed is set to `speed` (m/s, its corrected end speed) and the
-    /// primitives recomputed. Returns the energy added (J).
+    /// piston: `Σ ±(p₁ − p₀)·a·work_length` over the rings, with p₀ a ring's frozen
+    /// start pressure, p₁ its wall pressure now and `work_length` (m) half the step
+    /// times the piston's mean speed over the kick, the sign that of the work the gas
+    /// receives (the cushion, whose piston is its low end, gains when the piston moves
+    /// +z). The work goes into the piston row's cells in proportion to their internal
+    /// energy, so each loses the same fraction when it is taken, at most
+    /// [`MAX_CLOSE_FRACTION`] (a cell by a receding piston in a squeeze film holds
+    /// little energy; beyond the bound the work is not taken, never met in the
+    /// studies). Then the piston's speed is set to `speed` (m/s, its corrected end
+    /// speed) and the primitives recomputed. Returns the energy added (J).
     pub fn close_piston_work(
         &mut self,
         t: f64,
@@ -58,18 +60,26 @@ impl Chamber {
             PistonEnd::High => -1.0,
             PistonEnd::Low => 1.0,
         };
-        let (row, dz) = (self.piston_row(), self.dz());
-        let mut added = 0.0;
-        for ir in 0..self.nr {
+        let (row, dz, nr) = (self.piston_row(), self.dz(), self.nr);
+        let mut work = 0.0;
+        let mut internal = 0.0;
+        for ir in 0..nr {
             let p1 = self.piston_ring_pressure(ir, self.piston_speed);
             let p0 = self.frozen_piston.get(ir).copied().unwrap_or(p1);
-            let work = sign * (p1 - p0) * self.ring_area[ir] * work_length;
-            let volume = self.cell_volume(ir, dz);
-            let idx = row * self.nr + ir;
-            let internal = self.sides.view().primitive(idx).p / (self.gas.gamma - 1.0) * volume;
-            let work = work.max(-(1.0 - MIN_KEPT_INTERNAL) * internal);
-            self.cons[idx][3] += work / volume;
-            added += work;
+            work += sign * (p1 - p0) * self.ring_area[ir] * work_length;
+            let p = self.sides.view().primitive(row * nr + ir).p;
+            internal += p / (self.gas.gamma - 1.0) * self.cell_volume(ir, dz);
+        }
+        let fraction = (work / internal).max(-MAX_CLOSE_FRACTION);
+        let mut added = 0.0;
+        if fraction.is_finite() {
+            for ir in 0..nr {
+                let idx = row * nr + ir;
+                let p = self.sides.view().primitive(idx).p;
+                let gain = fraction * p / (self.gas.gamma - 1.0);
+                self.cons[idx][3] += gain;
+                added += gain * self.cell_volume(ir, dz);
+            }
         }
         self.piston_speed = speed;
         self.refresh::<true>(t)?;

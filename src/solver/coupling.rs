@@ -8,12 +8,20 @@
 //! Left so, the end speed and the ports' deliveries are of the first order in Δt (the
 //! force and the flows lag through the step). [`close_step`] is the second half kick,
 //! read from the gas after its step: at the start of the next step the piston's speed
-//! gets ½Δt (a(end view) − a(start view)), each port's flow the trapezoid's
-//! ½Δt (ṁ(end) − ṁ(start)) (on the receiver and the ports' books at once, into the
+//! gets ½Δt (a(end view) − a(start view)), the supply's flow the trapezoid's
+//! ½Δt (ṁ(end) − ṁ(start)) (on the receiver and the supply's books at once, into the
 //! chamber with the next step's delivery), and the model does the matching piston work
 //! ([`FieldChambers::close_step`]), so the energy books stay closed. Both differences
 //! are taken at the step's end state (time, valve openings, position, speed), so they
 //! hold only the change of the gas over the step.
+//!
+//! The relief valves' flows are not closed so. They vent to the atmosphere, and near
+//! a small pressure difference the orifice law is stiff (ṁ ∝ √Δp): measured on
+//! `examples/damper-issue-14.json` at 10 × 20 mm, RV2's flow read at the start and at
+//! the end of one step differs by up to 25× (−0.01 against −0.28 kg/s), in a pattern
+//! that repeats every few steps; the trapezoid of such a pair is no better than
+//! either end, and closing RV1 and RV2 with it drove the reference case's squeeze film
+//! to vacuum on 20 and 40 radial cells.
 //!
 //! A step is closed so only when no event cut it short (a release changes the reduced
 //! mass, a reversal or a stop is located on the speed the correction would change) and
@@ -70,20 +78,6 @@ pub fn close_step(
     y[ix::RECEIVER_MASS] -= supply.0;
     y[ix::SUPPLY_MASS] += supply.0;
     y[ix::SUPPLY_ENERGY] += supply.1;
-    let rv1 = port_close(
-        half,
-        (start.mdot_rv1, start.hdot_rv1),
-        (end.mdot_rv1, end.hdot_rv1),
-    );
-    y[ix::RV1_MASS] += rv1.0;
-    y[ix::RV1_ENERGY] += rv1.1;
-    let rv2 = port_close(
-        half,
-        (start.mdot_rv2, start.hdot_rv2),
-        (end.mdot_rv2, end.hdot_rv2),
-    );
-    y[ix::RV2_MASS] += rv2.0;
-    y[ix::RV2_ENERGY] += rv2.1;
     Ok(true)
 }
 
@@ -97,9 +91,6 @@ pub const MAX_PORT_CLOSE: f64 = 0.5;
 /// the step's own delivery (a flow that changes so much within one step, as through
 /// the squeeze film, is not resolved by it anyway).
 fn port_close(half: f64, start: (f64, f64), end: (f64, f64)) -> (f64, f64) {
-    if std::env::var_os("CATAPULT_NO_PORT_CLOSE").is_some() {
-        return (0.0, 0.0); // TEMPORARY A/B switch
-    }
     if start.0 * end.0 <= 0.0 {
         return (0.0, 0.0);
     }

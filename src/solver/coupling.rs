@@ -26,7 +26,11 @@
 //! A step is closed so only when no event cut it short (a release changes the reduced
 //! mass, a reversal or a stop is located on the speed the correction would change) and
 //! the correction does not move the speed across zero: such a step keeps its first-
-//! order end, one step's O(Δt²) error.
+//! order end, one step's O(Δt²) error. Nor while the piston is in contact with an end
+//! stop: there the stiff stop spring, which the ODE integrates itself, sets the
+//! motion, and the squeeze film between piston and cover is close to vacuum on the
+//! rebound; closed there, the reference case's film went non-physical on 20 radial
+//! cells (measured). The contact stays of the first order in time.
 
 use super::chambers::{ChambersView, FieldChambers};
 use super::launcher::{ix, Launcher, N};
@@ -49,8 +53,8 @@ pub fn close_step(
     t: f64,
     y: &mut [f64; N],
 ) -> Result<bool, SolverError> {
-    if std::env::var_os("CATAPULT_FIRST_ORDER").is_some() {
-        return Ok(false); // TEMPORARY A/B switch, removed before the hand-back
+    if launcher.mode.contact.is_some() {
+        return Ok(false);
     }
     let end_view = field.view();
     let held = launcher.field;

@@ -12,6 +12,7 @@ pub mod budget;
 pub mod chambers;
 pub mod control;
 pub mod converge;
+pub mod coupling;
 pub mod driver;
 pub mod integrate;
 pub mod launcher;

@@ -19,14 +19,22 @@
 //!    thickness only. A robust design's constraints are modelled per scenario
 //!    ([`super::problem::Score::parts`]). A local run ends when it converges, or when
 //!    it stalls: `stall` fresh evaluations without a significant gain (objective by
-//!    10⁻⁴ relative, violation by 1%), or `room` fresh evaluations in all. The search goes back to 2
+//!    10⁻⁴ relative, violation by 1%), or `room` fresh evaluations in all; on a problem
+//!    without scenarios also when it has found no feasible design after its deadline
+//!    (`8 (n + 1)` fresh evaluations, [`Plan::deadline`]). The search goes back to 2
 //!    until the budget is used up but for a quarter.
-//! 4. The polish from the best design found, to its own convergence or the end of the
+//! 4. Restoration, while no design is feasible (a problem without scenarios): from each
+//!    exploring run's own best, best first and distinct by `radius`, a restoring run
+//!    (Nelder–Mead) with the same stall window and deadline, until one finds a feasible
+//!    design. A thin sheet behind a cliff (the bounce-back jumps where the impact speed
+//!    falls below its limit) is met by several runs at several places on the cliff; the
+//!    best of them is not always the one next to the feasible slit.
+//! 5. The polish from the best design found, to its own convergence or the end of the
 //!    budget (no stall window: an augmented-Lagrangian run approaches the constraint from
 //!    outside, which Deb's rules do not count as progress): see [`run_with_models`] for
 //!    which runs (a model run then the study's own method from a feasible best,
 //!    Nelder–Mead then the own method from an infeasible one).
-//! 5. A polish that converges before the budget ends hands the rest back: back to 2 with
+//! 6. A polish that converges before the budget ends hands the rest back: back to 2 with
 //!    a quarter of what is left kept for the next polish, until the budget is used up or
 //!    a round asks for no new design.
 //!
@@ -34,7 +42,7 @@
 //! hundred designs tries several basins; the first run starts from the best sample, so a
 //! single-basin problem is solved as fast as by the local method alone.
 
-use super::problem::Session;
+use super::problem::{Score, Session};
 use super::sweep::{unit_points, SweepKind};
 use std::cmp::Ordering;
 
@@ -53,6 +61,9 @@ pub struct Plan {
     pub radius: f64,
     /// Evaluations kept for the final polish from the best design.
     pub polish: usize,
+    /// Fresh evaluations after which a run that has found no feasible design ends
+    /// (exploring and restoring runs of a problem without scenarios).
+    pub deadline: usize,
 }
 
 impl Plan {
@@ -75,8 +86,23 @@ impl Plan {
             room: (budget / 3).max(stall),
             radius: 0.1,
             polish: budget / 4,
+            deadline: DEADLINE_PER_VERTEX * (session.dimension() + 1),
         }
     }
+}
+
+/// A run's deadline per vertex of a simplex (`n + 1` designs): measured on the benchmark
+/// set, the exploring runs that reach the feasible set do so within 1 to 36 fresh
+/// designs; those that do not crawl on for 40 to 90 at a violation that never reaches 0.
+pub const DEADLINE_PER_VERTEX: usize = 8;
+
+/// Whether the problem has no scenarios (judged by its first scored design). A robust
+/// problem's feasible set (every scenario at once) is reached by long runs whose
+/// violation falls slowly but steadily: it keeps the runs without a deadline.
+fn nominal(session: &Session) -> bool {
+    session
+        .score_one(&session.initial_unit())
+        .is_ok_and(|s| s.parts.is_empty())
 }
 
 /// Smallest radius tried before the search gives up looking for new starts.
@@ -123,12 +149,14 @@ fn next_start(
 }
 
 /// Run `explore` from successive starts until the budget is used up but for the polish
-/// (or a cancel), then `polish` from the best design found.
+/// (or a cancel), `restore` from their ends while nothing is feasible, then `polish` from
+/// the best design found.
 pub fn run(
     session: &Session,
     plan: &Plan,
     explore: &dyn Fn(&Session) -> Result<(), String>,
     polish: &dyn Fn(&Session) -> Result<(), String>,
+    restore: &dyn Fn(&Session) -> Result<(), String>,
 ) -> Result<(), String> {
     let mut points = vec![session.initial_unit()];
     points.extend(unit_points(
@@ -146,6 +174,10 @@ pub fn run(
         .map(|z| session.unit_of(&session.design_at(z)))
         .collect();
     let mut taken: Vec<Vec<f64>> = Vec::new();
+    // Every exploring run's own best, for the restoration below.
+    let mut ends: Vec<(Vec<f64>, Score)> = Vec::new();
+    // Deadlines and restoration for a problem without scenarios (see [`Plan::deadline`]).
+    let deadline = nominal(session).then_some(plan.deadline);
     // A polish that converges before the budget ends leaves designs over: they go to
     // another round of exploring runs (from starts not taken yet) and another polish.
     let mut polish_share = plan.polish;
@@ -159,11 +191,42 @@ pub fn run(
             taken.push(start.clone());
             let room = plan.room.min(explore_until - session.evaluations());
             session.begin_local(start, plan.stall, room);
+            if let Some(deadline) = deadline {
+                session.set_deadline(deadline);
+            }
             let outcome = explore(session);
+            if let Some(best) = session.best_unit() {
+                ends.push(best);
+            }
             if let Some(end) = session.end_local() {
                 taken.push(end);
             }
             outcome?;
+        }
+        // Restoration while nothing is feasible: from each run's end, best first
+        // (distinct by `radius`), a run of `restore` with the exploring runs' stall
+        // window and deadline, until one finds a feasible design.
+        if let Some(deadline) = deadline {
+            ends.sort_by(|a, b| a.1.deb_cmp(&b.1));
+            let mut tried: Vec<Vec<f64>> = Vec::new();
+            for (z, _) in ends.clone() {
+                let found = session.best_unit().is_some_and(|(_, s)| s.feasible());
+                if found || session.finished() {
+                    break;
+                }
+                if tried.iter().any(|t| distance(t, &z) < plan.radius) {
+                    continue;
+                }
+                tried.push(z.clone());
+                let room = session
+                    .max_evaluations()
+                    .saturating_sub(session.evaluations());
+                session.begin_local(z, plan.stall, room);
+                session.set_deadline(deadline);
+                let outcome = restore(session);
+                session.end_local();
+                outcome?;
+            }
         }
         // The polish: a run from the best design found to its convergence or the budget.
         if let (false, Some((best, _))) = (session.finished(), session.best_unit()) {
@@ -216,5 +279,9 @@ pub fn run_with_models(
         }
         own(s)
     };
-    run(session, plan, &explore, &polish)
+    let restoring = |s: &Session| match constrained(s) {
+        true => restore(s),
+        false => Ok(()),
+    };
+    run(session, plan, &explore, &polish, &restoring)
 }

@@ -168,6 +168,11 @@ struct LocalRun {
     /// Most fresh evaluations of the run.
     room: usize,
     stalled: bool,
+    /// Fresh evaluations after which a run that has found no feasible design ends
+    /// ([`Session::set_deadline`]; `usize::MAX` = none).
+    deadline: usize,
+    /// Fresh evaluations of the run so far.
+    used: usize,
 }
 
 /// Relative objective gain (or violation drop) that counts as progress of a local run.
@@ -203,8 +208,13 @@ impl LocalRun {
         }
         if fresh {
             self.room = self.room.saturating_sub(1);
+            self.used += 1;
             self.since = if progress { 0 } else { self.since + 1 };
-            if self.since >= self.stall || self.room == 0 {
+            // A run still without a feasible design at its deadline is not going to
+            // reach the feasible set: the budget is worth more at another start.
+            let hopeless = self.used >= self.deadline
+                && !self.best.as_ref().is_some_and(|(_, b)| b.feasible());
+            if self.since >= self.stall || self.room == 0 || hopeless {
                 self.stalled = true;
             }
         }
@@ -373,7 +383,17 @@ impl<'a> Session<'a> {
             since: 0,
             room: room.max(1),
             stalled: false,
+            deadline: usize::MAX,
+            used: 0,
         });
+    }
+
+    /// End the current local run ([`Stop::Stalled`]) once it has scored `deadline` fresh
+    /// designs without finding a feasible one (a run that has found one goes on).
+    pub fn set_deadline(&self, deadline: usize) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.deadline = deadline.max(1);
+        }
     }
 
     /// End the local run; its best design in unit coordinates (None when it asked for

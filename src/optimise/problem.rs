@@ -581,6 +581,55 @@ mod tests {
         assert_eq!(Score::failure(1).violation(), f64::INFINITY);
     }
 
+    /// Feasible where `x₀ ≥ 0.5` (a unit box).
+    struct HalfPlane;
+
+    impl Problem for HalfPlane {
+        fn bounds(&self) -> &[Bounds] {
+            const B: [Bounds; 2] = [Bounds {
+                lower: 0.0,
+                upper: 1.0,
+            }; 2];
+            &B
+        }
+        fn initial(&self) -> Vec<f64> {
+            vec![0.1, 0.1]
+        }
+        fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score> {
+            designs
+                .iter()
+                .map(|d| Score {
+                    objective: d[0] + d[1],
+                    constraints: vec![0.5 - d[0]],
+                    failed: false,
+                    parts: Vec::new(),
+                })
+                .collect()
+        }
+    }
+
+    #[test]
+    fn a_local_run_without_a_feasible_design_ends_at_its_deadline() {
+        let s = Session::new(&HalfPlane, 100, None);
+        s.begin_local(vec![0.1, 0.1], usize::MAX, 100);
+        s.set_deadline(3);
+        // Three fresh infeasible designs (each a gain: the violation falls) are scored...
+        for x in [0.1, 0.2, 0.3] {
+            assert!(s.score_one(&[x, 0.0]).is_ok(), "{x}");
+        }
+        // ...and the fourth is refused: the run has stalled, memo hits still answer.
+        assert_eq!(s.score_one(&[0.4, 0.0]), Err(Stop::Stalled));
+        assert!(s.score_one(&[0.2, 0.0]).is_ok());
+        assert_eq!(s.end_local(), Some(vec![0.3, 0.0]));
+        // A run that has found a feasible design goes on past the deadline.
+        s.begin_local(vec![0.6, 0.0], usize::MAX, 100);
+        s.set_deadline(3);
+        for x in [0.6, 0.7, 0.8, 0.9, 1.0] {
+            assert!(s.score_one(&[x, 0.5]).is_ok(), "{x}");
+        }
+        assert_eq!(s.evaluations(), 8);
+    }
+
     #[test]
     fn cancel_stops_new_designs() {
         let p = sphere();

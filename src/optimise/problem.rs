@@ -168,6 +168,11 @@ struct LocalRun {
     /// Most fresh evaluations of the run.
     room: usize,
     stalled: bool,
+    /// Fresh evaluations after which a run that has found no feasible design ends
+    /// ([`Session::set_deadline`]; `usize::MAX` = none).
+    deadline: usize,
+    /// Fresh evaluations of the run so far.
+    used: usize,
 }
 
 /// Relative objective gain (or violation drop) that counts as progress of a local run.
@@ -203,8 +208,13 @@ impl LocalRun {
         }
         if fresh {
             self.room = self.room.saturating_sub(1);
+            self.used += 1;
             self.since = if progress { 0 } else { self.since + 1 };
-            if self.since >= self.stall || self.room == 0 {
+            // A run still without a feasible design at its deadline is not going to
+            // reach the feasible set: the budget is worth more at another start.
+            let hopeless = self.used >= self.deadline
+                && !self.best.as_ref().is_some_and(|(_, b)| b.feasible());
+            if self.since >= self.stall || self.room == 0 || hopeless {
                 self.stalled = true;
             }
         }
@@ -373,7 +383,17 @@ impl<'a> Session<'a> {
             since: 0,
             room: room.max(1),
             stalled: false,
+            deadline: usize::MAX,
+            used: 0,
         });
+    }
+
+    /// End the current local run ([`Stop::Stalled`]) once it has scored `deadline` fresh
+    /// designs without finding a feasible one (a run that has found one goes on).
+    pub fn set_deadline(&self, deadline: usize) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.deadline = deadline.max(1);
+        }
     }
 
     /// End the local run; its best design in unit coordinates (None when it asked for
@@ -559,6 +579,55 @@ mod tests {
         assert_eq!(infeas(0.1).deb_cmp(&infeas(0.2)), Ordering::Less);
         assert_eq!(infeas(1e9).deb_cmp(&Score::failure(1)), Ordering::Less);
         assert_eq!(Score::failure(1).violation(), f64::INFINITY);
+    }
+
+    /// Feasible where `x₀ ≥ 0.5` (a unit box).
+    struct HalfPlane;
+
+    impl Problem for HalfPlane {
+        fn bounds(&self) -> &[Bounds] {
+            const B: [Bounds; 2] = [Bounds {
+                lower: 0.0,
+                upper: 1.0,
+            }; 2];
+            &B
+        }
+        fn initial(&self) -> Vec<f64> {
+            vec![0.1, 0.1]
+        }
+        fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score> {
+            designs
+                .iter()
+                .map(|d| Score {
+                    objective: d[0] + d[1],
+                    constraints: vec![0.5 - d[0]],
+                    failed: false,
+                    parts: Vec::new(),
+                })
+                .collect()
+        }
+    }
+
+    #[test]
+    fn a_local_run_without_a_feasible_design_ends_at_its_deadline() {
+        let s = Session::new(&HalfPlane, 100, None);
+        s.begin_local(vec![0.1, 0.1], usize::MAX, 100);
+        s.set_deadline(3);
+        // Three fresh infeasible designs (each a gain: the violation falls) are scored...
+        for x in [0.1, 0.2, 0.3] {
+            assert!(s.score_one(&[x, 0.0]).is_ok(), "{x}");
+        }
+        // ...and the fourth is refused: the run has stalled, memo hits still answer.
+        assert_eq!(s.score_one(&[0.4, 0.0]), Err(Stop::Stalled));
+        assert!(s.score_one(&[0.2, 0.0]).is_ok());
+        assert_eq!(s.end_local(), Some(vec![0.3, 0.0]));
+        // A run that has found a feasible design goes on past the deadline.
+        s.begin_local(vec![0.6, 0.0], usize::MAX, 100);
+        s.set_deadline(3);
+        for x in [0.6, 0.7, 0.8, 0.9, 1.0] {
+            assert!(s.score_one(&[x, 0.5]).is_ok(), "{x}");
+        }
+        assert_eq!(s.evaluations(), 8);
     }
 
     #[test]

@@ -32,6 +32,7 @@ use sqlx::postgres::{PgConnectOptions, PgPoolOptions};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{PgPool, SqlitePool};
 use std::str::FromStr;
+use std::sync::Arc;
 use std::time::Duration;
 
 /// Why the store could not do something.
@@ -116,6 +117,10 @@ pub(crate) enum Pool {
 #[derive(Clone, Debug)]
 pub struct Store {
     pool: Pool,
+    /// For an in-memory SQLite database, a connection held open beside the pool: the
+    /// database lives as long as one connection to it does, and the pool may close its
+    /// connection (sqlx closes one a cancelled query left in an unknown state).
+    _anchor: Option<Arc<std::sync::Mutex<sqlx::SqliteConnection>>>,
 }
 
 impl Store {
@@ -160,6 +165,7 @@ impl Store {
         sqlx::migrate!("./migrations/postgres").run(&pool).await?;
         Ok(Store {
             pool: Pool::Postgres(pool),
+            _anchor: None,
         })
     }
 
@@ -184,7 +190,14 @@ impl Store {
             .synchronous(SqliteSynchronous::Normal)
             .busy_timeout(Duration::from_secs(30))
             .foreign_keys(true);
-        // An in-memory database lives as long as its one connection: keep that one open.
+        // An in-memory database (sqlx names it, shared-cache, per options) lives as long
+        // as a connection to it: one is held open beside the pool, which keeps its own.
+        let anchor = if memory {
+            let connection = sqlx::ConnectOptions::connect(&options).await?;
+            Some(Arc::new(std::sync::Mutex::new(connection)))
+        } else {
+            None
+        };
         let pool = if memory {
             SqlitePoolOptions::new()
                 .max_connections(1)
@@ -210,6 +223,7 @@ impl Store {
         }
         Ok(Store {
             pool: Pool::Sqlite(pool),
+            _anchor: anchor,
         })
     }
 

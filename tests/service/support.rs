@@ -140,6 +140,12 @@ pub async fn app(configure: impl FnOnce(&mut ServiceConfig)) -> TestApp {
 /// [`app`] with the solver threads running cases through `solve` (a wrapper of the
 /// real solver that counts runs, watches a stop, or fails).
 pub async fn app_with(configure: impl FnOnce(&mut ServiceConfig), solve: Arc<SolveFn>) -> TestApp {
+    // The server's warnings and errors go to the test's captured output (shown when it
+    // fails): a 500's cause is in the log, not in the reply.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter("catapult=warn")
+        .with_test_writer()
+        .try_init();
     let mut config = ServiceConfig::with_database("sqlite::memory:");
     config.workers = Some(2);
     config.token = None;

@@ -87,13 +87,16 @@ submit_case() {
   [ "$code" = 202 ] || fail "submit: $code $(cat "$dir/body")"
   field "['id']"
 }
-runaway_fv=$(submit_case "c['mechanics']['friction_velocity'] = 2e-14")
+# A cover as stiff as 1e18 N/m: its contact period (~1e-8 s) bounds the step. (A
+# friction velocity of 2e-14 m/s was one until the lumped run located the end stop's
+# kink and held the piston tighter on a cover: it now runs in 10 ms.)
+runaway_stiff=$(submit_case "c['mechanics']['end_stop']['stiffness'] = 1e18")
 runaway_gamma=$(submit_case "c['gas']['gamma'] = 5e5")
 neighbour=$(submit_case "c['control']['braking_length'] = 0.74")
-reasons[$runaway_fv]="max_series_samples|max_events|max_steps|max_wall_seconds"
+reasons[$runaway_stiff]="max_series_samples|max_events|max_steps|max_wall_seconds"
 reasons[$runaway_gamma]="max_steps|max_wall_seconds"
 deadline=$((SECONDS + 2 * RUN_SECONDS + 30))
-for id in "$runaway_fv" "$runaway_gamma" "$neighbour"; do
+for id in "$runaway_stiff" "$runaway_gamma" "$neighbour"; do
   while :; do
     rss
     curl -s "$base/api/v1/cases/$id" -o "$dir/body"

@@ -8,7 +8,7 @@
 //! and the study's new driver joins the evaluations in flight. The same on one SQLite
 //! file with two workers (and the in-flight de-duplication on SQLite).
 
-use crate::support::{app_with, slow_case, sweep_study, with_braking_length, Api, Watched};
+use crate::support::{app_with, slow_case, sweep_study, with_braking_length, Api, Remote, Watched};
 use catapult::case::Case;
 use catapult::service::DistributeStudies;
 use catapult::store::{JobKind, NewJob, NewPayload, Store, Suspects};
@@ -399,14 +399,11 @@ async fn workers_run_every_case_once_through_a_sigkill(
         })
         .collect();
     let client = reqwest::Client::new();
-    let health: Value = client
-        .get(format!("{base}/healthz"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let remote = Remote {
+        client: client.clone(),
+        base: base.clone(),
+    };
+    let (_, health) = remote.get_json("/healthz").await;
     assert_eq!(health["workers"], 0, "serve --workers 0 runs no solver");
 
     // Slow cases (≈ 2.3 s each) first, so that every worker is mid-run at the kill and the
@@ -523,23 +520,11 @@ async fn workers_run_every_case_once_through_a_sigkill(
     // Every case ends, succeeded, once; and the study.
     let deadline = Instant::now() + Duration::from_secs(180);
     loop {
-        let page: Value = client
-            .get(format!("{base}/api/v1/cases?limit=100"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let (_, page) = remote.get_json("/api/v1/cases?limit=100").await;
         let items = page["items"].as_array().unwrap();
-        let study: Value = client
-            .get(format!("{base}/api/v1/studies/{study_id}"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let (_, study) = remote
+            .get_json(&format!("/api/v1/studies/{study_id}"))
+            .await;
         if items.iter().all(|i| i["status"] == "succeeded")
             && items.len() == ids.len()
             && study["status"] == "succeeded"

@@ -293,27 +293,57 @@ impl Api for TestServer {
         headers: &[(&str, &str)],
         body: Option<Vec<u8>>,
     ) -> Answer {
-        let method = reqwest::Method::from_bytes(method.as_bytes()).expect("method");
-        let mut request = self.client.request(method, self.url(path));
-        for (name, value) in headers {
-            request = request.header(*name, *value);
-        }
-        if let Some(body) = body {
-            request = request.body(body);
-        }
-        let r = request.send().await.expect("request");
-        let status = r.status().as_u16();
-        let headers = r
-            .headers()
-            .iter()
-            .map(|(n, v)| (n.as_str().to_string(), v.to_str().unwrap_or("").to_string()))
-            .collect();
-        let body = r.bytes().await.expect("body").to_vec();
-        Answer {
-            status,
-            headers,
-            body,
-        }
+        send_to(&self.client, &self.url(path), method, headers, body).await
+    }
+}
+
+/// A server that something else runs (a spawned `catapult serve`), at `base`.
+pub struct Remote {
+    pub client: reqwest::Client,
+    pub base: String,
+}
+
+impl Api for Remote {
+    async fn send(
+        &self,
+        method: &str,
+        path: &str,
+        headers: &[(&str, &str)],
+        body: Option<Vec<u8>>,
+    ) -> Answer {
+        let url = format!("{}{path}", self.base);
+        send_to(&self.client, &url, method, headers, body).await
+    }
+}
+
+/// One request over loopback, its whole answer.
+async fn send_to(
+    client: &reqwest::Client,
+    url: &str,
+    method: &str,
+    headers: &[(&str, &str)],
+    body: Option<Vec<u8>>,
+) -> Answer {
+    let method = reqwest::Method::from_bytes(method.as_bytes()).expect("method");
+    let mut request = client.request(method, url);
+    for (name, value) in headers {
+        request = request.header(*name, *value);
+    }
+    if let Some(body) = body {
+        request = request.body(body);
+    }
+    let r = request.send().await.expect("request");
+    let status = r.status().as_u16();
+    let headers = r
+        .headers()
+        .iter()
+        .map(|(n, v)| (n.as_str().to_string(), v.to_str().unwrap_or("").to_string()))
+        .collect();
+    let body = r.bytes().await.expect("body").to_vec();
+    Answer {
+        status,
+        headers,
+        body,
     }
 }
 

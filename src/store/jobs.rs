@@ -330,35 +330,47 @@ impl Store {
     }
 
     /// A page of jobs of the payload's kind, newest first, and the total matching `status`.
+    ///
+    /// The page's ids are chosen on `jobs` alone, by the index on (kind, created_at,
+    /// arrival) read backward, and only those rows are joined: a planner that believes
+    /// the table small (PostgreSQL before its first analyze of a freshly filled table)
+    /// would otherwise join every job of the kind and sort them all, 5–7 ms for 1 000
+    /// jobs and growing with the table. Each filter is its own statement, so that a
+    /// prepared (generic) plan never holds a `$2 IS NULL OR …` it cannot index.
     pub async fn list<P: Payload>(
         &self,
         status: Option<JobStatus>,
         limit: i64,
         offset: i64,
     ) -> Result<(Vec<Job<P>>, i64), StoreError> {
-        let status = status.map(JobStatus::as_str);
         let kind = P::KIND.as_str();
-        let rows = with_pool!(self, pool => sqlx::query_as(&format!(
-            "SELECT {HEADER_COLUMNS}, {} FROM jobs j {}
-             WHERE j.kind = $1 AND ($2 IS NULL OR j.status = $2)
-             ORDER BY j.created_at DESC, j.{} DESC LIMIT $3 OFFSET $4",
+        let arrival = self.dialect().arrival();
+        let (filter, page_params) = match status {
+            None => ("kind = $1", "LIMIT $2 OFFSET $3"),
+            Some(_) => ("kind = $1 AND status = $2", "LIMIT $3 OFFSET $4"),
+        };
+        let sql = format!(
+            "SELECT {HEADER_COLUMNS}, {} FROM
+               (SELECT id AS page_id, created_at AS page_at, {arrival} AS page_seq FROM jobs
+                WHERE {filter} ORDER BY created_at DESC, {arrival} DESC {page_params}) p
+             JOIN jobs j ON j.id = p.page_id {}
+             ORDER BY p.page_at DESC, p.page_seq DESC",
             P::columns(self.dialect()),
             P::JOIN,
-            self.dialect().arrival()
-        ))
-        .bind(kind)
-        .bind(status)
-        .bind(limit)
-        .bind(offset)
-        .fetch_all(pool)
-        .await?);
-        let total: i64 = with_pool!(self, pool => sqlx::query_scalar(
-            "SELECT COUNT(*) FROM jobs WHERE kind = $1 AND ($2 IS NULL OR status = $2)",
-        )
-        .bind(kind)
-        .bind(status)
-        .fetch_one(pool)
-        .await?);
+        );
+        let count = format!("SELECT COUNT(*) FROM jobs WHERE {filter}");
+        let status = status.map(JobStatus::as_str);
+        let (rows, total) = with_pool!(self, pool => {
+            let mut page = sqlx::query_as(&sql).bind(kind);
+            let mut total = sqlx::query_scalar(&count).bind(kind);
+            if let Some(status) = status {
+                page = page.bind(status);
+                total = total.bind(status);
+            }
+            let rows: Vec<Job<P>> = page.bind(limit).bind(offset).fetch_all(pool).await?;
+            let total: i64 = total.fetch_one(pool).await?;
+            (rows, total)
+        });
         Ok((rows, total))
     }
 

@@ -54,6 +54,82 @@ fn now_ms() -> i64 {
     catapult::store::now_ms()
 }
 
+/// A page of jobs is newest first (ties of one millisecond by arrival), with and without
+/// a status filter, and counts what it filters: the page's ids are chosen on `jobs` alone
+/// and joined after (`Store::list`), on either store.
+async fn pages_are_newest_first_filtered_or_not(store: &Store) {
+    use catapult::store::{CasePayload, JobStatus};
+    let ids: Vec<String> = (0..12).map(|i| format!("page-{i:02}")).collect();
+    for (i, id) in ids.iter().enumerate() {
+        let job = NewJob {
+            id: id.clone(),
+            name: id.clone(),
+            document: "{}".into(),
+            payload: NewPayload::Case {
+                case_hash: format!("hash-{i}"),
+                fidelity: "lumped".into(),
+            },
+        };
+        store.insert(&job, 1000, 100_000).await.expect("insert");
+    }
+    // The claim takes the oldest first: these four are then the running ones.
+    for _ in 0..4 {
+        store
+            .claim(JobKind::Case, "pager", 60_000, 5, Suspects::Exclude)
+            .await
+            .expect("claim")
+            .expect("a queued job");
+    }
+    let page = |rows: Vec<catapult::store::Job<CasePayload>>| -> Vec<String> {
+        rows.into_iter().map(|j| j.header.id).collect()
+    };
+    let (rows, total) = store.list::<CasePayload>(None, 5, 2).await.expect("page");
+    assert_eq!(total, 12);
+    assert_eq!(
+        page(rows),
+        ["page-09", "page-08", "page-07", "page-06", "page-05"]
+    );
+    let (rows, total) = store
+        .list::<CasePayload>(Some(JobStatus::Running), 2, 1)
+        .await
+        .expect("filtered page");
+    assert_eq!(total, 4);
+    assert_eq!(page(rows), ["page-02", "page-01"]);
+    let (rows, total) = store
+        .list::<CasePayload>(Some(JobStatus::Queued), 20, 0)
+        .await
+        .expect("filtered page");
+    assert_eq!(total, 8);
+    assert_eq!(
+        page(rows),
+        ids[4..].iter().rev().cloned().collect::<Vec<_>>()
+    );
+    let (rows, _) = store
+        .list::<CasePayload>(None, 5, 12)
+        .await
+        .expect("past the end");
+    assert!(rows.is_empty());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pages_are_newest_first_on_postgres() {
+    let Some(cluster) = cluster_url() else { return };
+    let store = Store::open(&fresh_database(&cluster).await)
+        .await
+        .expect("open");
+    pages_are_newest_first_filtered_or_not(&store).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pages_are_newest_first_on_sqlite() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("pages.db");
+    let store = Store::open(path.to_str().expect("a UTF-8 path"))
+        .await
+        .expect("open");
+    pages_are_newest_first_filtered_or_not(&store).await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn concurrent_claims_on_postgres_hand_each_job_to_one_owner() {
     let Some(cluster) = cluster_url() else { return };

@@ -174,6 +174,7 @@ pub fn run(
         .map(|z| session.unit_of(&session.design_at(z)))
         .collect();
     let mut taken: Vec<Vec<f64>> = Vec::new();
+    let mut pockets: Vec<f64> = Vec::new();
     // Every exploring run's own best, for the restoration below.
     let mut ends: Vec<(Vec<f64>, Score)> = Vec::new();
     // Deadlines and restoration for a problem without scenarios (see [`Plan::deadline`]).
@@ -189,13 +190,39 @@ pub fn run(
                 break;
             };
             taken.push(start.clone());
-            let room = plan.room.min(explore_until - session.evaluations());
-            session.begin_local(start, plan.stall, room);
+            let mut from = start;
+            if deadline.is_none() {
+                // A robust problem: the run first reaches the nominal feasible set (the
+                // designs robust ones are found from), then goes on robustly from there.
+                let room = plan.room.min(explore_until - session.evaluations());
+                session.begin_local(from.clone(), plan.stall, room);
+                session.set_nominal_view();
+                session.set_deadline(plan.deadline);
+                let outcome = explore(session);
+                let end = session.end_local();
+                outcome?;
+                match end {
+                    Some(end) if !session.finished() => from = end,
+                    _ => break,
+                }
+            }
+            let room = plan
+                .room
+                .min(explore_until.saturating_sub(session.evaluations()));
+            if room == 0 {
+                break;
+            }
+            session.begin_local(from, plan.stall, room);
             if let Some(deadline) = deadline {
                 session.set_deadline(deadline);
             }
+            // A run that comes back to a pocket an earlier run ended in ends there.
+            session.set_known_pockets(pockets.clone(), session.dimension() + 1);
             let outcome = explore(session);
             if let Some(best) = session.best_unit() {
+                if best.1.feasible() {
+                    pockets.push(best.1.objective);
+                }
                 ends.push(best);
             }
             if let Some(end) = session.end_local() {
@@ -223,6 +250,7 @@ pub fn run(
                     .saturating_sub(session.evaluations());
                 session.begin_local(z, plan.stall, room);
                 session.set_deadline(deadline);
+                session.extend_deadline_while_halving();
                 let outcome = restore(session);
                 session.end_local();
                 outcome?;

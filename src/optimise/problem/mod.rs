@@ -6,6 +6,9 @@
 //! step sizes are relative to each variable's range. A design is clamped into the box
 //! before it is scored: nothing outside the bounds is ever evaluated.
 
+mod run;
+
+use run::LocalRun;
 use std::cmp::Ordering;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering as AtomicOrdering};
@@ -100,6 +103,21 @@ impl Score {
         !self.failed && self.violation() == 0.0
     }
 
+    /// A robust design's score at its nominal scenario alone (the first scenario's
+    /// parts); a design without scenarios as it is.
+    pub fn nominal(&self) -> Score {
+        let m = self.constraints.len();
+        if self.parts.len() < m || self.parts.is_empty() {
+            return self.clone();
+        }
+        Score {
+            objective: self.objective,
+            constraints: self.parts[..m].to_vec(),
+            failed: self.failed,
+            parts: Vec::new(),
+        }
+    }
+
     /// Deb's feasibility rules as a total order (smaller is better): a feasible design
     /// beats an infeasible one; two feasible ones compare by objective; two infeasible
     /// ones by their largest violation ([`Score::worst_violation`]), then by the sum.
@@ -155,70 +173,6 @@ struct Ledger {
     index: HashMap<Vec<u64>, usize>,
     stop: Option<Stop>,
     local: Option<LocalRun>,
-}
-
-/// One local run of a multi-start search: its own best, and when it stalls.
-struct LocalRun {
-    /// Best design asked for during the run (memo hits included) and its score.
-    best: Option<(Vec<f64>, Score)>,
-    /// Fresh evaluations without a significant improvement that end the run.
-    stall: usize,
-    /// Fresh evaluations since the last significant improvement.
-    since: usize,
-    /// Most fresh evaluations of the run.
-    room: usize,
-    stalled: bool,
-    /// Fresh evaluations after which a run that has found no feasible design ends
-    /// ([`Session::set_deadline`]; `usize::MAX` = none).
-    deadline: usize,
-    /// Fresh evaluations of the run so far.
-    used: usize,
-}
-
-/// Relative objective gain (or violation drop) that counts as progress of a local run.
-const SIGNIFICANT: f64 = 1e-4;
-
-/// Whether `new` improves on `old` by more than [`SIGNIFICANT`] under Deb's rules.
-fn significant(new: &Score, old: &Score) -> bool {
-    match (new.feasible(), old.feasible()) {
-        (true, false) => true,
-        (false, true) => false,
-        (true, true) => {
-            new.objective < old.objective - SIGNIFICANT * old.objective.abs().max(1e-12)
-        }
-        (false, false) => {
-            new.worst_violation() < old.worst_violation() * (1.0 - SIGNIFICANT * 100.0)
-        }
-    }
-}
-
-impl LocalRun {
-    /// Take note of a design asked for during the run; `fresh` when it was just scored.
-    fn note(&mut self, design: &[f64], score: &Score, fresh: bool) {
-        let improves = match &self.best {
-            None => true,
-            Some((_, best)) => score.deb_cmp(best) == Ordering::Less,
-        };
-        let progress = match &self.best {
-            None => true,
-            Some((_, best)) => significant(score, best),
-        };
-        if improves {
-            self.best = Some((design.to_vec(), score.clone()));
-        }
-        if fresh {
-            self.room = self.room.saturating_sub(1);
-            self.used += 1;
-            self.since = if progress { 0 } else { self.since + 1 };
-            // A run still without a feasible design at its deadline is not going to
-            // reach the feasible set: the budget is worth more at another start.
-            let hopeless = self.used >= self.deadline
-                && !self.best.as_ref().is_some_and(|(_, b)| b.feasible());
-            if self.since >= self.stall || self.room == 0 || hopeless {
-                self.stalled = true;
-            }
-        }
-    }
 }
 
 /// The designs a method has asked for: every distinct design is scored once, at most
@@ -349,7 +303,11 @@ impl<'a> Session<'a> {
                 for d in designs {
                     if let Some(&at) = index.get(&key(d)) {
                         if noted.insert(at) {
-                            local.note(&scored[at].design, &scored[at].score, at >= first_fresh);
+                            let score = match local.nominal {
+                                true => scored[at].score.nominal(),
+                                false => scored[at].score.clone(),
+                            };
+                            local.note(&scored[at].design, &score, at >= first_fresh);
                         }
                     }
                 }
@@ -365,9 +323,16 @@ impl<'a> Session<'a> {
             }
             return Err(Stop::Stalled);
         }
+        let nominal = ledger.local.as_ref().is_some_and(|l| l.nominal);
         Ok(designs
             .iter()
-            .map(|d| ledger.scored[ledger.index[&key(d)]].score.clone())
+            .map(|d| {
+                let score = &ledger.scored[ledger.index[&key(d)]].score;
+                match nominal {
+                    true => score.nominal(),
+                    false => score.clone(),
+                }
+            })
             .collect())
     }
 
@@ -385,7 +350,31 @@ impl<'a> Session<'a> {
             stalled: false,
             deadline: usize::MAX,
             used: 0,
+            known: Vec::new(),
+            revisit: usize::MAX,
+            period: 0,
+            checkpoint: f64::INFINITY,
+            nominal: false,
         });
+    }
+
+    /// Let the current local run see every design at its nominal scenario only
+    /// ([`Score::nominal`]), and end it at its first feasible design (there).
+    pub fn set_nominal_view(&self) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.nominal = true;
+        }
+    }
+
+    /// End the current local run ([`Stop::Stalled`]) once its best is feasible, at the
+    /// level of one of `objectives` (the pockets earlier runs ended in, within
+    /// [`run::SAME_POCKET`] relative) and has not gained significantly for `window` fresh
+    /// designs: the run has come back to a pocket already found.
+    pub fn set_known_pockets(&self, objectives: Vec<f64>, window: usize) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.known = objectives;
+            local.revisit = window.max(1);
+        }
     }
 
     /// End the current local run ([`Stop::Stalled`]) once it has scored `deadline` fresh
@@ -393,6 +382,15 @@ impl<'a> Session<'a> {
     pub fn set_deadline(&self, deadline: usize) {
         if let Some(local) = self.lock().local.as_mut() {
             local.deadline = deadline.max(1);
+        }
+    }
+
+    /// Give the current local run another deadline period each time its largest
+    /// violation has at least halved over the last one (a run converging on the
+    /// feasible set, not crawling toward it).
+    pub fn extend_deadline_while_halving(&self) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.period = local.deadline;
         }
     }
 

@@ -21,12 +21,19 @@
 //!    it stalls: `stall` fresh evaluations without a significant gain (objective by
 //!    10⁻⁴ relative, violation by 1%), or `room` fresh evaluations in all; on a problem
 //!    without scenarios also when it has found no feasible design after its deadline
-//!    (`8 (n + 1)` fresh evaluations, [`Plan::deadline`]). The search goes back to 2
+//!    (`8 (n + 1)` fresh evaluations, [`Plan::deadline`]); and when it comes back to a
+//!    pocket an earlier run ended in (its feasible best within 2·10⁻³ of such a run's
+//!    objective, `n + 1` fresh evaluations without a gain): a sheet may be flat along a
+//!    variable, so two ends far apart in coordinates can be one pocket. On a robust
+//!    problem each run first reaches the nominal feasible set (it sees the designs at
+//!    the nominal scenario only and ends at the first feasible one there, or after
+//!    `8 (n + 1)`), and the robust run goes on from there. The search goes back to 2
 //!    until the budget is used up but for a quarter.
 //! 4. Restoration, while no design is feasible (a problem without scenarios): from each
 //!    exploring run's own best, best first and distinct by `radius`, a restoring run
 //!    (Nelder–Mead) with the same stall window and deadline, until one finds a feasible
-//!    design. A thin sheet behind a cliff (the bounce-back jumps where the impact speed
+//!    design; a restoring run whose violation has at least halved over a deadline
+//!    period gets another period. A thin sheet behind a cliff (the bounce-back jumps where the impact speed
 //!    falls below its limit) is met by several runs at several places on the cliff; the
 //!    best of them is not always the one next to the feasible slit.
 //! 5. The polish from the best design found, to its own convergence or the end of the

@@ -21,12 +21,19 @@
 //!    it stalls: `stall` fresh evaluations without a significant gain (objective by
 //!    10⁻⁴ relative, violation by 1%), or `room` fresh evaluations in all; on a problem
 //!    without scenarios also when it has found no feasible design after its deadline
-//!    (`8 (n + 1)` fresh evaluations, [`Plan::deadline`]). The search goes back to 2
+//!    (`8 (n + 1)` fresh evaluations, [`Plan::deadline`]); and when it comes back to a
+//!    pocket an earlier run ended in (its feasible best within 2·10⁻³ of such a run's
+//!    objective, `n + 1` fresh evaluations without a gain): a sheet may be flat along a
+//!    variable, so two ends far apart in coordinates can be one pocket. On a robust
+//!    problem each run first reaches the nominal feasible set (it sees the designs at
+//!    the nominal scenario only and ends at the first feasible one there, or after
+//!    `8 (n + 1)`), and the robust run goes on from there. The search goes back to 2
 //!    until the budget is used up but for a quarter.
 //! 4. Restoration, while no design is feasible (a problem without scenarios): from each
 //!    exploring run's own best, best first and distinct by `radius`, a restoring run
 //!    (Nelder–Mead) with the same stall window and deadline, until one finds a feasible
-//!    design. A thin sheet behind a cliff (the bounce-back jumps where the impact speed
+//!    design; a restoring run whose violation has at least halved over a deadline
+//!    period gets another period. A thin sheet behind a cliff (the bounce-back jumps where the impact speed
 //!    falls below its limit) is met by several runs at several places on the cliff; the
 //!    best of them is not always the one next to the feasible slit.
 //! 5. The polish from the best design found, to its own convergence or the end of the
@@ -174,6 +181,7 @@ pub fn run(
         .map(|z| session.unit_of(&session.design_at(z)))
         .collect();
     let mut taken: Vec<Vec<f64>> = Vec::new();
+    let mut pockets: Vec<f64> = Vec::new();
     // Every exploring run's own best, for the restoration below.
     let mut ends: Vec<(Vec<f64>, Score)> = Vec::new();
     // Deadlines and restoration for a problem without scenarios (see [`Plan::deadline`]).
@@ -189,13 +197,39 @@ pub fn run(
                 break;
             };
             taken.push(start.clone());
-            let room = plan.room.min(explore_until - session.evaluations());
-            session.begin_local(start, plan.stall, room);
+            let mut from = start;
+            if deadline.is_none() {
+                // A robust problem: the run first reaches the nominal feasible set (the
+                // designs robust ones are found from), then goes on robustly from there.
+                let room = plan.room.min(explore_until - session.evaluations());
+                session.begin_local(from.clone(), plan.stall, room);
+                session.set_nominal_view();
+                session.set_deadline(plan.deadline);
+                let outcome = explore(session);
+                let end = session.end_local();
+                outcome?;
+                match end {
+                    Some(end) if !session.finished() => from = end,
+                    _ => break,
+                }
+            }
+            let room = plan
+                .room
+                .min(explore_until.saturating_sub(session.evaluations()));
+            if room == 0 {
+                break;
+            }
+            session.begin_local(from, plan.stall, room);
             if let Some(deadline) = deadline {
                 session.set_deadline(deadline);
             }
+            // A run that comes back to a pocket an earlier run ended in ends there.
+            session.set_known_pockets(pockets.clone(), session.dimension() + 1);
             let outcome = explore(session);
             if let Some(best) = session.best_unit() {
+                if best.1.feasible() {
+                    pockets.push(best.1.objective);
+                }
                 ends.push(best);
             }
             if let Some(end) = session.end_local() {
@@ -223,6 +257,7 @@ pub fn run(
                     .saturating_sub(session.evaluations());
                 session.begin_local(z, plan.stall, room);
                 session.set_deadline(deadline);
+                session.extend_deadline_while_halving();
                 let outcome = restore(session);
                 session.end_local();
                 outcome?;

@@ -6,6 +6,9 @@
 //! step sizes are relative to each variable's range. A design is clamped into the box
 //! before it is scored: nothing outside the bounds is ever evaluated.
 
+mod run;
+
+use run::LocalRun;
 use std::cmp::Ordering;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering as AtomicOrdering};
@@ -100,6 +103,21 @@ impl Score {
         !self.failed && self.violation() == 0.0
     }
 
+    /// A robust design's score at its nominal scenario alone (the first scenario's
+    /// parts); a design without scenarios as it is.
+    pub fn nominal(&self) -> Score {
+        let m = self.constraints.len();
+        if self.parts.len() < m || self.parts.is_empty() {
+            return self.clone();
+        }
+        Score {
+            objective: self.objective,
+            constraints: self.parts[..m].to_vec(),
+            failed: self.failed,
+            parts: Vec::new(),
+        }
+    }
+
     /// Deb's feasibility rules as a total order (smaller is better): a feasible design
     /// beats an infeasible one; two feasible ones compare by objective; two infeasible
     /// ones by their largest violation ([`Score::worst_violation`]), then by the sum.
@@ -155,70 +173,6 @@ struct Ledger {
     index: HashMap<Vec<u64>, usize>,
     stop: Option<Stop>,
     local: Option<LocalRun>,
-}
-
-/// One local run of a multi-start search: its own best, and when it stalls.
-struct LocalRun {
-    /// Best design asked for during the run (memo hits included) and its score.
-    best: Option<(Vec<f64>, Score)>,
-    /// Fresh evaluations without a significant improvement that end the run.
-    stall: usize,
-    /// Fresh evaluations since the last significant improvement.
-    since: usize,
-    /// Most fresh evaluations of the run.
-    room: usize,
-    stalled: bool,
-    /// Fresh evaluations after which a run that has found no feasible design ends
-    /// ([`Session::set_deadline`]; `usize::MAX` = none).
-    deadline: usize,
-    /// Fresh evaluations of the run so far.
-    used: usize,
-}
-
-/// Relative objective gain (or violation drop) that counts as progress of a local run.
-const SIGNIFICANT: f64 = 1e-4;
-
-/// Whether `new` improves on `old` by more than [`SIGNIFICANT`] under Deb's rules.
-fn significant(new: &Score, old: &Score) -> bool {
-    match (new.feasible(), old.feasible()) {
-        (true, false) => true,
-        (false, true) => false,
-        (true, true) => {
-            new.objective < old.objective - SIGNIFICANT * old.objective.abs().max(1e-12)
-        }
-        (false, false) => {
-            new.worst_violation() < old.worst_violation() * (1.0 - SIGNIFICANT * 100.0)
-        }
-    }
-}
-
-impl LocalRun {
-    /// Take note of a design asked for during the run; `fresh` when it was just scored.
-    fn note(&mut self, design: &[f64], score: &Score, fresh: bool) {
-        let improves = match &self.best {
-            None => true,
-            Some((_, best)) => score.deb_cmp(best) == Ordering::Less,
-        };
-        let progress = match &self.best {
-            None => true,
-            Some((_, best)) => significant(score, best),
-        };
-        if improves {
-            self.best = Some((design.to_vec(), score.clone()));
-        }
-        if fresh {
-            self.room = self.room.saturating_sub(1);
-            self.used += 1;
-            self.since = if progress { 0 } else { self.since + 1 };
-            // A run still without a feasible design at its deadline is not going to
-            // reach the feasible set: the budget is worth more at another start.
-            let hopeless = self.used >= self.deadline
-                && !self.best.as_ref().is_some_and(|(_, b)| b.feasible());
-            if self.since >= self.stall || self.room == 0 || hopeless {
-                self.stalled = true;
-            }
-        }
-    }
 }
 
 /// The designs a method has asked for: every distinct design is scored once, at most
@@ -349,7 +303,11 @@ impl<'a> Session<'a> {
                 for d in designs {
                     if let Some(&at) = index.get(&key(d)) {
                         if noted.insert(at) {
-                            local.note(&scored[at].design, &scored[at].score, at >= first_fresh);
+                            let score = match local.nominal {
+                                true => scored[at].score.nominal(),
+                                false => scored[at].score.clone(),
+                            };
+                            local.note(&scored[at].design, &score, at >= first_fresh);
                         }
                     }
                 }
@@ -365,9 +323,16 @@ impl<'a> Session<'a> {
             }
             return Err(Stop::Stalled);
         }
+        let nominal = ledger.local.as_ref().is_some_and(|l| l.nominal);
         Ok(designs
             .iter()
-            .map(|d| ledger.scored[ledger.index[&key(d)]].score.clone())
+            .map(|d| {
+                let score = &ledger.scored[ledger.index[&key(d)]].score;
+                match nominal {
+                    true => score.nominal(),
+                    false => score.clone(),
+                }
+            })
             .collect())
     }
 
@@ -385,7 +350,31 @@ impl<'a> Session<'a> {
             stalled: false,
             deadline: usize::MAX,
             used: 0,
+            known: Vec::new(),
+            revisit: usize::MAX,
+            period: 0,
+            checkpoint: f64::INFINITY,
+            nominal: false,
         });
+    }
+
+    /// Let the current local run see every design at its nominal scenario only
+    /// ([`Score::nominal`]), and end it at its first feasible design (there).
+    pub fn set_nominal_view(&self) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.nominal = true;
+        }
+    }
+
+    /// End the current local run ([`Stop::Stalled`]) once its best is feasible, at the
+    /// level of one of `objectives` (the pockets earlier runs ended in, within
+    /// [`run::SAME_POCKET`] relative) and has not gained significantly for `window` fresh
+    /// designs: the run has come back to a pocket already found.
+    pub fn set_known_pockets(&self, objectives: Vec<f64>, window: usize) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.known = objectives;
+            local.revisit = window.max(1);
+        }
     }
 
     /// End the current local run ([`Stop::Stalled`]) once it has scored `deadline` fresh
@@ -393,6 +382,15 @@ impl<'a> Session<'a> {
     pub fn set_deadline(&self, deadline: usize) {
         if let Some(local) = self.lock().local.as_mut() {
             local.deadline = deadline.max(1);
+        }
+    }
+
+    /// Give the current local run another deadline period each time its largest
+    /// violation has at least halved over the last one (a run converging on the
+    /// feasible set, not crawling toward it).
+    pub fn extend_deadline_while_halving(&self) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.period = local.deadline;
         }
     }
 
@@ -498,144 +496,4 @@ pub fn best_of(scored: &[Scored]) -> Option<&Scored> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    struct Sphere {
-        bounds: Vec<Bounds>,
-        calls: Mutex<usize>,
-    }
-
-    impl Problem for Sphere {
-        fn bounds(&self) -> &[Bounds] {
-            &self.bounds
-        }
-        fn initial(&self) -> Vec<f64> {
-            vec![0.5; self.bounds.len()]
-        }
-        fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score> {
-            *self.calls.lock().unwrap() += designs.len();
-            designs
-                .iter()
-                .map(|d| Score {
-                    objective: d.iter().map(|x| x * x).sum(),
-                    constraints: vec![],
-                    failed: false,
-                    parts: Vec::new(),
-                })
-                .collect()
-        }
-    }
-
-    fn sphere() -> Sphere {
-        Sphere {
-            bounds: vec![Bounds::new(-1.0, 1.0); 2],
-            calls: Mutex::new(0),
-        }
-    }
-
-    #[test]
-    fn memo_answers_repeats_and_cap_is_hard() {
-        let p = sphere();
-        let s = Session::new(&p, 3, None);
-        let a = vec![0.5, 0.5];
-        let b = vec![0.25, 0.5];
-        s.score_unit(&[a.clone(), a.clone(), b.clone()]).unwrap();
-        assert_eq!(*p.calls.lock().unwrap(), 2);
-        s.score_unit(std::slice::from_ref(&b)).unwrap();
-        assert_eq!(*p.calls.lock().unwrap(), 2);
-        let over = s.score_unit(&[vec![0.0, 0.0], vec![1.0, 1.0]]);
-        assert_eq!(over, Err(Stop::Budget));
-        assert_eq!(s.evaluations(), 3);
-        // Memo hits are still answered after the cap.
-        assert!(s.score_unit(&[a]).is_ok());
-        assert_eq!(s.score_one(&[0.7, 0.7]), Err(Stop::Budget));
-    }
-
-    #[test]
-    fn unit_coordinates_are_clamped_into_the_box() {
-        let p = sphere();
-        let s = Session::new(&p, 10, None);
-        assert_eq!(s.design_at(&[-0.5, 1.5]), vec![-1.0, 1.0]);
-        assert_eq!(s.design_at(&[0.5, 0.75]), vec![0.0, 0.5]);
-    }
-
-    #[test]
-    fn deb_rules_order() {
-        let feas = |f: f64| Score {
-            objective: f,
-            constraints: vec![-0.1],
-            failed: false,
-            parts: Vec::new(),
-        };
-        let infeas = |g: f64| Score {
-            objective: -100.0,
-            constraints: vec![g],
-            failed: false,
-            parts: Vec::new(),
-        };
-        assert_eq!(feas(5.0).deb_cmp(&infeas(0.01)), Ordering::Less);
-        assert_eq!(feas(1.0).deb_cmp(&feas(2.0)), Ordering::Less);
-        assert_eq!(infeas(0.1).deb_cmp(&infeas(0.2)), Ordering::Less);
-        assert_eq!(infeas(1e9).deb_cmp(&Score::failure(1)), Ordering::Less);
-        assert_eq!(Score::failure(1).violation(), f64::INFINITY);
-    }
-
-    /// Feasible where `x₀ ≥ 0.5` (a unit box).
-    struct HalfPlane;
-
-    impl Problem for HalfPlane {
-        fn bounds(&self) -> &[Bounds] {
-            const B: [Bounds; 2] = [Bounds {
-                lower: 0.0,
-                upper: 1.0,
-            }; 2];
-            &B
-        }
-        fn initial(&self) -> Vec<f64> {
-            vec![0.1, 0.1]
-        }
-        fn evaluate(&self, designs: &[Vec<f64>]) -> Vec<Score> {
-            designs
-                .iter()
-                .map(|d| Score {
-                    objective: d[0] + d[1],
-                    constraints: vec![0.5 - d[0]],
-                    failed: false,
-                    parts: Vec::new(),
-                })
-                .collect()
-        }
-    }
-
-    #[test]
-    fn a_local_run_without_a_feasible_design_ends_at_its_deadline() {
-        let s = Session::new(&HalfPlane, 100, None);
-        s.begin_local(vec![0.1, 0.1], usize::MAX, 100);
-        s.set_deadline(3);
-        // Three fresh infeasible designs (each a gain: the violation falls) are scored...
-        for x in [0.1, 0.2, 0.3] {
-            assert!(s.score_one(&[x, 0.0]).is_ok(), "{x}");
-        }
-        // ...and the fourth is refused: the run has stalled, memo hits still answer.
-        assert_eq!(s.score_one(&[0.4, 0.0]), Err(Stop::Stalled));
-        assert!(s.score_one(&[0.2, 0.0]).is_ok());
-        assert_eq!(s.end_local(), Some(vec![0.3, 0.0]));
-        // A run that has found a feasible design goes on past the deadline.
-        s.begin_local(vec![0.6, 0.0], usize::MAX, 100);
-        s.set_deadline(3);
-        for x in [0.6, 0.7, 0.8, 0.9, 1.0] {
-            assert!(s.score_one(&[x, 0.5]).is_ok(), "{x}");
-        }
-        assert_eq!(s.evaluations(), 8);
-    }
-
-    #[test]
-    fn cancel_stops_new_designs() {
-        let p = sphere();
-        let flag = AtomicBool::new(true);
-        let s = Session::new(&p, 10, Some(&flag));
-        assert_eq!(s.score_one(&[0.5, 0.5]), Err(Stop::Cancelled));
-        assert_eq!(s.evaluations(), 0);
-    }
-}
+mod tests;

@@ -10,7 +10,8 @@
 //! - `catapult run examples/reference.json` as whole processes, in a loop.
 //!
 //! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N --rtol K]`
-//! (`--rtol K`: the in-process runs of the reference case at rtol 1e-K).
+//! (`--rtol K`: the in-process runs of the reference case at rtol 1e-K; `--profile`: the
+//! metrics-only loop alone, for `perf record`).
 //!
 //! `cargo bench --bench lumped -- --score [--detail] [--family]` prints what the
 //! converged-values test checks: each oracle case's worst error at the default tolerance
@@ -301,6 +302,17 @@ fn main() {
         case.solver.rtol = 10f64.powi(-(k.min(14) as i32));
     }
     let runs = arg("--runs").unwrap_or(3000);
+    if std::env::args().any(|a| a == "--profile") {
+        // `--profile`: the metrics-only loop alone, for `perf record`.
+        let mut workspace = batch::Workspace::default();
+        let t = measure(|| {
+            for _ in 0..runs {
+                black_box(batch::run_metrics(black_box(&case), &mut workspace).expect("run"));
+            }
+        });
+        report("reference case, metrics only", runs, "runs", t);
+        return;
+    }
 
     let full = (runs / 4).max(1);
     let t = measure(|| {
@@ -336,6 +348,22 @@ fn main() {
         runs,
         "runs",
         t,
+    );
+
+    // The fixed cost of a run: the reference case to t_end = 1 µs (its 20 steps of at
+    // most t_end / 20, and the set-up: model, controller, tolerances, hash, result).
+    let mut short = case.clone();
+    short.solver.t_end = 1e-6;
+    let k = 20_000;
+    let (wall, cpu) = measure(|| {
+        for _ in 0..k {
+            black_box(batch::run_metrics(black_box(&short), &mut workspace).expect("run"));
+        }
+    });
+    println!(
+        "per-run fixed cost: a run to t_end = 1 µs (20 steps) {:.1} µs CPU ({:.1} wall)",
+        cpu / k as f64 * 1e6,
+        wall / k as f64 * 1e6
     );
 
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-sweep.json");

@@ -179,6 +179,7 @@ impl<const N: usize> Integrator<N> {
         };
     }
 
+    #[inline]
     fn scale(&self, i: usize, a: f64, b: f64) -> f64 {
         self.tol.weight[i] * (self.tol.atol[i] + self.tol.rtol * a.abs().max(b.abs()))
     }
@@ -276,14 +277,20 @@ impl<const N: usize> Integrator<N> {
             let t_new = if lands { t_stop } else { t + h };
             sys.rhs(t_new, &y_new, &mut k7);
             self.evaluations += 6;
-            let mut err = 0.0;
+            // The scaled errors component by component (a loop without a carried
+            // dependency, so it vectorises: 17 divisions in three AVX-512 instructions),
+            // then their squares summed in index order (the same sum, to the bit).
+            let mut scaled = [0.0; N];
             let mut finite = true;
             for i in 0..N {
                 let e = h
                     * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
-                let sc = self.scale(i, y[i], y_new[i]);
-                err += (e / sc).powi(2);
-                finite &= y_new[i].is_finite() && k7[i].is_finite();
+                scaled[i] = e / self.scale(i, y[i], y_new[i]);
+                finite &= y_new[i].is_finite() & k7[i].is_finite();
+            }
+            let mut err = 0.0;
+            for q in scaled {
+                err += q * q;
             }
             let err = (err / N as f64).sqrt();
             if !finite || !err.is_finite() {

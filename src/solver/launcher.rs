@@ -241,6 +241,7 @@ impl Launcher {
     }
 
     /// [`Launcher::receiver_state`] with the power from `power` (exponent γ − 1).
+    #[inline]
     fn receiver_state_with(&self, mass: f64, power: Option<&Power>) -> GasState {
         let ratio = mass.max(0.0) / self.receiver_mass0;
         let t = self.receiver_temperature0
@@ -263,6 +264,7 @@ impl Launcher {
 
     /// The chambers as the piston and the ports see them at (x, y): the lumped states
     /// from the ODE vector, or the frozen view of a field model.
+    #[inline]
     fn chamber_states(&self, y: &[f64; N]) -> ChamberStates {
         let x = y[ix::X];
         let volume_drive = self.drive.volume(x);
@@ -309,6 +311,7 @@ impl Launcher {
         }
     }
 
+    #[inline]
     fn piston_from(&self, y: &[f64; N], ch: &ChamberStates) -> Piston {
         let (x, v) = (y[ix::X], y[ix::V]);
         let forces = self
@@ -327,12 +330,14 @@ impl Launcher {
 
     /// The piston and the chambers at y: what the mechanics, the metrics and the
     /// physical checks need, without the valve flows or the receiver.
+    #[inline]
     pub fn piston(&self, y: &[f64; N]) -> Piston {
         self.piston_from(y, &self.chamber_states(y))
     }
 
     /// The ports' flows at t. The receiver's state (one `powf`) is computed when the
     /// supply is open or `receiver` asks for it; a shut supply does not need it.
+    #[inline]
     fn flows(&self, t: f64, y: &[f64; N], ch: &ChamberStates, receiver: bool) -> Flows {
         let g = &self.gas;
         let atm = self.atmosphere;

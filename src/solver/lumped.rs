@@ -41,11 +41,13 @@ impl LumpedChamber {
 
     /// Volume (m³) at piston travel `length` into this chamber's side (x for the drive
     /// chamber, stroke − x for the cushion).
+    #[inline]
     pub fn volume(&self, length: f64) -> f64 {
         self.dead_volume + self.piston_area * length
     }
 
     /// Uniform state from mass (kg) and internal energy (J) at volume `volume` (m³).
+    #[inline]
     pub fn state(gas: &GasProps, mass: f64, energy: f64, volume: f64) -> GasState {
         let t = energy / (mass * gas.cv);
         GasState {
@@ -55,6 +57,7 @@ impl LumpedChamber {
     }
 
     /// Wall heat flow into the gas (W) at temperature `t` (K), chamber length `length`.
+    #[inline]
     pub fn wall_heat(&self, length: f64, t: f64) -> f64 {
         if self.heat_transfer == 0.0 {
             return 0.0;

@@ -80,6 +80,12 @@ pub struct Mechanics {
     /// Piston area on the cushion side (m²).
     pub area_cushion: f64,
     atmosphere: f64,
+    /// Constants of the force law, derived once (the same arithmetic as the formulas
+    /// they replace, so the same bits): the tackle's resistance indexed by
+    /// [released][forward], the reduced mass by [released], p_atm (A_cush − A_drive).
+    tackle: [[f64; 2]; 2],
+    reduced: [f64; 2],
+    atmosphere_force: f64,
 }
 
 impl Mechanics {
@@ -93,7 +99,7 @@ impl Mechanics {
             DriveSide::Cap => (full, annulus),
         };
         let theta = m.rail_angle_deg.to_radians();
-        Mechanics {
+        let mut me = Mechanics {
             tackle_ratio: m.tackle_ratio,
             efficiency: m.tackle_efficiency,
             piston_mass: m.piston_mass,
@@ -109,7 +115,18 @@ impl Mechanics {
             area_drive,
             area_cushion,
             atmosphere: case.environment.pressure,
+            tackle: [[0.0; 2]; 2],
+            reduced: [0.0; 2],
+            atmosphere_force: 0.0,
+        };
+        for released in [false, true] {
+            let n = me.tackle_ratio;
+            let cart = me.rail_mass(released) * me.resistance_per_kg;
+            me.tackle[usize::from(released)] = [n * cart * me.efficiency, n * cart / me.efficiency];
+            me.reduced[usize::from(released)] = me.piston_mass + n * n * me.rail_mass(released);
         }
+        me.atmosphere_force = me.atmosphere * (me.area_cushion - me.area_drive);
+        me
     }
 
     /// Mass carried on the rail (kg).
@@ -122,8 +139,9 @@ impl Mechanics {
     }
 
     /// Mass reduced to the piston: m_piston + n²·(rail mass) (kg).
+    #[inline]
     pub fn reduced_mass(&self, released: bool) -> f64 {
-        self.piston_mass + self.tackle_ratio * self.tackle_ratio * self.rail_mass(released)
+        self.reduced[usize::from(released)]
     }
 
     /// Kinetic energy the UAV takes away at release (J), at piston speed `v`.
@@ -150,6 +168,7 @@ impl Mechanics {
     }
 
     /// Forces at position `x` (m), speed `v` (m/s), face pressures (Pa), in `mode`.
+    #[inline]
     pub fn forces(
         &self,
         x: f64,
@@ -158,16 +177,14 @@ impl Mechanics {
         p_cushion: f64,
         mode: &MechanicsMode,
     ) -> Forces {
-        let n = self.tackle_ratio;
-        let cart = self.rail_mass(mode.released) * self.resistance_per_kg;
-        let tackle = if mode.forward {
-            n * cart / self.efficiency
+        let tackle = self.tackle[usize::from(mode.released)][usize::from(mode.forward)];
+        // No seal friction (a case without it) needs no tanh: 0·tanh is 0.
+        let seal = if self.seal_friction == 0.0 {
+            0.0
         } else {
-            n * cart * self.efficiency
+            self.seal_friction * (v / self.friction_velocity).tanh()
         };
-        let resistance = -tackle
-            - self.seal_friction * (v / self.friction_velocity).tanh()
-            - self.viscous_friction * v;
+        let resistance = -tackle - seal - self.viscous_friction * v;
         let stop = match mode.contact {
             None => 0.0,
             Some(cover) => {
@@ -180,13 +197,14 @@ impl Mechanics {
         };
         Forces {
             gas: p_drive * self.area_drive - p_cushion * self.area_cushion,
-            atmosphere: self.atmosphere * (self.area_cushion - self.area_drive),
+            atmosphere: self.atmosphere_force,
             resistance,
             stop,
         }
     }
 
     /// Piston acceleration (m/s²) from the forces; zero while locked.
+    #[inline]
     pub fn acceleration(&self, forces: &Forces, mode: &MechanicsMode) -> f64 {
         if mode.locked {
             return 0.0;

@@ -52,6 +52,7 @@ impl GasProps {
     /// ψ(max(r, r*)): the choked value and the laminar edge are precomputed, so only a
     /// subsonic ratio strictly inside (r*, 1) costs its power r^(1/γ), from `power`
     /// (a [`Power`] of exponent 1/γ) when given, else from one `powf`.
+    #[inline]
     fn psi(&self, ratio: f64, power: Option<&Power>) -> f64 {
         if ratio <= self.critical_ratio {
             self.psi_critical
@@ -96,6 +97,7 @@ impl Power {
         }
     }
 
+    #[inline]
     pub fn pow(&self, x: f64) -> f64 {
         let (x0, y0) = self.last.get();
         let d = x / x0 - 1.0;
@@ -107,6 +109,14 @@ impl Power {
             }
             return y0 + y0 * (d * sum);
         }
+        self.exact(x)
+    }
+
+    /// The exact power, kept as the series' new centre (out of line: most calls take
+    /// the series).
+    #[cold]
+    #[inline(never)]
+    fn exact(&self, x: f64) -> f64 {
         let y = x.powf(self.exponent);
         self.last.set((x, y));
         y
@@ -120,6 +130,7 @@ fn psi_at(gamma: f64, ratio: f64) -> f64 {
 }
 
 /// ψ(r) from s = r^(1/γ).
+#[inline]
 fn psi_from(ratio: f64, s: f64) -> f64 {
     (s * s - ratio * s).max(0.0).sqrt()
 }
@@ -159,6 +170,7 @@ impl Orifice {
     }
 
     /// [`Orifice::mass_flow`] with the nozzle's power r^(1/γ) from `power` (exponent 1/γ).
+    #[inline]
     pub fn mass_flow_with(
         &self,
         gas: &GasProps,
@@ -183,6 +195,7 @@ impl Orifice {
     /// The turbulent law at `ratio`; `edge` says `ratio` is the laminar-zone edge (whose
     /// ψ is precomputed).
     #[allow(clippy::too_many_arguments)]
+    #[inline]
     fn turbulent_flow(
         &self,
         gas: &GasProps,
@@ -224,6 +237,7 @@ impl Orifice {
 
     /// [`Orifice::exchange`] with the nozzle's power from `power` (exponent 1/γ).
     #[allow(clippy::too_many_arguments)]
+    #[inline]
     pub fn exchange_with(
         &self,
         gas: &GasProps,
@@ -269,6 +283,7 @@ impl Actuator {
     }
 
     /// Open fraction at `t`.
+    #[inline]
     pub fn fraction(&self, t: f64) -> f64 {
         let mut f = self.initial;
         for (i, &(start, target)) in self.moves.iter().enumerate() {
@@ -281,6 +296,7 @@ impl Actuator {
         f
     }
 
+    #[inline]
     fn approach(&self, f: f64, target: f64, elapsed: f64) -> f64 {
         if self.stroke_time <= 0.0 {
             return target;

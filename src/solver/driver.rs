@@ -7,7 +7,6 @@
 //! ports' deliveries.
 
 use super::budget::{Meter, RunBudget};
-use super::chambers::GasState;
 use super::chambers::{Delivery, FieldChambers, PistonMotion, PortDeliveries};
 use super::control::{Controller, Trigger};
 use super::coupling::{close_step, LastStep};
@@ -170,17 +169,29 @@ impl<'a> Run<'a> {
         }
     }
 
-    fn check_physical(&self, t: f64, s: &Piston, receiver: GasState) -> Result<(), SolverError> {
+    /// The chambers', the receiver's and the piston's states at `t` are physical. The
+    /// receiver's isentropic state T₀ (m/m₀)^(γ−1), p = m R T / V is positive and finite
+    /// exactly when its mass `receiver_mass` is, so its state (a `powf`) is formed only
+    /// when the mass is not.
+    fn check_physical(&self, t: f64, s: &Piston, receiver_mass: f64) -> Result<(), SolverError> {
         let bad = |location: &str, what: &str, value: f64| SolverError::NonPhysical {
             t,
             location: location.to_string(),
             detail: format!("{what} = {value:e}"),
         };
+        let receiver = if receiver_mass > 0.0 && receiver_mass.is_finite() {
+            None
+        } else {
+            Some(self.launcher.receiver_state(receiver_mass))
+        };
         for (location, gas) in [
-            ("drive chamber", s.drive),
-            ("cushion chamber", s.cushion),
+            ("drive chamber", Some(s.drive)),
+            ("cushion chamber", Some(s.cushion)),
             ("receiver", receiver),
         ] {
+            let Some(gas) = gas else {
+                continue;
+            };
             if !(gas.p > 0.0 && gas.p.is_finite()) {
                 return Err(bad(location, "pressure (Pa)", gas.p));
             }
@@ -381,8 +392,7 @@ impl<'a> Run<'a> {
             self.recorder
                 .step(&self.launcher, &dense, end, &phase, &mid, &last);
             self.emit_samples(&dense, end)?;
-            let receiver = self.launcher.receiver_state(y[ix::RECEIVER_MASS]);
-            self.check_physical(end, &last, receiver)?;
+            self.check_physical(end, &last, y[ix::RECEIVER_MASS])?;
             if let Some(te) = event {
                 self.fire_events(true, te, &y)?;
                 if self.control.locate_push {
@@ -502,7 +512,7 @@ pub fn simulate_with(
         run.contact_weights(&mut it);
     }
     let s0 = run.launcher.piston(&y);
-    run.check_physical(0.0, &s0, run.launcher.receiver_state(y[ix::RECEIVER_MASS]))?;
+    run.check_physical(0.0, &s0, y[ix::RECEIVER_MASS])?;
     let phase = run.phase();
     run.recorder.point(&s0, &phase);
     let mut frames = FrameLog::new(case, &chambers);

@@ -281,7 +281,7 @@ impl<'a> Run<'a> {
             let mut y = [0.0; N];
             let te = locate_root(
                 |t| {
-                    dense.at(t, &mut y);
+                    dense.at_first(t, ix::DYNAMIC, &mut y);
                     g(t, &y)
                 },
                 bracket.0,

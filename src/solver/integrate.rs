@@ -88,6 +88,18 @@ impl<const N: usize> Dense<N> {
         }
     }
 
+    /// The first `count` components at `t` (the rest of `out` is left as it is): for the
+    /// probes that read only those (event functions, peak searches).
+    #[inline]
+    pub fn at_first(&self, t: f64, count: usize, out: &mut [f64; N]) {
+        let s = ((t - self.t0) / self.h).clamp(0.0, 1.0);
+        let s1 = 1.0 - s;
+        let r = &self.r;
+        for i in 0..count.min(N) {
+            out[i] = r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])));
+        }
+    }
+
     /// One component at `t`.
     pub fn component(&self, t: f64, i: usize) -> f64 {
         let s = ((t - self.t0) / self.h).clamp(0.0, 1.0);

@@ -42,6 +42,9 @@ pub mod ix {
     pub const STOP_WORK: usize = 15;
     /// Wall heat into the gas (J).
     pub const WALL_HEAT: usize = 16;
+    /// The states before this index (the piston, the receiver, the lumped chambers) are
+    /// all that [`super::Launcher::piston`] and the event functions read.
+    pub const DYNAMIC: usize = 7;
 }
 
 /// Everything derived from a state at an instant.

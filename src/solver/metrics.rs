@@ -3,7 +3,7 @@
 //! step boundary — so that every metric is a smooth function of the design.
 
 use super::integrate::Dense;
-use super::launcher::{Launcher, Piston, N};
+use super::launcher::{ix, Launcher, Piston, N};
 use super::mechanics::G;
 
 /// The extremal quantities, each tracked as a maximum.
@@ -103,7 +103,7 @@ impl Recorder {
     ) {
         let eval = |t: f64| {
             let mut y = [0.0; N];
-            dense.at(t, &mut y);
+            dense.at_first(t, ix::DYNAMIC, &mut y);
             values(&launcher.piston(&y), phase, self.tackle_ratio)
         };
         let (t0, t1) = (dense.t0, end);

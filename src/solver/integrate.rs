@@ -475,6 +475,24 @@ mod tests {
         assert!(worst < 1e-7, "{worst}");
     }
 
+    /// The partial interpolation is the full one on the components it fills, to the
+    /// bit, and leaves the others alone.
+    #[test]
+    fn partial_interpolation_is_the_full_one_on_its_components() {
+        let mut it = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol(1e-9));
+        let d = it.step(&Oscillator, 5.0).unwrap();
+        for k in 0..=8 {
+            let t = d.t0 + d.h * k as f64 / 8.0;
+            let (mut full, mut part) = ([0.0; 2], [7.0; 2]);
+            d.at(t, &mut full);
+            d.at_first(t, 1, &mut part);
+            assert_eq!(part[0].to_bits(), full[0].to_bits());
+            assert_eq!(part[1], 7.0);
+            d.at_first(t, 5, &mut part);
+            assert_eq!(part, full);
+        }
+    }
+
     #[test]
     fn root_location() {
         let r = locate_root(|t: f64| t.cos(), 0.0, 3.0, 1.0, 3f64.cos(), 1e-12);

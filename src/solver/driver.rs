@@ -381,7 +381,7 @@ impl<'a> Run<'a> {
             let (mut ym, mut y) = ([0.0; N], [0.0; N]);
             dense.at(0.5 * (t0 + t1), &mut ym);
             dense.at(t1, &mut y);
-            let event = self.earliest_event(&dense, &y0, &ym, &y);
+            let event = self.earliest_event(dense, &y0, &ym, &y);
             let end = event.unwrap_or(t1);
             if end != t1 {
                 dense.at(0.5 * (t0 + end), &mut ym);
@@ -390,8 +390,8 @@ impl<'a> Run<'a> {
             let phase = self.phase();
             let (mid, last) = (self.launcher.piston(&ym), self.launcher.piston(&y));
             self.recorder
-                .step(&self.launcher, &dense, end, &phase, &mid, &last);
-            self.emit_samples(&dense, end)?;
+                .step(&self.launcher, dense, end, &phase, &mid, &last);
+            self.emit_samples(dense, end)?;
             self.check_physical(end, &last, y[ix::RECEIVER_MASS])?;
             if let Some(te) = event {
                 self.fire_events(true, te, &y)?;

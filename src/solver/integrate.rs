@@ -142,6 +142,9 @@ pub struct Integrator<const N: usize> {
     memory: bool,
     last_rejected: bool,
     last_h: f64,
+    /// The last accepted step's continuous extension, written in place (returning its
+    /// 700 bytes by value cost a copy a step: 1.4% of a run).
+    dense: Dense<N>,
 }
 
 impl<const N: usize> Integrator<N> {
@@ -158,6 +161,11 @@ impl<const N: usize> Integrator<N> {
             memory: false,
             last_rejected: false,
             last_h: 0.0,
+            dense: Dense {
+                t0: t,
+                h: 0.0,
+                r: [[0.0; N]; 5],
+            },
         };
         me.restart(sys, t, y);
         me
@@ -238,7 +246,7 @@ impl<const N: usize> Integrator<N> {
 
     /// Take one accepted step, not past `t_stop`. Returns the step's continuous extension;
     /// `self.t`, `self.y` are then at its end.
-    pub fn step<S: System<N>>(&mut self, sys: &S, t_stop: f64) -> Result<Dense<N>, StepError> {
+    pub fn step<S: System<N>>(&mut self, sys: &S, t_stop: f64) -> Result<&Dense<N>, StepError> {
         let mut k2 = [0.0; N];
         let mut k3 = [0.0; N];
         let mut k4 = [0.0; N];
@@ -326,7 +334,7 @@ impl<const N: usize> Integrator<N> {
                 };
                 self.last_rejected = false;
                 self.last_h = h;
-                let mut r = [[0.0; N]; 5];
+                let r = &mut self.dense.r;
                 for i in 0..N {
                     let dy = y_new[i] - y[i];
                     let bspl = h * k1[i] - dy;
@@ -347,7 +355,9 @@ impl<const N: usize> Integrator<N> {
                 self.dy = k7;
                 self.h = h * factor;
                 self.steps += 1;
-                return Ok(Dense { t0: t, h, r });
+                self.dense.t0 = t;
+                self.dense.h = h;
+                return Ok(&self.dense);
             }
             self.rejected += 1;
             self.last_rejected = true;

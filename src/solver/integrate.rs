@@ -88,6 +88,18 @@ impl<const N: usize> Dense<N> {
         }
     }
 
+    /// The first `count` components at `t` (the rest of `out` is left as it is): for the
+    /// probes that read only those (event functions, peak searches).
+    #[inline]
+    pub fn at_first(&self, t: f64, count: usize, out: &mut [f64; N]) {
+        let s = ((t - self.t0) / self.h).clamp(0.0, 1.0);
+        let s1 = 1.0 - s;
+        let r = &self.r;
+        for i in 0..count.min(N) {
+            out[i] = r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])));
+        }
+    }
+
     /// One component at `t`.
     pub fn component(&self, t: f64, i: usize) -> f64 {
         let s = ((t - self.t0) / self.h).clamp(0.0, 1.0);
@@ -130,6 +142,9 @@ pub struct Integrator<const N: usize> {
     memory: bool,
     last_rejected: bool,
     last_h: f64,
+    /// The last accepted step's continuous extension, written in place (returning its
+    /// 700 bytes by value cost a copy a step: 1.4% of a run).
+    dense: Dense<N>,
 }
 
 impl<const N: usize> Integrator<N> {
@@ -146,6 +161,11 @@ impl<const N: usize> Integrator<N> {
             memory: false,
             last_rejected: false,
             last_h: 0.0,
+            dense: Dense {
+                t0: t,
+                h: 0.0,
+                r: [[0.0; N]; 5],
+            },
         };
         me.restart(sys, t, y);
         me
@@ -179,6 +199,7 @@ impl<const N: usize> Integrator<N> {
         };
     }
 
+    #[inline]
     fn scale(&self, i: usize, a: f64, b: f64) -> f64 {
         self.tol.weight[i] * (self.tol.atol[i] + self.tol.rtol * a.abs().max(b.abs()))
     }
@@ -225,7 +246,7 @@ impl<const N: usize> Integrator<N> {
 
     /// Take one accepted step, not past `t_stop`. Returns the step's continuous extension;
     /// `self.t`, `self.y` are then at its end.
-    pub fn step<S: System<N>>(&mut self, sys: &S, t_stop: f64) -> Result<Dense<N>, StepError> {
+    pub fn step<S: System<N>>(&mut self, sys: &S, t_stop: f64) -> Result<&Dense<N>, StepError> {
         let mut k2 = [0.0; N];
         let mut k3 = [0.0; N];
         let mut k4 = [0.0; N];
@@ -276,14 +297,20 @@ impl<const N: usize> Integrator<N> {
             let t_new = if lands { t_stop } else { t + h };
             sys.rhs(t_new, &y_new, &mut k7);
             self.evaluations += 6;
-            let mut err = 0.0;
+            // The scaled errors component by component (a loop without a carried
+            // dependency, so it vectorises: 17 divisions in three AVX-512 instructions),
+            // then their squares summed in index order (the same sum, to the bit).
+            let mut scaled = [0.0; N];
             let mut finite = true;
             for i in 0..N {
                 let e = h
                     * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
-                let sc = self.scale(i, y[i], y_new[i]);
-                err += (e / sc).powi(2);
-                finite &= y_new[i].is_finite() && k7[i].is_finite();
+                scaled[i] = e / self.scale(i, y[i], y_new[i]);
+                finite &= y_new[i].is_finite() & k7[i].is_finite();
+            }
+            let mut err = 0.0;
+            for q in scaled {
+                err += q * q;
             }
             let err = (err / N as f64).sqrt();
             if !finite || !err.is_finite() {
@@ -307,7 +334,7 @@ impl<const N: usize> Integrator<N> {
                 };
                 self.last_rejected = false;
                 self.last_h = h;
-                let mut r = [[0.0; N]; 5];
+                let r = &mut self.dense.r;
                 for i in 0..N {
                     let dy = y_new[i] - y[i];
                     let bspl = h * k1[i] - dy;
@@ -328,7 +355,9 @@ impl<const N: usize> Integrator<N> {
                 self.dy = k7;
                 self.h = h * factor;
                 self.steps += 1;
-                return Ok(Dense { t0: t, h, r });
+                self.dense.t0 = t;
+                self.dense.h = h;
+                return Ok(&self.dense);
             }
             self.rejected += 1;
             self.last_rejected = true;
@@ -454,6 +483,24 @@ mod tests {
             }
         }
         assert!(worst < 1e-7, "{worst}");
+    }
+
+    /// The partial interpolation is the full one on the components it fills, to the
+    /// bit, and leaves the others alone.
+    #[test]
+    fn partial_interpolation_is_the_full_one_on_its_components() {
+        let mut it = Integrator::new(&Oscillator, 0.0, [1.0, 0.0], tol(1e-9));
+        let d = it.step(&Oscillator, 5.0).unwrap();
+        for k in 0..=8 {
+            let t = d.t0 + d.h * k as f64 / 8.0;
+            let (mut full, mut part) = ([0.0; 2], [7.0; 2]);
+            d.at(t, &mut full);
+            d.at_first(t, 1, &mut part);
+            assert_eq!(part[0].to_bits(), full[0].to_bits());
+            assert_eq!(part[1], 7.0);
+            d.at_first(t, 5, &mut part);
+            assert_eq!(part, full);
+        }
     }
 
     #[test]

@@ -1,8 +1,9 @@
 //! Ports as sources and sinks (the paper's "method of singularities"): the mass and
 //! total enthalpy a valve delivered over a step go into the port's *approach region*:
-//! the rings its opening overlaps on the cover (weighted by the overlapped area) and a
-//! fixed depth of half the opening's diameter from the cover ([`approach_cells`](super::chamber::Chamber::approach_cells)),
-//! so the source is the same body of gas on every grid. (A source one cell deep shrinks
+//! the gas within one opening diameter of the opening ([`APPROACH_REACH`]): the rings it
+//! overlaps on the cover (weighted by the overlapped area) and a fixed depth from the
+//! cover ([`approach_cells`](super::chamber::Chamber::approach_cells)), so the source is
+//! the same body of gas on every grid. (A source one cell deep shrinks
 //! to a sheet under refinement and has no grid-converged solution: issue 14,
 //! docs/validation-axisymmetric.md.) The orifice law reads the region's mass-mean
 //! stagnation state when the gas leaves ([`port_state`](super::chamber::Chamber::port_state)).
@@ -24,6 +25,19 @@ use std::f64::consts::PI;
 const ISO_RHO0: f64 = 1.185;
 const ISO_T0: f64 = 293.15;
 
+/// How far a port's approach region reaches beyond its opening, in opening diameters
+/// ([`PortFootprint::new`]). Measured on `examples/damper-issue-14.json`
+/// (docs/validation-axisymmetric.md): with the region only the opening (half its
+/// diameter wide and deep) it held a few grams of gas against RV2's 0.6 kg/s, and the
+/// explicit orifice law (ṁ ∝ √Δp, held over a step) swung RV2's flow between 0 and
+/// three times its mean from one step to the next; the cushion's launch pressure
+/// (what sets the gas RV2 traps, and so the peak) then moved by 1.5% with the Courant
+/// number at a fixed grid and by ±1.3% with the ring count at a fixed axial cell size,
+/// and the peak diverged under refinement at 40 rings. One diameter further (1.5
+/// diameters from the opening's centre), where a sink's approach speed `Q/(2πr²)` is a
+/// tenth of the opening's, both are gone.
+pub const APPROACH_REACH: f64 = 1.0;
+
 /// Where a port sits on its chamber's cover: the rings it overlaps and their weights.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PortFootprint {
@@ -31,23 +45,25 @@ pub struct PortFootprint {
     rings: Vec<(usize, f64)>,
     /// Flow area of the port (m²), for the inflow jet speed.
     flow_area: f64,
-    /// Cover area of the footprint (m²).
+    /// Cover area of the approach region (m²).
     area: f64,
-    /// Depth of the port's approach region from the cover (m): half the opening's
-    /// diameter.
+    /// Depth of the port's approach region from the cover (m): `d/2 + APPROACH_REACH · d`.
     depth: f64,
 }
 
 impl PortFootprint {
-    /// The rings of `r_faces` that the opening of diameter `diameter` (m) centred at
-    /// `port_radius` (m) overlaps. A port on the axis is a disc; elsewhere the
-    /// opening is taken as the annulus `port_radius ± diameter/2` (one circumferential
-    /// segment of the grid stands for the whole ring). An opening outside the gas
-    /// region falls back to the ring that holds the clamped radius.
+    /// The approach region of the opening of diameter `d` = `diameter` (m) centred at
+    /// `port_radius` (m): the gas within [`APPROACH_REACH`] `· d` of the opening, taken
+    /// as the rings of `r_faces` over `port_radius ± (d/2 + APPROACH_REACH · d)` (a disc
+    /// on the axis; elsewhere an annulus, one circumferential segment of the grid
+    /// standing for the whole ring), weighted by their overlapped cover area, and
+    /// `d/2 + APPROACH_REACH · d` deep. A region outside the gas falls back to the ring
+    /// that holds the clamped radius.
     pub fn new(r_faces: &[f64], port_radius: f64, diameter: f64, flow_area: f64) -> Self {
+        let half = (0.5 + APPROACH_REACH) * diameter;
         let (inner, outer) = (r_faces[0], r_faces[r_faces.len() - 1]);
-        let lo = (port_radius - 0.5 * diameter).clamp(inner, outer);
-        let hi = (port_radius + 0.5 * diameter).clamp(inner, outer);
+        let lo = (port_radius - half).clamp(inner, outer);
+        let hi = (port_radius + half).clamp(inner, outer);
         let mut rings: Vec<(usize, f64)> = (0..r_faces.len() - 1)
             .filter_map(|j| {
                 let (a, b) = (r_faces[j].max(lo), r_faces[j + 1].min(hi));
@@ -71,7 +87,7 @@ impl PortFootprint {
             rings,
             flow_area: flow_area.max(f64::MIN_POSITIVE),
             area: PI * total,
-            depth: 0.5 * diameter,
+            depth: half,
         }
     }
 
@@ -139,16 +155,26 @@ mod tests {
 
     #[test]
     fn footprint_shares_are_cover_area_overlaps() {
-        let faces = [0.0, 0.01, 0.02, 0.03, 0.04];
-        // Axis disc of radius 0.015: rings 0 (area ∝ 1e-4) and 1 (∝ 2.25e-4 − 1e-4).
-        let fp = PortFootprint::new(&faces, 0.0, 0.03, 1e-3);
-        assert_eq!(fp.rings().len(), 2);
-        assert!((fp.rings()[0].1 - 1.0 / 2.25).abs() < 1e-12);
-        assert!((fp.area() - PI * 0.015f64.powi(2)).abs() < 1e-15);
-        assert!((fp.depth() - 0.015).abs() < 1e-15);
+        let faces = [0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06];
+        // A 20 mm axis port reaches a disc of radius 0.01 + 0.02 = 0.03: rings 0, 1, 2
+        // whole, shares ∝ ring areas 1 : 3 : 5.
+        let reach = (0.5 + APPROACH_REACH) * 0.02;
+        assert!((reach - 0.03).abs() < 1e-15);
+        let fp = PortFootprint::new(&faces, 0.0, 0.02, 1e-3);
+        assert_eq!(fp.rings().len(), 3);
+        assert!((fp.rings()[0].1 - 1.0 / 9.0).abs() < 1e-12);
+        assert!((fp.rings()[2].1 - 5.0 / 9.0).abs() < 1e-12);
+        assert!((fp.area() - PI * 0.03f64.powi(2)).abs() < 1e-15);
+        assert!((fp.depth() - 0.03).abs() < 1e-15);
+        // A 10 mm annular port at r = 0.0275 reaches 0.0125–0.0425: rings 2 and 3
+        // whole, rings 1 and 4 in part (by cover area).
+        let fp = PortFootprint::new(&faces, 0.0275, 0.01, 1e-3);
+        assert_eq!(fp.rings().len(), 4);
+        let total = 0.0425f64.powi(2) - 0.0125f64.powi(2);
+        assert!((fp.rings()[0].1 - (0.02f64.powi(2) - 0.0125f64.powi(2)) / total).abs() < 1e-12);
         // A port inside a rod falls back to the innermost ring, covered whole.
         let rod = [0.05, 0.06, 0.07];
-        let fp = PortFootprint::new(&rod, 0.0, 0.02, 1e-3);
+        let fp = PortFootprint::new(&rod, 0.0, 0.01, 1e-3);
         assert_eq!(fp.rings(), &[(0, 1.0)]);
         assert!((fp.area() - PI * (0.06f64.powi(2) - 0.05f64.powi(2))).abs() < 1e-15);
     }

@@ -139,8 +139,8 @@ mod tests {
     use super::*;
     use crate::solver::axisym::euler::{IdealGas, Primitive};
 
-    /// The approach region is the same body of gas on every grid: half the port's
-    /// diameter deep, rows straddling its end counted by the part inside, shares
+    /// The approach region is the same body of gas on every grid: 1.5 port
+    /// diameters deep, rows straddling its end counted by the part inside, shares
     /// summing to 1, at the cover of either chamber.
     #[test]
     fn approach_region_has_a_fixed_depth() {
@@ -170,7 +170,7 @@ mod tests {
                     cell_size,
                 };
                 let chamber = Chamber::new(gas, scheme, &geometry, piston, rest).expect("chamber");
-                let fp = PortFootprint::new(chamber.r_faces(), 0.0, 0.06, 1e-3);
+                let fp = PortFootprint::new(chamber.r_faces(), 0.0, 0.02, 1e-3);
                 let dz = chamber.dz();
                 let cells = chamber.approach_cells(&fp, dz);
                 let total: f64 = cells.iter().map(|c| c.2).sum();
@@ -183,7 +183,7 @@ mod tests {
                     .map(|&(iz, ir, w)| {
                         let k = (iz as f64 - cover).abs();
                         let share: f64 = fp.rings().iter().find(|r| r.0 == ir).map_or(0.0, |r| r.1);
-                        let inside = (w / share) * 0.03 / dz; // part of the row inside, 0..1
+                        let inside = (w / share) * 0.03 / dz; // part of the row inside, 0..1 (depth 0.03)
                         w * (k + 0.5 * inside) * dz
                     })
                     .sum();

@@ -148,9 +148,13 @@ fn deliveries_add_their_mass_and_energy() {
     assert!(((c1.mass - c0.mass) / -2e-5 - 1.0).abs() < 1e-9);
     assert!(((d1.energy - d0.energy) / deliveries.supply.energy - 1.0).abs() < 1e-9);
     assert!(((c1.energy - c0.energy) / deliveries.rv2.energy - 1.0).abs() < 1e-9);
-    // The inflow heats and pressurises the port cells first.
+    // The inflow pressurises the gas the port reads: its approach region (1.5 port
+    // diameters deep and wide) spans the whole 20 mm drive chamber at x = 0, so the
+    // port's static state is the chamber's mean.
     let view = chambers.view();
-    assert!(view.supply_port.p > view.drive_mean.p);
+    let initial = case.environment.pressure;
+    assert!(view.supply_port.p > initial * (1.0 + 1e-6));
+    assert!((view.supply_port.p / view.drive_mean.p - 1.0).abs() < 1e-3);
 }
 
 /// A cell driven non-physical fails the step with where and when, never NaN.

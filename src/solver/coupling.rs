@@ -21,7 +21,10 @@
 //! the end of one step differs by up to 25× (−0.01 against −0.28 kg/s), in a pattern
 //! that repeats every few steps; the trapezoid of such a pair is no better than
 //! either end, and closing RV1 and RV2 with it drove the reference case's squeeze film
-//! to vacuum on 20 and 40 radial cells.
+//! to vacuum on 20 and 40 radial cells. (Those swings came from an approach region the
+//! size of the opening, a few grams of gas against RV2's flow; the region now reaches
+//! one diameter further, [`APPROACH_REACH`](super::axisym::ports::APPROACH_REACH), and
+//! the cushion's launch pressure no longer depends on the Courant number.)
 //!
 //! A step is closed so only when no event cut it short (a release changes the reduced
 //! mass, a reversal or a stop is located on the speed the correction would change) and

@@ -88,7 +88,7 @@ pub fn close_step(
     Ok(true)
 }
 
-/// Largest port close ([`port_close`]) against the step's own delivery (–).
+/// Largest port close (`port_close`) against the step's own delivery (–).
 pub const MAX_PORT_CLOSE: f64 = 0.5;
 
 /// A port's trapezoid close over a step of `2·half` (s): the mass (kg) and enthalpy (J)

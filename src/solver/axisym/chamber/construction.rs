@@ -1,6 +1,8 @@
 //! A new chamber: its rings, its per-cell tables and its first axial cell count.
 
-use super::{Chamber, ChamberGeometry, Scheme, BORE_CELLS_PER_MIN, MIN_AXIAL_CELLS};
+use super::{
+    Chamber, ChamberGeometry, Scheme, BORE_CELLS_PER_MIN, MIN_AXIAL_CELLS, MIN_AXIAL_FLOOR,
+};
 use crate::solver::axisym::euler::{IdealGas, Primitive};
 use crate::solver::axisym::sides::SideArrays;
 use crate::solver::axisym::team::Team;
@@ -61,7 +63,7 @@ impl Chamber {
             nz: 0,
             min_axial: (MIN_AXIAL_CELLS * (nr as f64 * ro / (ro - ri)).round() as usize)
                 .div_ceil(BORE_CELLS_PER_MIN)
-                .max(MIN_AXIAL_CELLS),
+                .max(MIN_AXIAL_FLOOR),
             cover_z: geometry.cover_z,
             piston_z,
             piston_speed: 0.0,

@@ -49,11 +49,20 @@ pub enum PistonEnd {
 pub const PARALLEL_MIN_CELLS: usize = 1024;
 
 /// Fewest axial cells a chamber keeps, however short it gets: this many for every
-/// [`BORE_CELLS_PER_MIN`] radial cells across the bore radius, and never fewer, so a
-/// squeezed cushion refines with finer grids in both directions (4 rows at the paper's
-/// 20 radial cells and below, 8 at 40), as a grid-convergence study needs. (2 rows at
-/// 10 radial cells drove the reference case's 3 mm cushion non-physical.)
+/// [`BORE_CELLS_PER_MIN`] radial cells across the bore radius, and never fewer than
+/// [`MIN_AXIAL_FLOOR`], so a squeezed cushion refines with finer grids in both
+/// directions (2 rows at 10 radial cells, 4 at the paper's 20, 8 at 40), as a
+/// grid-convergence study needs.
 pub const MIN_AXIAL_CELLS: usize = 4;
+
+/// The fewest axial cells of any chamber. At 4 (the 10- and the 20-cell grids both
+/// kept 4 rows in the squeezed cushion, the 40-cell grid 8) the dampers' peak cushion
+/// pressure converged at p 0.24–0.44; at 2 (rows 2 / 4 / 8) at p 1.34 / 1.25 / 0.53
+/// (issue 14 / early switch / fast valves, docs/validation-axisymmetric.md). (2 rows at
+/// 10 radial cells drove the reference case's 3 mm cushion non-physical while the ports'
+/// approach region was the size of the opening; with it one diameter wider the run
+/// completes.)
+pub const MIN_AXIAL_FLOOR: usize = 2;
 
 /// Radial cells across the bore radius that keep [`MIN_AXIAL_CELLS`]: the paper's 20.
 pub const BORE_CELLS_PER_MIN: usize = 20;

@@ -54,6 +54,20 @@ fn now_ms() -> i64 {
     catapult::store::now_ms()
 }
 
+/// Queue a bare case job (an empty document: nothing solves it) named by its id.
+async fn queue_case(store: &Store, id: &str, case_hash: String) {
+    let job = NewJob {
+        id: id.into(),
+        name: id.into(),
+        document: "{}".into(),
+        payload: NewPayload::Case {
+            case_hash,
+            fidelity: "lumped".into(),
+        },
+    };
+    store.insert(&job, 1000, 100_000).await.expect("insert");
+}
+
 /// A page of jobs is newest first (ties of one millisecond by arrival), with and without
 /// a status filter, and counts what it filters: the page's ids are chosen on `jobs` alone
 /// and joined after (`Store::list`), on either store.
@@ -61,16 +75,7 @@ async fn pages_are_newest_first_filtered_or_not(store: &Store) {
     use catapult::store::{CasePayload, JobStatus};
     let ids: Vec<String> = (0..12).map(|i| format!("page-{i:02}")).collect();
     for (i, id) in ids.iter().enumerate() {
-        let job = NewJob {
-            id: id.clone(),
-            name: id.clone(),
-            document: "{}".into(),
-            payload: NewPayload::Case {
-                case_hash: format!("hash-{i}"),
-                fidelity: "lumped".into(),
-            },
-        };
-        store.insert(&job, 1000, 100_000).await.expect("insert");
+        queue_case(store, id, format!("hash-{i}")).await;
     }
     // The claim takes the oldest first: these four are then the running ones.
     for _ in 0..4 {
@@ -138,16 +143,7 @@ async fn concurrent_claims_on_postgres_hand_each_job_to_one_owner() {
     assert_eq!(store.dialect(), catapult::store::Dialect::Postgres);
     const JOBS: usize = 60;
     for i in 0..JOBS {
-        let job = NewJob {
-            id: format!("job-{i:03}"),
-            name: format!("case {i}"),
-            document: "{}".into(),
-            payload: NewPayload::Case {
-                case_hash: format!("hash-{i}"),
-                fidelity: "lumped".into(),
-            },
-        };
-        store.insert(&job, 1000, 100_000).await.expect("insert");
+        queue_case(&store, &format!("job-{i:03}"), format!("hash-{i}")).await;
     }
     // Four claimers, each on its own pool (as separate processes would be).
     let mut tasks = Vec::new();
@@ -182,16 +178,7 @@ async fn concurrent_claims_on_postgres_hand_each_job_to_one_owner() {
     // A claim skips a row another transaction holds locked (SKIP LOCKED) instead of
     // waiting on it: with the first two queued jobs locked, it takes the third at once.
     for id in ["late-0", "late-1", "late-2"] {
-        let job = NewJob {
-            id: id.into(),
-            name: id.into(),
-            document: "{}".into(),
-            payload: NewPayload::Case {
-                case_hash: format!("hash-{id}"),
-                fidelity: "lumped".into(),
-            },
-        };
-        store.insert(&job, 1000, 100_000).await.expect("insert");
+        queue_case(&store, id, format!("hash-{id}")).await;
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
     let mut locker = pool.begin().await.unwrap();

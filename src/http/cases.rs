@@ -93,17 +93,34 @@ async fn succeeded(state: &AppState, id: &str) -> Result<CasePayload, ApiError> 
     Ok(row.payload)
 }
 
-/// A stored part of a succeeded case's result.
-async fn part(state: &AppState, id: &str, part: ResultPart) -> Result<Option<String>, ApiError> {
-    let row = succeeded(state, id).await?;
-    Ok(state
-        .store
-        .result_part(&row.case_hash, part)
-        .await?
-        .flatten())
+/// Whether the request's `Accept-Encoding` accepts gzip (RFC 9110 §12.5.3): `gzip` or
+/// `x-gzip` with a q-value above 0, or else `*` with one.
+fn accepts_gzip(headers: &HeaderMap) -> bool {
+    let mut gzip = None;
+    let mut any = None;
+    for item in headers
+        .get_all(header::ACCEPT_ENCODING)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+    {
+        let mut parts = item.split(';');
+        let coding = parts.next().unwrap_or_default().trim();
+        let q = parts
+            .find_map(|p| p.trim().strip_prefix("q="))
+            .map_or(1.0, |q| q.trim().parse::<f64>().unwrap_or(0.0));
+        if coding.eq_ignore_ascii_case("gzip") || coding.eq_ignore_ascii_case("x-gzip") {
+            gzip = Some(q > 0.0);
+        } else if coding == "*" {
+            any = Some(q > 0.0);
+        }
+    }
+    gzip.or(any).unwrap_or(false)
 }
 
-/// `GET /api/v1/cases/{id}/series`: JSON columns, or CSV.
+/// `GET /api/v1/cases/{id}/series`: JSON columns, or CSV. A series is stored
+/// gzip-compressed: to a client that accepts gzip the JSON goes out as stored
+/// (`Content-Encoding: gzip`), a piece at a time; to others it is decompressed.
 pub(super) async fn series(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -111,30 +128,71 @@ pub(super) async fn series(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let csv = wants_csv(query(q)?, &headers)?;
+    let row = succeeded(&state, &id).await?;
+    let missing = || ApiError::NotFound(format!("case {id} has no stored series"));
+    let vary = (header::VARY, "accept-encoding");
     if !csv {
-        // JSON goes out as stored, a piece at a time.
-        let row = succeeded(&state, &id).await?;
-        return stream_part(&state, row.case_hash, ResultPart::Series, || {
-            ApiError::NotFound(format!("case {id} has no stored series"))
-        })
-        .await;
+        let gzip_len = state
+            .store
+            .result_part_len(&row.case_hash, ResultPart::SeriesGzip)
+            .await?;
+        match gzip_len {
+            Some(len) if accepts_gzip(&headers) => {
+                return Ok((
+                    [
+                        (header::CONTENT_TYPE, "application/json"),
+                        (header::CONTENT_ENCODING, "gzip"),
+                        vary,
+                    ],
+                    Body::from_stream(pieces(
+                        state.store.clone(),
+                        row.case_hash,
+                        ResultPart::SeriesGzip,
+                        len,
+                    )),
+                )
+                    .into_response());
+            }
+            Some(_) => {}
+            // A row stored before series were compressed: its JSON as stored.
+            None => {
+                let mut response =
+                    stream_part(&state, row.case_hash, ResultPart::Series, missing).await?;
+                response
+                    .headers_mut()
+                    .insert(vary.0, header::HeaderValue::from_static(vary.1));
+                return Ok(response);
+            }
+        }
     }
-    // CSV is converted in memory: a few at once, the rest wait, so memory stays bounded.
+    // Decompressed (and for CSV converted) in memory: a few at once, the rest wait, so
+    // memory stays bounded.
     let _permit = state
         .big_reads
         .acquire()
         .await
         .map_err(|e| ApiError::Internal(e.to_string()))?;
-    let json = part(&state, &id, ResultPart::Series)
+    let stored = state
+        .store
+        .series(&row.case_hash)
         .await?
-        .ok_or_else(|| ApiError::NotFound(format!("case {id} has no stored series")))?;
-    let text = tokio::task::spawn_blocking(move || {
-        serde_json::from_str::<Series>(&json).map(|s| s.to_csv())
+        .ok_or_else(missing)?;
+    let text = tokio::task::spawn_blocking(move || -> Result<String, String> {
+        let json = stored.into_json().map_err(|e| e.to_string())?;
+        if !csv {
+            return Ok(json);
+        }
+        serde_json::from_str::<Series>(&json)
+            .map(|s| s.to_csv())
+            .map_err(|e| format!("stored series unreadable: {e}"))
     })
     .await
     .map_err(|e| ApiError::Internal(e.to_string()))?
-    .map_err(|e| ApiError::Internal(format!("stored series unreadable: {e}")))?;
-    Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], text).into_response())
+    .map_err(ApiError::Internal)?;
+    if csv {
+        return Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], text).into_response());
+    }
+    Ok(([(header::CONTENT_TYPE, "application/json"), vary], text).into_response())
 }
 
 #[derive(Debug, serde::Deserialize)]
@@ -340,4 +398,28 @@ fn thin_frames(json: &str, every: usize) -> Result<String, serde_json::Error> {
         .map(|(_, frame)| frame)
         .collect();
     serde_json::to_string(&doc)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn accepts(value: &str) -> bool {
+        let mut headers = HeaderMap::new();
+        headers.insert(header::ACCEPT_ENCODING, value.parse().unwrap());
+        accepts_gzip(&headers)
+    }
+
+    #[test]
+    fn accept_encoding_is_read_as_rfc_9110_says() {
+        assert!(accepts("gzip"));
+        assert!(accepts("deflate, GZIP;q=0.5, br"));
+        assert!(accepts("x-gzip"));
+        assert!(accepts("br, *"));
+        assert!(!accepts("gzip;q=0"));
+        assert!(!accepts("gzip; q=0.000, *"));
+        assert!(!accepts("identity"));
+        assert!(!accepts("br, *;q=0"));
+        assert!(!accepts_gzip(&HeaderMap::new()));
+    }
 }

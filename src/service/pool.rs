@@ -223,7 +223,7 @@ fn serialise(
         feasible: output.result.feasible,
         metrics,
         result,
-        series,
+        series_gzip: crate::store::gzip(&series),
         frames: header,
         frame_parts,
     })

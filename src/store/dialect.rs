@@ -74,7 +74,7 @@ impl Dialect {
         }
     }
 
-    /// Length in bytes (UTF-8) of the text column `column`.
+    /// Length in bytes of the text (UTF-8) or blob column `column`.
     pub fn byte_length(self, column: &str) -> String {
         match self {
             Dialect::Sqlite => format!("LENGTH(CAST({column} AS BLOB))"),
@@ -90,6 +90,15 @@ impl Dialect {
             Dialect::Postgres => {
                 format!("substring(convert_to({column}, 'UTF8') FROM {from}::int FOR {len}::int)")
             }
+        }
+    }
+
+    /// The bytes of the blob column `column` from 1-based byte `from`, `len` of them
+    /// (parameters).
+    pub fn blob_substr(self, column: &str, from: &str, len: &str) -> String {
+        match self {
+            Dialect::Sqlite => format!("SUBSTR({column}, {from}, {len})"),
+            Dialect::Postgres => format!("substring({column} FROM {from}::int FOR {len}::int)"),
         }
     }
 }

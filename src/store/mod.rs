@@ -22,7 +22,7 @@ pub use jobs::{
 pub use queue::{
     CancelOutcome, ClaimedJob, Crashed, JobKind, Suspects, MAX_CRASHES, MAX_DRIVER_CRASHES,
 };
-pub use results::{ResultPart, StoredOutput};
+pub use results::{gunzip, gzip, ResultPart, StoredOutput, StoredSeries};
 
 pub(crate) use dialect::with_pool;
 pub use dialect::Dialect;
@@ -46,6 +46,9 @@ pub enum StoreError {
     Location(String),
     #[error(transparent)]
     Status(#[from] UnknownStatus),
+    /// A stored value that does not decode (a series that does not decompress).
+    #[error("{0}")]
+    Corrupt(String),
 }
 
 /// A status name that is none of [`JobStatus::ALL`].

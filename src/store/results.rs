@@ -10,18 +10,25 @@ pub struct StoredOutput {
     pub feasible: bool,
     pub metrics: String,
     pub result: String,
-    pub series: String,
+    /// The series JSON, gzip-compressed ([`gzip`]).
+    pub series_gzip: Vec<u8>,
     /// The frames' header (`FieldFrames` with an empty `frames` list).
     pub frames: Option<String>,
     /// Each `FieldFrame`, in order, stored one row each.
     pub frame_parts: Vec<String>,
 }
 
-/// One of the stored parts of a result.
+/// One of the stored parts of a result. All are JSON text but [`ResultPart::SeriesGzip`],
+/// which is bytes: read it by [`Store::result_part_len`] and [`Store::result_part_piece`],
+/// or whole, decompressed, by [`Store::series`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ResultPart {
     Result,
+    /// The series as JSON text: a row stored before series were compressed (empty in a
+    /// newer row, whose series is [`ResultPart::SeriesGzip`]).
     Series,
+    /// The series JSON, gzip-compressed (absent in a row stored before).
+    SeriesGzip,
     Frames,
 }
 
@@ -30,9 +37,54 @@ impl ResultPart {
         match self {
             ResultPart::Result => "result",
             ResultPart::Series => "series",
+            ResultPart::SeriesGzip => "series_gzip",
             ResultPart::Frames => "frames",
         }
     }
+}
+
+/// A stored series as it is stored: JSON text (a row stored before series were
+/// compressed) or gzip-compressed JSON.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StoredSeries {
+    Json(String),
+    Gzip(Vec<u8>),
+}
+
+impl StoredSeries {
+    /// The series JSON, decompressed when stored compressed.
+    pub fn into_json(self) -> Result<String, StoreError> {
+        match self {
+            StoredSeries::Json(json) => Ok(json),
+            StoredSeries::Gzip(bytes) => gunzip(&bytes),
+        }
+    }
+}
+
+/// `text` gzip-compressed at level 3. A series' full-precision numbers compress 2.6–3.3
+/// to 1 from level 2 on (the reference case's 0.93 MB, a 3 s run's 3.5 MB); level 1 (the
+/// fixed-code "quick" strategy) reaches only 1.7–2.1, and levels above 3 gain < 1% for
+/// more time.
+pub fn gzip(text: &str) -> Vec<u8> {
+    use std::io::Write;
+    let mut encoder = flate2::write::GzEncoder::new(
+        Vec::with_capacity(text.len() / 3),
+        flate2::Compression::new(3),
+    );
+    encoder
+        .write_all(text.as_bytes())
+        .and_then(|()| encoder.finish())
+        .expect("gzip into memory cannot fail")
+}
+
+/// The text of gzip-compressed `bytes`.
+pub fn gunzip(bytes: &[u8]) -> Result<String, StoreError> {
+    use std::io::Read;
+    let mut text = String::new();
+    flate2::read::GzDecoder::new(bytes)
+        .read_to_string(&mut text)
+        .map_err(|e| StoreError::Corrupt(format!("stored series unreadable: {e}")))?;
+    Ok(text)
 }
 
 impl Store {
@@ -43,8 +95,9 @@ impl Store {
             let mut tx = pool.begin().await?;
             let inserted = sqlx::query(
                 "INSERT INTO results
-                     (case_hash, fidelity, feasible, metrics, result, series, frames, created_at)
-                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8)
+                     (case_hash, fidelity, feasible, metrics, result, series, series_gzip,
+                      frames, created_at)
+                 VALUES ($1, $2, $3, $4, $5, '', $6, $7, $8)
                  ON CONFLICT (case_hash) DO NOTHING",
             )
             .bind(case_hash)
@@ -52,7 +105,7 @@ impl Store {
             .bind(out.feasible)
             .bind(&out.metrics)
             .bind(&out.result)
-            .bind(&out.series)
+            .bind(&out.series_gzip)
             .bind(&out.frames)
             .bind(now_ms())
             .execute(&mut *tx)
@@ -102,9 +155,15 @@ impl Store {
         offset: i64,
         len: i64,
     ) -> Result<Vec<u8>, StoreError> {
+        let dialect = self.dialect();
+        let column = part.column();
         let sql = format!(
             "SELECT {} FROM results WHERE case_hash = $1",
-            self.dialect().byte_substr(part.column(), "$2", "$3")
+            if part == ResultPart::SeriesGzip {
+                dialect.blob_substr(column, "$2", "$3")
+            } else {
+                dialect.byte_substr(column, "$2", "$3")
+            }
         );
         let piece: Option<Vec<u8>> = with_pool!(self, pool => {
             sqlx::query_scalar(&sql)
@@ -171,8 +230,23 @@ impl Store {
         Ok(rows)
     }
 
-    /// One stored part of the result of `case_hash`: None when there is no result;
-    /// `Some(None)` when the part is absent (frames of a lumped run).
+    /// The stored series of the result of `case_hash`, as stored (None: no result).
+    pub async fn series(&self, case_hash: &str) -> Result<Option<StoredSeries>, StoreError> {
+        let row: Option<(String, Option<Vec<u8>>)> = with_pool!(self, pool => sqlx::query_as(
+            "SELECT series, series_gzip FROM results WHERE case_hash = $1",
+        )
+        .bind(case_hash)
+        .fetch_optional(pool)
+        .await?);
+        Ok(row.map(|(json, gz)| match gz {
+            Some(bytes) => StoredSeries::Gzip(bytes),
+            None => StoredSeries::Json(json),
+        }))
+    }
+
+    /// One stored text part of the result of `case_hash`: None when there is no result;
+    /// `Some(None)` when the part is absent (frames of a lumped run). The series'
+    /// compressed bytes are not text: read them by [`Store::series`].
     pub async fn result_part(
         &self,
         case_hash: &str,

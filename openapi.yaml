@@ -151,7 +151,16 @@ paths:
       responses:
         "403": { $ref: "#/components/responses/Forbidden" }
         "200":
-          description: The series.
+          description: >-
+            The series. It is stored zstd-compressed: JSON goes out as stored, with
+            `Content-Encoding: zstd`, to a client whose `Accept-Encoding` takes `zstd`,
+            and decompressed to any other (CSV is never compressed).
+          headers:
+            Content-Encoding:
+              description: "`zstd` when the request's `Accept-Encoding` takes it (JSON only)."
+              schema: { type: string, enum: [zstd] }
+            Vary:
+              schema: { type: string }
           content:
             application/json:
               schema: { $ref: "#/components/schemas/Series" }

@@ -93,10 +93,10 @@ async fn succeeded(state: &AppState, id: &str) -> Result<CasePayload, ApiError> 
     Ok(row.payload)
 }
 
-/// Whether the request's `Accept-Encoding` accepts gzip (RFC 9110 §12.5.3): `gzip` or
-/// `x-gzip` with a q-value above 0, or else `*` with one.
-fn accepts_gzip(headers: &HeaderMap) -> bool {
-    let mut gzip = None;
+/// Whether the request's `Accept-Encoding` accepts the content coding `coding` (RFC 9110
+/// §12.5.3): named with a q-value above 0, or else `*` with one.
+fn accepts_encoding(headers: &HeaderMap, coding: &str) -> bool {
+    let mut named = None;
     let mut any = None;
     for item in headers
         .get_all(header::ACCEPT_ENCODING)
@@ -105,22 +105,22 @@ fn accepts_gzip(headers: &HeaderMap) -> bool {
         .flat_map(|v| v.split(','))
     {
         let mut parts = item.split(';');
-        let coding = parts.next().unwrap_or_default().trim();
+        let name = parts.next().unwrap_or_default().trim();
         let q = parts
             .find_map(|p| p.trim().strip_prefix("q="))
             .map_or(1.0, |q| q.trim().parse::<f64>().unwrap_or(0.0));
-        if coding.eq_ignore_ascii_case("gzip") || coding.eq_ignore_ascii_case("x-gzip") {
-            gzip = Some(q > 0.0);
-        } else if coding == "*" {
+        if name.eq_ignore_ascii_case(coding) {
+            named = Some(q > 0.0);
+        } else if name == "*" {
             any = Some(q > 0.0);
         }
     }
-    gzip.or(any).unwrap_or(false)
+    named.or(any).unwrap_or(false)
 }
 
 /// `GET /api/v1/cases/{id}/series`: JSON columns, or CSV. A series is stored
-/// gzip-compressed: to a client that accepts gzip the JSON goes out as stored
-/// (`Content-Encoding: gzip`), a piece at a time; to others it is decompressed.
+/// zstd-compressed: to a client that accepts zstd the JSON goes out as stored
+/// (`Content-Encoding: zstd`), a piece at a time; to others it is decompressed.
 pub(super) async fn series(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -132,22 +132,22 @@ pub(super) async fn series(
     let missing = || ApiError::NotFound(format!("case {id} has no stored series"));
     let vary = (header::VARY, "accept-encoding");
     if !csv {
-        let gzip_len = state
+        let compressed_len = state
             .store
-            .result_part_len(&row.case_hash, ResultPart::SeriesGzip)
+            .result_part_len(&row.case_hash, ResultPart::SeriesZstd)
             .await?;
-        match gzip_len {
-            Some(len) if accepts_gzip(&headers) => {
+        match compressed_len {
+            Some(len) if accepts_encoding(&headers, "zstd") => {
                 return Ok((
                     [
                         (header::CONTENT_TYPE, "application/json"),
-                        (header::CONTENT_ENCODING, "gzip"),
+                        (header::CONTENT_ENCODING, "zstd"),
                         vary,
                     ],
                     Body::from_stream(pieces(
                         state.store.clone(),
                         row.case_hash,
-                        ResultPart::SeriesGzip,
+                        ResultPart::SeriesZstd,
                         len,
                     )),
                 )
@@ -407,19 +407,20 @@ mod tests {
     fn accepts(value: &str) -> bool {
         let mut headers = HeaderMap::new();
         headers.insert(header::ACCEPT_ENCODING, value.parse().unwrap());
-        accepts_gzip(&headers)
+        accepts_encoding(&headers, "zstd")
     }
 
     #[test]
     fn accept_encoding_is_read_as_rfc_9110_says() {
-        assert!(accepts("gzip"));
-        assert!(accepts("deflate, GZIP;q=0.5, br"));
-        assert!(accepts("x-gzip"));
+        assert!(accepts("zstd"));
+        assert!(accepts("gzip, deflate, br, zstd"));
+        assert!(accepts("deflate, ZSTD;q=0.5, br"));
         assert!(accepts("br, *"));
-        assert!(!accepts("gzip;q=0"));
-        assert!(!accepts("gzip; q=0.000, *"));
+        assert!(!accepts("zstd;q=0"));
+        assert!(!accepts("zstd; q=0.000, *"));
+        assert!(!accepts("gzip, deflate, br"));
         assert!(!accepts("identity"));
         assert!(!accepts("br, *;q=0"));
-        assert!(!accepts_gzip(&HeaderMap::new()));
+        assert!(!accepts_encoding(&HeaderMap::new(), "zstd"));
     }
 }

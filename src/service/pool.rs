@@ -223,7 +223,7 @@ fn serialise(
         feasible: output.result.feasible,
         metrics,
         result,
-        series_gzip: crate::store::gzip(&series),
+        series_zstd: crate::store::compress(&series),
         frames: header,
         frame_parts,
     })

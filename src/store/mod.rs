@@ -22,7 +22,7 @@ pub use jobs::{
 pub use queue::{
     CancelOutcome, ClaimedJob, Crashed, JobKind, Suspects, MAX_CRASHES, MAX_DRIVER_CRASHES,
 };
-pub use results::{gunzip, gzip, ResultPart, StoredOutput, StoredSeries};
+pub use results::{compress, decompress, ResultPart, StoredOutput, StoredSeries};
 
 pub(crate) use dialect::with_pool;
 pub use dialect::Dialect;

@@ -10,25 +10,25 @@ pub struct StoredOutput {
     pub feasible: bool,
     pub metrics: String,
     pub result: String,
-    /// The series JSON, gzip-compressed ([`gzip`]).
-    pub series_gzip: Vec<u8>,
+    /// The series JSON, zstd-compressed ([`compress`]).
+    pub series_zstd: Vec<u8>,
     /// The frames' header (`FieldFrames` with an empty `frames` list).
     pub frames: Option<String>,
     /// Each `FieldFrame`, in order, stored one row each.
     pub frame_parts: Vec<String>,
 }
 
-/// One of the stored parts of a result. All are JSON text but [`ResultPart::SeriesGzip`],
+/// One of the stored parts of a result. All are JSON text but [`ResultPart::SeriesZstd`],
 /// which is bytes: read it by [`Store::result_part_len`] and [`Store::result_part_piece`],
 /// or whole, decompressed, by [`Store::series`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ResultPart {
     Result,
     /// The series as JSON text: a row stored before series were compressed (empty in a
-    /// newer row, whose series is [`ResultPart::SeriesGzip`]).
+    /// newer row, whose series is [`ResultPart::SeriesZstd`]).
     Series,
-    /// The series JSON, gzip-compressed (absent in a row stored before).
-    SeriesGzip,
+    /// The series JSON, zstd-compressed (absent in a row stored before).
+    SeriesZstd,
     Frames,
 }
 
@@ -37,18 +37,18 @@ impl ResultPart {
         match self {
             ResultPart::Result => "result",
             ResultPart::Series => "series",
-            ResultPart::SeriesGzip => "series_gzip",
+            ResultPart::SeriesZstd => "series_zstd",
             ResultPart::Frames => "frames",
         }
     }
 }
 
 /// A stored series as it is stored: JSON text (a row stored before series were
-/// compressed) or gzip-compressed JSON.
+/// compressed) or zstd-compressed JSON.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum StoredSeries {
     Json(String),
-    Gzip(Vec<u8>),
+    Zstd(Vec<u8>),
 }
 
 impl StoredSeries {
@@ -56,35 +56,25 @@ impl StoredSeries {
     pub fn into_json(self) -> Result<String, StoreError> {
         match self {
             StoredSeries::Json(json) => Ok(json),
-            StoredSeries::Gzip(bytes) => gunzip(&bytes),
+            StoredSeries::Zstd(bytes) => decompress(&bytes),
         }
     }
 }
 
-/// `text` gzip-compressed at level 3. A series' full-precision numbers compress 2.6–3.3
-/// to 1 from level 2 on (the reference case's 0.93 MB, a 3 s run's 3.5 MB); level 1 (the
-/// fixed-code "quick" strategy) reaches only 1.7–2.1, and levels above 3 gain < 1% for
-/// more time.
-pub fn gzip(text: &str) -> Vec<u8> {
-    use std::io::Write;
-    let mut encoder = flate2::write::GzEncoder::new(
-        Vec::with_capacity(text.len() / 3),
-        flate2::Compression::new(3),
-    );
-    encoder
-        .write_all(text.as_bytes())
-        .and_then(|()| encoder.finish())
-        .expect("gzip into memory cannot fail")
+/// `text` zstd-compressed at level 1. A series' full-precision numbers compress 2.8–3.5
+/// to 1 (the reference case's 0.93 MB, a 3 s run's 3.5 MB) in 3–12 ms; gzip took three
+/// times as long for a smaller ratio (level 3: 2.6–3.3 to 1), and zstd's higher levels
+/// gain nothing on these numbers.
+pub fn compress(text: &str) -> Vec<u8> {
+    // Into memory, only an allocation failure could fail it, which aborts anyway.
+    zstd::bulk::compress(text.as_bytes(), 1).expect("zstd into memory")
 }
 
-/// The text of gzip-compressed `bytes`.
-pub fn gunzip(bytes: &[u8]) -> Result<String, StoreError> {
-    use std::io::Read;
-    let mut text = String::new();
-    flate2::read::GzDecoder::new(bytes)
-        .read_to_string(&mut text)
-        .map_err(|e| StoreError::Corrupt(format!("stored series unreadable: {e}")))?;
-    Ok(text)
+/// The text of zstd-compressed `bytes`.
+pub fn decompress(bytes: &[u8]) -> Result<String, StoreError> {
+    let corrupt = |e: String| StoreError::Corrupt(format!("stored series unreadable: {e}"));
+    let raw = zstd::stream::decode_all(bytes).map_err(|e| corrupt(e.to_string()))?;
+    String::from_utf8(raw).map_err(|e| corrupt(e.to_string()))
 }
 
 impl Store {
@@ -95,7 +85,7 @@ impl Store {
             let mut tx = pool.begin().await?;
             let inserted = sqlx::query(
                 "INSERT INTO results
-                     (case_hash, fidelity, feasible, metrics, result, series, series_gzip,
+                     (case_hash, fidelity, feasible, metrics, result, series, series_zstd,
                       frames, created_at)
                  VALUES ($1, $2, $3, $4, $5, '', $6, $7, $8)
                  ON CONFLICT (case_hash) DO NOTHING",
@@ -105,7 +95,7 @@ impl Store {
             .bind(out.feasible)
             .bind(&out.metrics)
             .bind(&out.result)
-            .bind(&out.series_gzip)
+            .bind(&out.series_zstd)
             .bind(&out.frames)
             .bind(now_ms())
             .execute(&mut *tx)
@@ -159,7 +149,7 @@ impl Store {
         let column = part.column();
         let sql = format!(
             "SELECT {} FROM results WHERE case_hash = $1",
-            if part == ResultPart::SeriesGzip {
+            if part == ResultPart::SeriesZstd {
                 dialect.blob_substr(column, "$2", "$3")
             } else {
                 dialect.byte_substr(column, "$2", "$3")
@@ -233,13 +223,13 @@ impl Store {
     /// The stored series of the result of `case_hash`, as stored (None: no result).
     pub async fn series(&self, case_hash: &str) -> Result<Option<StoredSeries>, StoreError> {
         let row: Option<(String, Option<Vec<u8>>)> = with_pool!(self, pool => sqlx::query_as(
-            "SELECT series, series_gzip FROM results WHERE case_hash = $1",
+            "SELECT series, series_zstd FROM results WHERE case_hash = $1",
         )
         .bind(case_hash)
         .fetch_optional(pool)
         .await?);
         Ok(row.map(|(json, gz)| match gz {
-            Some(bytes) => StoredSeries::Gzip(bytes),
+            Some(bytes) => StoredSeries::Zstd(bytes),
             None => StoredSeries::Json(json),
         }))
     }

@@ -290,13 +290,12 @@ async fn frames_are_served_whole_or_thinned() {
     server.stop().await;
 }
 
-/// A series is stored gzip-compressed. A client that accepts gzip gets the stored bytes
-/// (`Content-Encoding: gzip`), which decompress to exactly the JSON any other client
+/// A series is stored zstd-compressed. A client that accepts zstd gets the stored bytes
+/// (`Content-Encoding: zstd`), which decompress to exactly the JSON any other client
 /// gets; CSV is converted from it; and a result stored before series were compressed
-/// (its JSON in the `series` column, no `series_gzip`) is served as it was stored.
+/// (its JSON in the `series` column, no `series_zstd`) is served as it was stored.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn series_goes_out_compressed_to_clients_that_accept_gzip() {
-    use std::io::Read;
+async fn series_goes_out_compressed_to_clients_that_accept_zstd() {
     let server = start(|_| {}).await;
     let id = server.submit(&reference()).await;
     let done = server.wait_finished(&id, RUN).await;
@@ -313,32 +312,34 @@ async fn series_goes_out_compressed_to_clients_that_accept_gzip() {
     let rows = series["t"].as_array().expect("t").len();
     assert!(rows > 100);
 
-    let gz = get(&[("accept-encoding", "gzip, deflate, br")]).await;
-    assert_eq!(gz.status, 200);
-    assert_eq!(gz.header("content-encoding"), Some("gzip"));
-    assert_eq!(gz.header("content-type"), Some("application/json"));
-    assert_eq!(&gz.body[..2], &[0x1f, 0x8b], "gzip's magic number");
-    let mut unzipped = Vec::new();
-    flate2::read::GzDecoder::new(&gz.body[..])
-        .read_to_end(&mut unzipped)
-        .expect("a gzip stream");
-    assert_eq!(unzipped, plain.body);
+    // As a browser asks.
+    let zst = get(&[("accept-encoding", "gzip, deflate, br, zstd")]).await;
+    assert_eq!(zst.status, 200);
+    assert_eq!(zst.header("content-encoding"), Some("zstd"));
+    assert_eq!(zst.header("content-type"), Some("application/json"));
+    assert_eq!(
+        &zst.body[..4],
+        &[0x28, 0xb5, 0x2f, 0xfd],
+        "zstd's magic number"
+    );
+    let unpacked = zstd::stream::decode_all(&zst.body[..]).expect("a zstd frame");
+    assert_eq!(unpacked, plain.body);
     assert!(
-        gz.body.len() * 2 < plain.body.len(),
+        zst.body.len() * 2 < plain.body.len(),
         "{} bytes compressed of {}",
-        gz.body.len(),
+        zst.body.len(),
         plain.body.len()
     );
     // Refused by q=0, or not offered: the JSON itself.
     for refused in [
-        &[("accept-encoding", "gzip;q=0, br")][..],
-        &[("accept-encoding", "identity")],
+        &[("accept-encoding", "zstd;q=0, br")][..],
+        &[("accept-encoding", "gzip, deflate")],
     ] {
         let r = get(refused).await;
         assert_eq!(r.header("content-encoding"), None, "{refused:?}");
         assert_eq!(r.body, plain.body, "{refused:?}");
     }
-    let csv = get(&[("accept", "text/csv"), ("accept-encoding", "gzip")]).await;
+    let csv = get(&[("accept", "text/csv"), ("accept-encoding", "zstd")]).await;
     assert_eq!(csv.header("content-encoding"), None);
     assert_eq!(
         String::from_utf8(csv.body).unwrap().lines().count(),
@@ -349,14 +350,14 @@ async fn series_goes_out_compressed_to_clients_that_accept_gzip() {
     let db = sqlx::SqlitePool::connect(&format!("sqlite://{}", server.database.display()))
         .await
         .expect("the server's database");
-    let changed = sqlx::query("UPDATE results SET series = $1, series_gzip = NULL")
+    let changed = sqlx::query("UPDATE results SET series = $1, series_zstd = NULL")
         .bind(String::from_utf8(plain.body.clone()).unwrap())
         .execute(&db)
         .await
         .unwrap();
     assert_eq!(changed.rows_affected(), 1);
     db.close().await;
-    let old = get(&[("accept-encoding", "gzip")]).await;
+    let old = get(&[("accept-encoding", "zstd")]).await;
     assert_eq!(old.status, 200);
     assert_eq!(old.header("content-encoding"), None);
     assert_eq!(old.body, plain.body);

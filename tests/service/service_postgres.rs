@@ -135,6 +135,85 @@ async fn pages_are_newest_first_on_sqlite() {
     pages_are_newest_first_filtered_or_not(&store).await;
 }
 
+/// A result's series is stored compressed and read back in pieces of bytes (what the
+/// series endpoint streams) that join to the stored frame, which decompresses to the
+/// JSON that was stored; on either store.
+async fn series_is_stored_compressed_and_read_in_pieces(store: &Store) {
+    use catapult::store::{compress, ResultPart, StoredOutput, StoredSeries};
+    // A series-like JSON text of 20 000 numbers, not all alike.
+    let numbers: Vec<String> = (0..20_000)
+        .map(|i| format!("{}", (i as f64 * 0.37).sin() * 1e5))
+        .collect();
+    let json = format!("{{\"t\":[{}]}}", numbers.join(","));
+    let out = StoredOutput {
+        fidelity: "lumped".into(),
+        feasible: true,
+        metrics: "{}".into(),
+        result: "{}".into(),
+        series_zstd: compress(&json),
+        frames: None,
+        frame_parts: Vec::new(),
+    };
+    store.put_result("hash-series", &out).await.expect("put");
+    let len = store
+        .result_part_len("hash-series", ResultPart::SeriesZstd)
+        .await
+        .expect("length")
+        .expect("a compressed series");
+    assert_eq!(len as usize, out.series_zstd.len());
+    assert!(len as usize * 2 < json.len(), "{len} of {}", json.len());
+    let mut joined = Vec::new();
+    while (joined.len() as i64) < len {
+        let piece = store
+            .result_part_piece(
+                "hash-series",
+                ResultPart::SeriesZstd,
+                joined.len() as i64,
+                1000,
+            )
+            .await
+            .expect("a piece");
+        assert!(!piece.is_empty() && piece.len() <= 1000);
+        joined.extend(piece);
+    }
+    assert_eq!(joined, out.series_zstd);
+    let stored = store
+        .series("hash-series")
+        .await
+        .expect("read")
+        .expect("a row");
+    assert!(matches!(stored, StoredSeries::Zstd(_)));
+    assert_eq!(stored.into_json().expect("decompresses"), json);
+    // No such result: no length, no series.
+    assert_eq!(
+        store
+            .result_part_len("hash-none", ResultPart::SeriesZstd)
+            .await
+            .expect("length"),
+        None
+    );
+    assert!(store.series("hash-none").await.expect("read").is_none());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn series_is_stored_compressed_on_postgres() {
+    let Some(cluster) = cluster_url() else { return };
+    let store = Store::open(&fresh_database(&cluster).await)
+        .await
+        .expect("open");
+    series_is_stored_compressed_and_read_in_pieces(&store).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn series_is_stored_compressed_on_sqlite() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("series.db");
+    let store = Store::open(path.to_str().expect("a UTF-8 path"))
+        .await
+        .expect("open");
+    series_is_stored_compressed_and_read_in_pieces(&store).await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn concurrent_claims_on_postgres_hand_each_job_to_one_owner() {
     let Some(cluster) = cluster_url() else { return };

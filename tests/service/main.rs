@@ -18,4 +18,5 @@ mod service_preview;
 mod service_restart;
 mod service_studies;
 mod service_validation;
+mod store_both;
 mod support;

@@ -81,6 +81,8 @@ async function testValidation(page) {
 
 async function testLumpedCase(page) {
   await openCasesPage(page);
+  // The series is stored zstd-compressed and sent as stored to a browser that asks for it.
+  const seriesResponse = page.waitForResponse((r) => /\/api\/v1\/cases\/[^/]+\/series$/.test(r.url()), { timeout: 60_000 });
   const { status } = await submitAndWait(page);
   if (status !== 'succeeded') {
     const reason = await page.locator('#case-error').textContent().catch(() => '');
@@ -95,6 +97,10 @@ async function testLumpedCase(page) {
   const verdicts = await page.locator('#verdicts .verdict').count();
   assert.ok(verdicts >= 3, 'feasibility and the two mission constraints are shown');
   step(`charts drawn: rows ${lengths.join(', ')}, drawn pixels ${pixels.join(', ')}`);
+  const series = await seriesResponse;
+  const encoding = (await series.allHeaders())['content-encoding'];
+  assert.equal(encoding, 'zstd', 'the series goes out as stored, zstd-compressed');
+  step(`series sent with content-encoding ${encoding}`);
 
   await hoverChart(page, 1, 0.15);
   const early = await readout(page);

@@ -100,23 +100,36 @@ async fn pages_are_newest_first_filtered_or_not(store: &Store) {
     assert!(rows.is_empty());
 }
 
+/// A store on a fresh database of the cluster (None, and why, without one).
+async fn postgres_store() -> Option<Store> {
+    let cluster = cluster_url()?;
+    Some(
+        Store::open(&fresh_database(&cluster).await)
+            .await
+            .expect("open"),
+    )
+}
+
+/// A store on a fresh SQLite file in `dir`.
+async fn sqlite_store(dir: &tempfile::TempDir) -> Store {
+    let path = dir.path().join("store.db");
+    Store::open(path.to_str().expect("a UTF-8 path"))
+        .await
+        .expect("open")
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn pages_are_newest_first_on_postgres() {
-    let Some(cluster) = cluster_url() else { return };
-    let store = Store::open(&fresh_database(&cluster).await)
-        .await
-        .expect("open");
+    let Some(store) = postgres_store().await else {
+        return;
+    };
     pages_are_newest_first_filtered_or_not(&store).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn pages_are_newest_first_on_sqlite() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let path = dir.path().join("pages.db");
-    let store = Store::open(path.to_str().expect("a UTF-8 path"))
-        .await
-        .expect("open");
-    pages_are_newest_first_filtered_or_not(&store).await;
+    pages_are_newest_first_filtered_or_not(&sqlite_store(&dir).await).await;
 }
 
 /// A result's series is stored compressed and read back in pieces of bytes (what the
@@ -181,19 +194,14 @@ async fn series_is_stored_compressed_and_read_in_pieces(store: &Store) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn series_is_stored_compressed_on_postgres() {
-    let Some(cluster) = cluster_url() else { return };
-    let store = Store::open(&fresh_database(&cluster).await)
-        .await
-        .expect("open");
+    let Some(store) = postgres_store().await else {
+        return;
+    };
     series_is_stored_compressed_and_read_in_pieces(&store).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn series_is_stored_compressed_on_sqlite() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let path = dir.path().join("series.db");
-    let store = Store::open(path.to_str().expect("a UTF-8 path"))
-        .await
-        .expect("open");
-    series_is_stored_compressed_and_read_in_pieces(&store).await;
+    series_is_stored_compressed_and_read_in_pieces(&sqlite_store(&dir).await).await;
 }

@@ -25,6 +25,11 @@ pub struct ConvergeArgs {
     /// Metrics to analyse (docs/model.md names), comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = DEFAULT_METRICS.map(String::from))]
     pub metrics: Vec<String>,
+    /// Skip the time-step check (the case's grid again at half the Courant number, the
+    /// metrics' noise floor: a metric whose refinement differences are within it is
+    /// reported as grid-independent, with no order).
+    #[arg(long)]
+    pub no_time_step_check: bool,
     /// Write the study as JSON to this file.
     #[arg(long, default_value = "converge.json")]
     pub json: PathBuf,
@@ -61,8 +66,19 @@ pub fn converge(args: ConvergeArgs) -> CliResult {
             r.wall_time_s
         );
     };
-    let study = converge::run_study(&case, &grids, &names, &hooks, &mut on_run)
-        .map_err(|e| CliError::Failed(format!("convergence study failed: {e}")))?;
+    let failed =
+        |e: converge::ConvergeError| CliError::Failed(format!("convergence study failed: {e}"));
+    let mut study =
+        converge::run_study(&case, &grids, &names, &hooks, &mut on_run).map_err(failed)?;
+    if let Some(grid) = (!args.no_time_step_check)
+        .then(|| converge::check_grid(&grids))
+        .flatten()
+    {
+        let check = converge::time_step_check(&case, &grid, &hooks).map_err(failed)?;
+        eprint!("time-step check at cfl {}: ", 0.5 * case.solver.cfl);
+        on_run(&check.run);
+        study.apply_time_step_check(check);
+    }
     print!("{}", study.table());
     std::fs::write(&args.json, serde_json::to_vec_pretty(&study)?)
         .with_context(|| format!("writing {}", args.json.display()))?;

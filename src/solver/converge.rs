@@ -20,6 +20,19 @@
 //!
 //! Richardson values and GCIs are given only for a positive observed order. The
 //! computation ([`analyse`]) is pure; [`run_study`] runs the grids.
+//!
+//! **A noise floor.** A metric that hardly depends on the grid has refinement differences
+//! of the size of the run's other numerical errors, and an order read from them means
+//! nothing (ASME V&V 20-2009 §5.4; Roache 1998 §5.7: the GCI presumes the differences are
+//! the discretisation's, well above round-off and iteration noise). The study therefore
+//! measures the time step's own error at a fixed grid ([`time_step_check`]: the case's
+//! grid again at half the Courant number) and takes as each metric's floor the
+//! Richardson estimate of the time-step error of the study's run from that pair,
+//! `2^q/(2^q − 1) |φ(ν) − φ(ν/2)|` with q = 1 (the coupling is of the first order at its
+//! events and in contact, `coupling.rs`), that is twice the change. A metric whose two
+//! refinement differences (the three finest grids) are both at most its floor is
+//! [`Behaviour::GridIndependent`]: within the larger of the grids' spread and the floor
+//! ([`GridIndependence`]), with no order, Richardson value or GCI.
 
 use crate::case::{Case, Fidelity};
 use crate::solver::{run, Metrics, RunHooks, SolverError};
@@ -56,6 +69,27 @@ pub enum Behaviour {
     Exact,
     /// A value is missing on some grid (e.g. no release), or fewer than three grids.
     Undefined,
+    /// Both refinement differences are within the time step's own error at a fixed
+    /// grid (the module's noise floor): no order can be read, the grids agree within
+    /// [`GridIndependence::within`].
+    #[serde(rename = "grid_independent")]
+    GridIndependent,
+}
+
+/// Why a metric counts as grid-independent, and within what (see the module's noise
+/// floor).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GridIndependence {
+    /// The larger of the three finest grids' spread (max − min) and the noise floor,
+    /// relative to the finest grid's value (0.0001 = 0.01%).
+    pub within: f64,
+    /// max − min of the three finest grids' values (the metric's unit).
+    pub spread: f64,
+    /// The noise floor: the estimated time-step error at the checked grid (the
+    /// metric's unit).
+    pub noise_floor: f64,
+    /// The reason, in words.
+    pub reason: String,
 }
 
 /// One metric's convergence over the grids.
@@ -77,6 +111,12 @@ pub struct MetricConvergence {
     pub richardson: Option<f64>,
     /// GCI of each grid, coarsest first, as a fraction (0.01 = 1%) (p > 0 only).
     pub gci: Vec<Option<f64>>,
+    /// The metric's noise floor, when the study measured one ([`time_step_check`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_floor: Option<f64>,
+    /// Set when the metric is [`Behaviour::GridIndependent`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid_independent: Option<GridIndependence>,
 }
 
 /// Observed order from three values of a constant-ratio sequence, finest first, and
@@ -129,6 +169,8 @@ pub fn analyse(metric: &str, values: &[Option<f64>], r: f64) -> MetricConvergenc
         triplet_orders,
         richardson: None,
         gci: vec![None; n],
+        noise_floor: None,
+        grid_independent: None,
     };
     let all: Option<Vec<f64>> = values.iter().copied().collect();
     let Some(all) = all.filter(|v| v.len() >= 3) else {
@@ -155,6 +197,58 @@ pub fn analyse(metric: &str, values: &[Option<f64>], r: f64) -> MetricConvergenc
         out.gci[k] = Some(SAFETY_FACTOR * relative(all[k], all[k - 1]) / (rp - 1.0));
     }
     out.gci[0] = Some(SAFETY_FACTOR * relative(all[1], all[0]) * rp / (rp - 1.0));
+    out
+}
+
+/// Multiplies a change under halving the time step into the estimated time-step error
+/// of the coarser step, `2^q/(2^q − 1)` for an error of order q = 1 (the module's noise
+/// floor).
+pub const TIME_STEP_ERROR_FACTOR: f64 = 2.0;
+
+/// [`analyse`], then the noise floor `floor` (the metric's unit; see the module): both
+/// refinement differences of the three finest grids at most `floor` make the metric
+/// [`Behaviour::GridIndependent`] (its order and ratio kept for the record, no
+/// Richardson value or GCI). `checked` names the grid the floor was measured on, for
+/// the reason.
+pub fn analyse_with_floor(
+    metric: &str,
+    values: &[Option<f64>],
+    r: f64,
+    floor: Option<f64>,
+    checked: &str,
+) -> MetricConvergence {
+    let mut out = analyse(metric, values, r);
+    out.noise_floor = floor;
+    let (Some(floor), n) = (floor.filter(|f| f.is_finite()), values.len()) else {
+        return out;
+    };
+    let finest: Option<Vec<f64>> = values[n.saturating_sub(3)..].iter().copied().collect();
+    let Some(v) = finest.filter(|v| v.len() == 3) else {
+        return out;
+    };
+    if out.behaviour == Behaviour::Exact {
+        return out;
+    }
+    let (e32, e21) = ((v[1] - v[0]).abs(), (v[2] - v[1]).abs());
+    if e21.max(e32) > floor {
+        return out;
+    }
+    let spread = v.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        - v.iter().copied().fold(f64::INFINITY, f64::min);
+    let scale = v[2].abs().max(f64::MIN_POSITIVE);
+    out.behaviour = Behaviour::GridIndependent;
+    out.richardson = None;
+    out.gci = vec![None; n];
+    out.grid_independent = Some(GridIndependence {
+        within: spread.max(floor) / scale,
+        spread,
+        noise_floor: floor,
+        reason: format!(
+            "the refinement differences ({e32:.4e}, {e21:.4e}) are within the time step's own \
+             error at {checked} ({floor:.4e}: {TIME_STEP_ERROR_FACTOR} × the change from \
+             halving the Courant number), so no order can be read"
+        ),
+    });
     out
 }
 
@@ -241,6 +335,9 @@ pub struct Study {
     pub safety_factor: f64,
     pub runs: Vec<GridRun>,
     pub metrics: Vec<MetricConvergence>,
+    /// The time-step check the metrics' noise floors come from, if the study ran one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_step_check: Option<TimeStepCheck>,
 }
 
 /// Run `case` (at the axisymmetric fidelity) on each grid, coarsest first, and analyse
@@ -254,28 +351,71 @@ pub fn run_study(
 ) -> Result<Study, ConvergeError> {
     let mut runs = Vec::with_capacity(grids.len());
     for grid in grids {
-        let mut c = case.clone();
-        c.solver.fidelity = Fidelity::Axisymmetric;
-        c.solver.cells_radial = grid.cells_radial;
-        c.solver.cell_size = grid.cell_size;
-        c.solver.frames = 0;
-        let out = run(&c, hooks).map_err(|error| ConvergeError::Run {
-            cells_radial: grid.cells_radial,
-            cell_size: grid.cell_size,
-            error,
-        })?;
-        let r = out.result;
-        let run = GridRun {
-            grid: *grid,
-            metrics: r.metrics,
-            steps: r.stats.steps,
-            cell_updates: r.stats.cell_updates,
-            wall_time_s: r.stats.wall_time_s,
-        };
+        let run = run_grid(case, grid, case.solver.cfl, hooks)?;
         on_run(&run);
         runs.push(run);
     }
     Ok(analyse_runs(case.name.clone(), runs, metrics))
+}
+
+/// One run of `case` on `grid` at the Courant number `cfl`.
+fn run_grid(
+    case: &Case,
+    grid: &Grid,
+    cfl: f64,
+    hooks: &RunHooks,
+) -> Result<GridRun, ConvergeError> {
+    let mut c = case.clone();
+    c.solver.fidelity = Fidelity::Axisymmetric;
+    c.solver.cells_radial = grid.cells_radial;
+    c.solver.cell_size = grid.cell_size;
+    c.solver.cfl = cfl;
+    c.solver.frames = 0;
+    let out = run(&c, hooks).map_err(|error| ConvergeError::Run {
+        cells_radial: grid.cells_radial,
+        cell_size: grid.cell_size,
+        error,
+    })?;
+    let r = out.result;
+    Ok(GridRun {
+        grid: *grid,
+        metrics: r.metrics,
+        steps: r.stats.steps,
+        cell_updates: r.stats.cell_updates,
+        wall_time_s: r.stats.wall_time_s,
+    })
+}
+
+/// The time step's own error at a fixed grid (the module's noise floor): `grid` run
+/// again at half the case's Courant number.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimeStepCheck {
+    /// The study's Courant number (the run at half of it is `run`).
+    pub cfl: f64,
+    /// The grid at half the Courant number.
+    pub run: GridRun,
+}
+
+/// The grid a study checks its time step on: the case's own grid when it is one of
+/// `grids` (the grid the GCI is quoted on), otherwise the finest.
+pub fn check_grid(grids: &[Grid]) -> Option<Grid> {
+    grids
+        .iter()
+        .find(|g| g.refinement == 1.0)
+        .or(grids.last())
+        .copied()
+}
+
+/// Run `case` on `grid` at half its Courant number ([`TimeStepCheck`]).
+pub fn time_step_check(
+    case: &Case,
+    grid: &Grid,
+    hooks: &RunHooks,
+) -> Result<TimeStepCheck, ConvergeError> {
+    Ok(TimeStepCheck {
+        cfl: case.solver.cfl,
+        run: run_grid(case, grid, 0.5 * case.solver.cfl, hooks)?,
+    })
 }
 
 /// The convergence of `metrics` over finished runs, coarsest first.
@@ -293,10 +433,35 @@ pub fn analyse_runs(case_name: String, runs: Vec<GridRun>, metrics: &[&str]) -> 
         safety_factor: SAFETY_FACTOR,
         runs,
         metrics,
+        time_step_check: None,
     }
 }
 
 impl Study {
+    /// Re-analyse the metrics with the noise floors of `check` (see the module): each
+    /// metric's floor is [`TIME_STEP_ERROR_FACTOR`] × the change between this study's
+    /// run on the check's grid and the check's run at half the Courant number. A check
+    /// on a grid the study did not run, or a metric missing from either run, leaves
+    /// that metric without a floor.
+    pub fn apply_time_step_check(&mut self, check: TimeStepCheck) {
+        let base = self.runs.iter().find(|r| r.grid == check.run.grid);
+        let checked = format!(
+            "{} × {:.3} mm (cfl {} against {})",
+            check.run.grid.cells_radial,
+            check.run.grid.cell_size * 1e3,
+            check.cfl,
+            0.5 * check.cfl
+        );
+        for m in &mut self.metrics {
+            let floor = base.and_then(|b| {
+                let (coarse, fine) = (b.metrics.get(&m.metric)?, check.run.metrics.get(&m.metric)?);
+                Some(TIME_STEP_ERROR_FACTOR * (coarse - fine).abs())
+            });
+            *m = analyse_with_floor(&m.metric, &m.values, self.refinement_ratio, floor, &checked);
+        }
+        self.time_step_check = Some(check);
+    }
+
     /// The study as a text table: one block per metric, a row per grid.
     pub fn table(&self) -> String {
         use std::fmt::Write;
@@ -306,6 +471,17 @@ impl Study {
             "grid convergence of `{}`: r = {}, Fs = {}",
             self.case_name, self.refinement_ratio, self.safety_factor
         );
+        if let Some(c) = &self.time_step_check {
+            let _ = writeln!(
+                s,
+                "time-step check: {} × {:.3} mm at cfl {} ({} steps, {:.1} s)",
+                c.run.grid.cells_radial,
+                c.run.grid.cell_size * 1e3,
+                0.5 * c.cfl,
+                c.run.steps,
+                c.run.wall_time_s
+            );
+        }
         for m in &self.metrics {
             let opt = |v: Option<f64>, digits: usize| {
                 v.map_or("–".to_string(), |v| format!("{v:.digits$}"))
@@ -324,6 +500,17 @@ impl Study {
                     .join(", "),
                 opt(m.richardson, 6),
             );
+            if let Some(floor) = m.noise_floor {
+                let _ = writeln!(s, "  noise floor (time-step error): {floor:.6e}");
+            }
+            if let Some(g) = &m.grid_independent {
+                let _ = writeln!(
+                    s,
+                    "  grid-independent within {:.4}%: {}",
+                    100.0 * g.within,
+                    g.reason
+                );
+            }
             let _ = writeln!(
                 s,
                 "  {:>12} {:>12} {:>16} {:>10} {:>9}",
@@ -418,6 +605,91 @@ mod tests {
         let missing = analyse("x", &[Some(1.0), None, Some(1.5)], 2.0);
         assert_eq!(missing.behaviour, Behaviour::Undefined);
         assert_eq!(missing.richardson, None);
+    }
+
+    /// The noise floor: refinement differences of 12 and 19 (Pa) under a floor of 33
+    /// (twice a measured 16.4 Pa change from halving the Courant number; issue 14's
+    /// lowest drive pressure, docs/validation-axisymmetric.md) make the metric
+    /// grid-independent within max(spread 31, floor 33)/327 310 ≈ 0.01%, with no
+    /// order, Richardson value or GCI; the same differences above a floor of 10 keep
+    /// their analysis; a floor never touches an exact or an incomplete sequence.
+    #[test]
+    fn differences_within_the_noise_floor_are_grid_independent() {
+        let values = [Some(327_279.0), Some(327_291.0), Some(327_310.0)];
+        let m = analyse_with_floor("p", &values, 2.0, Some(33.0), "the paper grid");
+        assert_eq!(m.behaviour, Behaviour::GridIndependent);
+        let g = m.grid_independent.as_ref().expect("grid independence");
+        assert!((g.spread - 31.0).abs() < 1e-9);
+        assert!((g.within - 33.0 / 327_310.0).abs() < 1e-15);
+        assert!(g.reason.contains("the paper grid"), "{}", g.reason);
+        assert_eq!(m.richardson, None);
+        assert!(m.gci.iter().all(Option::is_none));
+        assert_eq!(m.noise_floor, Some(33.0));
+        // Its order is kept for the record: the differences grow (R = 19/12 > 1).
+        assert!(m.observed_order.expect("p") < 0.0);
+
+        let above = analyse_with_floor("p", &values, 2.0, Some(10.0), "x");
+        assert_eq!(
+            above,
+            MetricConvergence {
+                noise_floor: Some(10.0),
+                ..analyse("p", &values, 2.0)
+            }
+        );
+        assert_eq!(above.behaviour, Behaviour::Divergent);
+
+        let exact = analyse_with_floor("p", &[Some(1.0); 3], 2.0, Some(1.0), "x");
+        assert_eq!(exact.behaviour, Behaviour::Exact);
+        let missing = analyse_with_floor("p", &[Some(1.0), None, Some(1.0)], 2.0, Some(1.0), "x");
+        assert_eq!(missing.behaviour, Behaviour::Undefined);
+    }
+
+    /// `apply_time_step_check` takes the floor from the study's own run on the checked
+    /// grid: twice |φ(ν) − φ(ν/2)|, per metric.
+    #[test]
+    fn time_step_check_sets_each_metrics_floor() {
+        let grid = |k: usize| Grid {
+            cells_radial: 10 << k,
+            cell_size: 0.02 / f64::from(1u32 << k),
+            refinement: 0.5 * f64::from(1u32 << k),
+        };
+        let run = |k: usize, exit: f64, drive: f64| {
+            let mut metrics = Metrics::default();
+            metrics.uav_exit_speed = Some(exit);
+            metrics.min_drive_pressure_after_switch = Some(drive);
+            GridRun {
+                grid: grid(k),
+                metrics,
+                steps: 0,
+                cell_updates: 0,
+                wall_time_s: 0.0,
+            }
+        };
+        let runs = vec![
+            run(0, 45.7020, 160_520.0),
+            run(1, 45.7146, 160_515.0),
+            run(2, 45.7185, 160_505.0),
+        ];
+        let names = ["uav_exit_speed", "min_drive_pressure_after_switch"];
+        let mut study = analyse_runs("fast valves".into(), runs, &names);
+        assert_eq!(
+            check_grid(&study.runs.iter().map(|r| r.grid).collect::<Vec<_>>()),
+            Some(grid(1))
+        );
+        study.apply_time_step_check(TimeStepCheck {
+            cfl: 0.8,
+            run: run(1, 45.7140, 160_523.6),
+        });
+        let (exit, drive) = (&study.metrics[0], &study.metrics[1]);
+        assert!((exit.noise_floor.expect("floor") - 2.0 * 0.0006).abs() < 1e-9);
+        assert_eq!(exit.behaviour, Behaviour::Monotonic);
+        assert!(exit.gci[1].is_some());
+        assert!((drive.noise_floor.expect("floor") - 17.2).abs() < 1e-6);
+        assert_eq!(drive.behaviour, Behaviour::GridIndependent);
+        assert!(study.table().contains("grid-independent within"));
+        let json = serde_json::to_value(&study).expect("json");
+        assert_eq!(json["metrics"][1]["behaviour"], "grid_independent");
+        assert!(json["time_step_check"]["run"]["grid"]["cells_radial"] == 20);
     }
 
     #[test]

@@ -654,9 +654,11 @@ mod tests {
             refinement: 0.5 * f64::from(1u32 << k),
         };
         let run = |k: usize, exit: f64, drive: f64| {
-            let mut metrics = Metrics::default();
-            metrics.uav_exit_speed = Some(exit);
-            metrics.min_drive_pressure_after_switch = Some(drive);
+            let metrics = Metrics {
+                uav_exit_speed: Some(exit),
+                min_drive_pressure_after_switch: Some(drive),
+                ..Default::default()
+            };
             GridRun {
                 grid: grid(k),
                 metrics,

@@ -18,6 +18,7 @@
 //! refinement.)
 
 use catapult::case::{Case, Fidelity};
+use catapult::solver::converge::Behaviour;
 use catapult::solver::{run, Metrics, RunHooks};
 
 fn both(case: &Case) -> (Metrics, Metrics) {
@@ -251,5 +252,30 @@ fn coarse_grid_sequence_converges_on_the_lumped_damper() {
             (x / lumped_peak - 1.0).abs() < 0.03,
             "peak {x} vs {lumped_peak}"
         );
+    }
+    // The noise floor (`catapult converge`'s time-step check: the finest grid again at
+    // half the Courant number) is well below the refinement differences of the exit
+    // speed and the peak, so they keep their order: the floor does not hide a grid
+    // dependence.
+    let differences: Vec<f64> = [0, 1]
+        .iter()
+        .map(|&k| {
+            let v = values(k);
+            (v[2] - v[1]).abs().min((v[1] - v[0]).abs())
+        })
+        .collect();
+    let mut study = study;
+    let check = catapult::solver::converge::time_step_check(&case, &grids[2], &RunHooks::default())
+        .expect("time-step check");
+    study.apply_time_step_check(check);
+    println!("{}", study.table());
+    for (m, smaller) in study.metrics.iter().zip(differences) {
+        let floor = m.noise_floor.expect("a noise floor");
+        assert!(
+            floor > 0.0 && floor < 0.5 * smaller,
+            "{}: floor {floor} against the smaller refinement difference {smaller}",
+            m.metric
+        );
+        assert_eq!(m.behaviour, Behaviour::Monotonic, "{}", m.metric);
     }
 }

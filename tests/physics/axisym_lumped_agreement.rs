@@ -175,7 +175,11 @@ fn reference_cushion_peak_spans_the_approach_region() {
 /// study's), lowest drive pressure after the switch 3.2052 / 3.2021 / 3.2001 bar
 /// (p = 0.64), every grid within 1% (exit) and 3% (peak, lumped 43.37 bar) of the
 /// lumped model. The test asserts order ≥ 1 for the exit speed, ≥ 0.5 for the lowest
-/// drive pressure and ≥ 0.25 for the peak. Sources: issue 14's table, the lumped model. The
+/// drive pressure and ≥ 0.25 for the peak, and that the study's noise floor (the 16 ×
+/// 12.5 mm grid again at half the Courant number, `converge::time_step_check`: exit
+/// 0.0041 m/s, peak 1.7 kPa, lowest drive 82 Pa here) stays below half of the exit
+/// speed's and the peak's refinement differences, so neither is passed off as
+/// grid-independent. Sources: issue 14's table, the lumped model. The
 /// full study on 10 / 20 / 40 cells is `catapult converge`
 /// (docs/validation-axisymmetric.md).
 #[test]

@@ -18,6 +18,7 @@
 //! refinement.)
 
 use catapult::case::{Case, Fidelity};
+use catapult::solver::converge::Behaviour;
 use catapult::solver::{run, Metrics, RunHooks};
 
 fn both(case: &Case) -> (Metrics, Metrics) {
@@ -174,7 +175,11 @@ fn reference_cushion_peak_spans_the_approach_region() {
 /// study's), lowest drive pressure after the switch 3.2052 / 3.2021 / 3.2001 bar
 /// (p = 0.64), every grid within 1% (exit) and 3% (peak, lumped 43.37 bar) of the
 /// lumped model. The test asserts order ≥ 1 for the exit speed, ≥ 0.5 for the lowest
-/// drive pressure and ≥ 0.25 for the peak. Sources: issue 14's table, the lumped model. The
+/// drive pressure and ≥ 0.25 for the peak, and that the study's noise floor (the 16 ×
+/// 12.5 mm grid again at half the Courant number, `converge::time_step_check`: exit
+/// 0.0041 m/s, peak 1.7 kPa, lowest drive 82 Pa here) stays below half of the exit
+/// speed's and the peak's refinement differences, so neither is passed off as
+/// grid-independent. Sources: issue 14's table, the lumped model. The
 /// full study on 10 / 20 / 40 cells is `catapult converge`
 /// (docs/validation-axisymmetric.md).
 #[test]
@@ -251,5 +256,30 @@ fn coarse_grid_sequence_converges_on_the_lumped_damper() {
             (x / lumped_peak - 1.0).abs() < 0.03,
             "peak {x} vs {lumped_peak}"
         );
+    }
+    // The noise floor (`catapult converge`'s time-step check: the finest grid again at
+    // half the Courant number) is well below the refinement differences of the exit
+    // speed and the peak, so they keep their order: the floor does not hide a grid
+    // dependence.
+    let differences: Vec<f64> = [0, 1]
+        .iter()
+        .map(|&k| {
+            let v = values(k);
+            (v[2] - v[1]).abs().min((v[1] - v[0]).abs())
+        })
+        .collect();
+    let mut study = study;
+    let check = catapult::solver::converge::time_step_check(&case, &grids[2], &RunHooks::default())
+        .expect("time-step check");
+    study.apply_time_step_check(check);
+    println!("{}", study.table());
+    for (m, smaller) in study.metrics.iter().zip(differences) {
+        let floor = m.noise_floor.expect("a noise floor");
+        assert!(
+            floor > 0.0 && floor < 0.5 * smaller,
+            "{}: floor {floor} against the smaller refinement difference {smaller}",
+            m.metric
+        );
+        assert_eq!(m.behaviour, Behaviour::Monotonic, "{}", m.metric);
     }
 }

@@ -9,9 +9,11 @@
 //!   samples by default) on the local evaluator, both cores;
 //! - `catapult run examples/reference.json` as whole processes, in a loop.
 //!
-//! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N --rtol K]`
-//! (`--rtol K`: the in-process runs of the reference case at rtol 1e-K; `--profile`: the
-//! metrics-only loop alone, for `perf record`).
+//! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N --rtol K
+//! --binary PATH]` (`--rtol K`: the in-process runs of the reference case at rtol 1e-K;
+//! `--binary PATH`: the processes of another `catapult` build, e.g. the static one of
+//! `cargo build-static`, instead of the bench's own; `--profile`: the metrics-only loop
+//! alone, for `perf record`).
 //!
 //! `cargo bench --bench lumped -- --score [--detail] [--family]` prints what the
 //! converged-values test checks: each oracle case's worst error at the default tolerance
@@ -422,7 +424,14 @@ fn main() {
     );
 
     let processes = arg("--processes").unwrap_or(300);
-    let binary = env!("CARGO_BIN_EXE_catapult");
+    // `--binary PATH`: time another build of `catapult` (e.g. the static one of
+    // `cargo build-static`) instead of the one cargo built for this bench.
+    let args: Vec<String> = std::env::args().collect();
+    let binary = args
+        .iter()
+        .position(|a| a == "--binary")
+        .and_then(|i| args.get(i + 1))
+        .map_or(env!("CARGO_BIN_EXE_catapult"), String::as_str);
     let reference = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/reference.json");
     let (wall, children) = (Instant::now(), rusage_cpu(libc::RUSAGE_CHILDREN));
     for _ in 0..processes {
@@ -434,7 +443,7 @@ fn main() {
         assert!(status.success());
     }
     report(
-        "`catapult run examples/reference.json` as whole processes (CPU of the children)",
+        &format!("`{binary} run examples/reference.json` as whole processes (CPU of the children)"),
         processes,
         "runs",
         (

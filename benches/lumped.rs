@@ -80,19 +80,10 @@ fn report(what: &str, n: usize, unit: &str, (wall, cpu): (f64, f64)) {
 
 #[path = "../tests/physics/oracle_cases.rs"]
 mod oracle_cases;
-use oracle_cases::{converged_tolerance, oracle_cases};
-
-/// Each case's metrics at rtol 1e-11, the converged values the score compares against.
-fn converged(cases: &[(&'static str, Case)], workspace: &mut batch::Workspace) -> Vec<RunResult> {
-    cases
-        .iter()
-        .map(|(_, case)| {
-            let mut tight = case.clone();
-            tight.solver.rtol = 1e-11;
-            batch::run_metrics(&tight, workspace).expect("run")
-        })
-        .collect()
-}
+use oracle_cases::{
+    converged, converged_tolerance, family_multipliers, family_runs, oracle_cases, quantile,
+    worst_error, FamilyRun,
+};
 
 /// The score of the eleven cases at `multiplier` × their rtol: (steps, right-hand sides,
 /// worst error / bar, where). `print` lists each case's line, `detail` every metric above
@@ -111,22 +102,21 @@ fn score_at(
         let mut case = case.clone();
         case.solver.rtol *= multiplier;
         let got = batch::run_metrics(&case, workspace).expect("run");
-        let mut case_worst = (0.0f64, "");
-        for metric in catapult::solver::Metrics::NAMES
-            .into_iter()
-            .filter(|n| !n.ends_with("balance_error"))
-        {
-            let (Some(g), Some(w)) = (got.metrics.get(metric), want.metrics.get(metric)) else {
-                continue;
-            };
-            let ratio = (g - w).abs() / w.abs() / converged_tolerance(metric);
-            if detail && ratio > 0.3 {
-                println!("    {name:24} {metric:32} {ratio:6.2}");
-            }
-            if ratio > case_worst.0 {
-                case_worst = (ratio, metric);
+        if detail {
+            for metric in catapult::solver::Metrics::NAMES
+                .into_iter()
+                .filter(|n| !n.ends_with("balance_error"))
+            {
+                let (Some(g), Some(w)) = (got.metrics.get(metric), want.metrics.get(metric)) else {
+                    continue;
+                };
+                let ratio = (g - w).abs() / w.abs() / converged_tolerance(metric);
+                if ratio > 0.3 {
+                    println!("    {name:24} {metric:32} {ratio:6.2}");
+                }
             }
         }
+        let case_worst = worst_error(&got.metrics, &want.metrics);
         if print {
             println!(
                 "{name:24} steps/rhs {:5}/{:6}  worst {:5.2} of the bar ({})",
@@ -154,6 +144,10 @@ fn score() {
     let mut workspace = batch::Workspace::default();
     let cases = oracle_cases();
     let want = converged(&cases, &mut workspace);
+    if std::env::args().any(|a| a == "--distribution") {
+        distribution(&cases, &want, detail, &mut workspace);
+        return;
+    }
     if std::env::args().any(|a| a == "--family") {
         let (mut passed, mut total, mut worst) = (0, 0, 0.0f64);
         for m in [0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.1, 1.2, 1.5] {
@@ -170,6 +164,60 @@ fn score() {
     println!(
         "{} cases: {steps} steps, {rhs} right-hand sides; worst {worst:.3} of the bar ({at})",
         cases.len()
+    );
+}
+
+/// `--score --distribution [--multipliers N]`: the bar as a distribution. The eleven
+/// cases at N (default 48) rtol multipliers spread over 0.5 … 2 (`family_multipliers`),
+/// at the cases' rtol and at a tenth of it: the quantiles of the runs' worst error / bar,
+/// how many runs pass, and by how much the errors fall with the tolerance
+/// (`lumped_oracles::metric_errors_are_a_distribution_that_scales_with_the_tolerance`
+/// asserts on the same figures). `--detail`: each case's median and worst.
+fn distribution(
+    cases: &[(&'static str, Case)],
+    want: &[RunResult],
+    detail: bool,
+    workspace: &mut batch::Workspace,
+) {
+    let multipliers = family_multipliers(arg("--multipliers").unwrap_or(48));
+    let mut medians = Vec::new();
+    for scale in [1.0, 0.1] {
+        let runs = family_runs(cases, want, scale, &multipliers, workspace);
+        let rhs: u64 = runs.iter().map(|r| r.rhs).sum();
+        let passed = runs.iter().filter(|r| r.worst <= 1.0).count();
+        let worst = runs
+            .iter()
+            .max_by(|a, b| a.worst.total_cmp(&b.worst))
+            .expect("runs");
+        println!(
+            "rtol x {scale:3} x [0.5, 2): {} runs, {rhs} right-hand sides; worst / bar: median \
+             {:.3}, p75 {:.3}, p90 {:.3}, p95 {:.3}, max {:.2} ({}: {} at x {:.3}); {passed} pass",
+            runs.len(),
+            quantile(&runs, 0.5),
+            quantile(&runs, 0.75),
+            quantile(&runs, 0.9),
+            quantile(&runs, 0.95),
+            worst.worst,
+            worst.case,
+            worst.metric,
+            worst.multiplier
+        );
+        if detail {
+            for (name, _) in cases {
+                let of: Vec<FamilyRun> = runs.iter().filter(|r| r.case == *name).cloned().collect();
+                println!(
+                    "    {name:24} median {:.3}, max {:.3}",
+                    quantile(&of, 0.5),
+                    quantile(&of, 1.0)
+                );
+            }
+        }
+        medians.push((quantile(&runs, 0.5), quantile(&runs, 0.9)));
+    }
+    println!(
+        "the errors fall with the tolerance: median x {:.1}, p90 x {:.1} at a tenth of the rtol",
+        medians[0].0 / medians[1].0,
+        medians[0].1 / medians[1].1
     );
 }
 

@@ -4,6 +4,7 @@
 //! includes this file).
 
 use catapult::case::{Budget, Case};
+use catapult::solver::{batch, Metrics, RunResult};
 use serde_json::{json, Value};
 
 /// The reference case with JSON patches applied (`("a.b.c", value)`), validated.
@@ -105,4 +106,106 @@ pub fn oracle_cases() -> Vec<(&'static str, Case)> {
             case_with(&[("control.braking_length", json!(2.0))]),
         ),
     ]
+}
+
+/// The rtol of the converged values the bar compares against.
+#[allow(dead_code)]
+pub const CONVERGED_RTOL: f64 = 1e-11;
+
+/// Each case's metrics at [`CONVERGED_RTOL`].
+#[allow(dead_code)]
+pub fn converged(
+    cases: &[(&'static str, Case)],
+    workspace: &mut batch::Workspace,
+) -> Vec<RunResult> {
+    cases
+        .iter()
+        .map(|(_, case)| {
+            let mut tight = case.clone();
+            tight.solver.rtol = CONVERGED_RTOL;
+            batch::run_metrics(&tight, workspace).expect("run")
+        })
+        .collect()
+}
+
+/// A run's worst metric error against the converged run, as a multiple of its bar
+/// ([`converged_tolerance`]), and that metric. The balance errors are round-off
+/// measures, checked on their own.
+#[allow(dead_code)]
+pub fn worst_error(got: &Metrics, want: &Metrics) -> (f64, &'static str) {
+    let mut worst = (0.0f64, "");
+    for metric in Metrics::NAMES
+        .into_iter()
+        .filter(|n| !n.ends_with("balance_error"))
+    {
+        let (Some(g), Some(w)) = (got.get(metric), want.get(metric)) else {
+            continue;
+        };
+        let ratio = (g - w).abs() / w.abs() / converged_tolerance(metric);
+        // NaN (a metric gone non-finite) is the worst there is.
+        let ratio = if ratio.is_nan() { f64::INFINITY } else { ratio };
+        if ratio > worst.0 {
+            worst = (ratio, metric);
+        }
+    }
+    worst
+}
+
+/// The family of tolerances a bar is judged over: `n` multipliers spaced evenly in
+/// log between 0.5 and 2 (2 excluded), each scaling a case's rtol.
+#[allow(dead_code)]
+pub fn family_multipliers(n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|k| 0.5 * 4f64.powf(k as f64 / n as f64))
+        .collect()
+}
+
+/// One run of a family: its case, its rtol multiplier, its worst error / bar and that
+/// metric, its right-hand sides.
+#[allow(dead_code)]
+#[derive(Debug, Clone)]
+pub struct FamilyRun {
+    pub case: &'static str,
+    pub multiplier: f64,
+    pub worst: f64,
+    pub metric: &'static str,
+    pub rhs: u64,
+}
+
+/// Every case at rtol × `scale` × m for each multiplier m, scored against `want` (the
+/// cases' [`converged`] runs).
+#[allow(dead_code)]
+pub fn family_runs(
+    cases: &[(&'static str, Case)],
+    want: &[RunResult],
+    scale: f64,
+    multipliers: &[f64],
+    workspace: &mut batch::Workspace,
+) -> Vec<FamilyRun> {
+    let mut runs = Vec::with_capacity(cases.len() * multipliers.len());
+    for &m in multipliers {
+        for ((name, case), want) in cases.iter().zip(want) {
+            let mut case = case.clone();
+            case.solver.rtol *= scale * m;
+            let got = batch::run_metrics(&case, workspace).expect("run");
+            let (worst, metric) = worst_error(&got.metrics, &want.metrics);
+            runs.push(FamilyRun {
+                case: name,
+                multiplier: m,
+                worst,
+                metric,
+                rhs: got.stats.rhs_evaluations,
+            });
+        }
+    }
+    runs
+}
+
+/// The q-quantile (0 ≤ q ≤ 1, nearest rank) of the runs' worst errors / bar.
+#[allow(dead_code)]
+pub fn quantile(runs: &[FamilyRun], q: f64) -> f64 {
+    let mut w: Vec<f64> = runs.iter().map(|r| r.worst).collect();
+    w.sort_by(f64::total_cmp);
+    let rank = ((q * w.len() as f64).ceil() as usize).clamp(1, w.len());
+    w[rank - 1]
 }

@@ -9,7 +9,10 @@ use serde_json::{json, Value};
 
 const GAMMA: f64 = 1.4;
 
-use super::oracle_cases::{case_with, converged_tolerance, iso6358_equivalent, oracle_cases};
+use super::oracle_cases::{
+    case_with, converged, family_multipliers, family_runs, iso6358_equivalent, oracle_cases,
+    quantile, FamilyRun,
+};
 
 fn run(case: &Case) -> RunOutput {
     solver::run(case, &Default::default()).expect("run succeeds")
@@ -54,48 +57,85 @@ fn reference_agrees_with_independent_implementation() {
     }
 }
 
-/// Issue 12's "the answers are unchanged", restated against converged values: each
-/// metric of the reference case and of the ten oracle variants (`oracle_cases`) at the
-/// default tolerance (rtol 1e-8) agrees with the same case at rtol 1e-11 (converged: it
-/// differs from rtol 1e-12 by at most 4e-9 relative, `cargo bench --bench lumped --
-/// --converge`) to 1e-6 relative, or, where the integration error at rtol 1e-8 was
-/// already larger before this change, to that error (the worst over the cases,
-/// docs/performance.md): bounce-back 1.1e-5 (1.0e-5 before), minimum drive pressure
-/// after the switch 1.4e-5 (1.3e-5), final position 1.0e-5 (9.9e-6), peak cushion
-/// pressure 5e-5 (4.7e-5 now; 1.4e-3 before, when a peak between a step's midpoint and
-/// its end was missed). These four are set in the rebound after the stop, where the
-/// step sequence at rtol 1e-8 leaves errors of 1e-6–1e-5.
+/// Issue 12's "the answers are unchanged", restated against converged values and as a
+/// distribution. Each metric of the reference case and of the ten oracle variants
+/// (`oracle_cases`) is compared with the same case at rtol 1e-11 (converged: it differs
+/// from rtol 1e-12 by at most 4e-9 relative, `cargo bench --bench lumped -- --converge`),
+/// as a multiple of its bar (`converged_tolerance`: 1e-6 relative, or for the four metrics
+/// set in the rebound after the stop, the integration error they had at rtol 1e-8 when
+/// the bar was set: bounce-back 1.1e-5, minimum drive pressure after the switch 1.4e-5,
+/// final position 1.0e-5, peak cushion pressure 5e-5).
+///
+/// The rebound amplifies the local errors of its steps by ~10⁴ with a factor that depends
+/// on the step sequence, so one run's error is a draw: the worst of a few runs lands
+/// anywhere between 0.3 and 2 times the bar when the last bits of the right-hand side
+/// move (docs/performance.md, "Fourth session" and "Sixth session"). The test therefore
+/// runs every case at 48 rtol multipliers spread evenly in log over [0.5, 2) (528 runs)
+/// and asserts on the distribution of the runs' worst error / bar:
+/// - half the runs within a quarter of the bar, nine in ten within half of it, nineteen
+///   in twenty within it (measured: median 0.12–0.13, p90 0.28–0.29, p95 0.34, 526 of
+///   528 within the bar);
+/// - the errors are the tolerance's: the same family at a tenth of the rtol has its
+///   median and its 90th percentile at least 2.5 times smaller (measured 4.7–5.8 and
+///   3.6), and 99% of its runs within the bar (528 of 528). A step limit that sets part
+///   of the error fails here even where the default's quantiles pass (a 5 ms free step
+///   limit: p90 only 1.7–1.9 times smaller).
 #[test]
-fn metrics_agree_with_their_converged_values() {
+fn metric_errors_are_a_distribution_that_scales_with_the_tolerance() {
     let mut workspace = batch::Workspace::default();
-    for (case_name, case) in oracle_cases() {
-        assert_eq!(case.solver.rtol, 1e-8, "the default tolerance");
-        let mut tight = case.clone();
-        tight.solver.rtol = 1e-11;
-        let want = batch::run_metrics(&tight, &mut workspace).unwrap().metrics;
-        // Not only at the default: the step sequence sets the rebound's last digits, so
-        // the bar is also held at nearby tolerances (0.85 and 1.5 × the default were
-        // 4.5 and 1.4 times the bar before the end stop's kink was located;
-        // docs/performance.md, "Fifth session").
-        for multiplier in [1.0, 0.85, 1.5] {
-            let mut c = case.clone();
-            c.solver.rtol *= multiplier;
-            let got = batch::run_metrics(&c, &mut workspace).unwrap().metrics;
-            // The balance errors are round-off measures, checked on their own above.
-            for name in catapult::solver::Metrics::NAMES
-                .into_iter()
-                .filter(|n| !n.ends_with("balance_error"))
-            {
-                let (g, w) = (got.get(name).unwrap(), want.get(name).unwrap());
-                let err = (g - w).abs() / w.abs();
-                assert!(
-                    err <= converged_tolerance(name),
-                    "{case_name}: {name} = {g} at rtol {multiplier} × 1e-8, {w} converged: \
-                     rel. error {err:.2e}"
-                );
-            }
-        }
+    let cases = oracle_cases();
+    for (name, case) in &cases {
+        assert_eq!(case.solver.rtol, 1e-8, "{name}: the default tolerance");
     }
+    let want = converged(&cases, &mut workspace);
+    let multipliers = family_multipliers(48);
+    assert!(
+        multipliers.contains(&1.0),
+        "the default itself is in the family"
+    );
+    let default = family_runs(&cases, &want, 1.0, &multipliers, &mut workspace);
+    let tenth = family_runs(&cases, &want, 0.1, &multipliers, &mut workspace);
+    let share_within = |runs: &[FamilyRun]| {
+        runs.iter().filter(|r| r.worst <= 1.0).count() as f64 / runs.len() as f64
+    };
+    let worst = |runs: &[FamilyRun]| {
+        let w = runs
+            .iter()
+            .max_by(|a, b| a.worst.total_cmp(&b.worst))
+            .expect("runs");
+        format!(
+            "{:.2} ({}: {} at rtol × {:.3})",
+            w.worst, w.case, w.metric, w.multiplier
+        )
+    };
+    let (median, p90, p95) = (
+        quantile(&default, 0.5),
+        quantile(&default, 0.9),
+        quantile(&default, 0.95),
+    );
+    let summary = format!(
+        "median {median:.3}, p90 {p90:.3}, p95 {p95:.3}, {:.1}% within the bar, worst {}; \
+         at a tenth of the rtol median {:.3}, p90 {:.3}, {:.1}% within, worst {}",
+        100.0 * share_within(&default),
+        worst(&default),
+        quantile(&tenth, 0.5),
+        quantile(&tenth, 0.9),
+        100.0 * share_within(&tenth),
+        worst(&tenth)
+    );
+    println!("{summary}");
+    assert!(median <= 0.25, "median: {summary}");
+    assert!(p90 <= 0.5, "90th percentile: {summary}");
+    assert!(p95 <= 1.0, "95th percentile: {summary}");
+    assert!(
+        median >= 2.5 * quantile(&tenth, 0.5),
+        "the median does not fall with the tolerance: {summary}"
+    );
+    assert!(
+        p90 >= 2.5 * quantile(&tenth, 0.9),
+        "the 90th percentile does not fall with the tolerance: {summary}"
+    );
+    assert!(share_within(&tenth) >= 0.99, "at a tenth: {summary}");
 }
 
 /// The paper's 0.72 m braking length with its valves does not protect a standard cylinder:

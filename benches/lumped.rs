@@ -132,12 +132,12 @@ fn score_at(
     (steps, rhs, worst.0, worst.1)
 }
 
-/// `--score`: what `metrics_agree_with_their_converged_values` checks, as numbers: each
-/// case's metrics at the default tolerance against the same case at rtol 1e-11, the
-/// worst error as a multiple of the test's bar (passes at ≤ 1), and the steps and
-/// right-hand sides the eleven cases take at the default tolerance. `--family` instead
+/// `--score`: each case's metrics at the default tolerance against the same case at rtol
+/// 1e-11, the worst error as a multiple of its bar (`converged_tolerance`), and the steps
+/// and right-hand sides the eleven cases take at the default tolerance. `--family` instead
 /// scores the cases with their rtol scaled by each of 0.6 … 1.5 (the bar is a lottery
-/// at one tolerance: docs/performance.md, "Fourth session").
+/// at one tolerance: docs/performance.md, "Fourth session"); `--distribution` gives what
+/// the test asserts on.
 fn score() {
     // `--detail` also lists every metric above 0.3 of its bar.
     let detail = std::env::args().any(|a| a == "--detail");

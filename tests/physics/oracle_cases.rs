@@ -36,9 +36,10 @@ pub fn iso6358_equivalent(d: f64, port_radius: f64) -> Value {
            "port_radius": port_radius})
 }
 
-/// The bar of `lumped_oracles::metrics_agree_with_their_converged_values` for a metric:
-/// the largest relative distance at the default tolerance from the value at rtol 1e-11
-/// (docs/performance.md, "The converged reference", says where each figure comes from).
+/// The bar of a metric in `lumped_oracles::metric_errors_are_a_distribution_that_scales_with_the_tolerance`:
+/// the relative distance from the value at rtol 1e-11 it is held to at the default
+/// tolerance (docs/performance.md, "The converged reference", says where each figure
+/// comes from).
 #[allow(dead_code)] // the bench includes this file too
 pub fn converged_tolerance(name: &str) -> f64 {
     match name {

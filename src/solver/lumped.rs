@@ -49,11 +49,10 @@ impl LumpedChamber {
     /// Uniform state from mass (kg) and internal energy (J) at volume `volume` (m³).
     #[inline]
     pub fn state(gas: &GasProps, mass: f64, energy: f64, volume: f64) -> GasState {
-        // p = m R T / V = (γ − 1) U / V: formed from the energy, not from T, so the
-        // two divisions do not wait for each other.
+        let t = energy / (mass * gas.cv);
         GasState {
-            p: (gas.gamma - 1.0) * energy / volume,
-            t: energy / (mass * gas.cv),
+            p: mass * gas.r * t / volume,
+            t,
         }
     }
 

@@ -75,7 +75,7 @@ pub fn converge(args: ConvergeArgs) -> CliResult {
         .flatten()
     {
         let check = converge::time_step_check(&case, &grid, &hooks).map_err(failed)?;
-        eprint!("time-step check at cfl {}: ", 0.5 * case.solver.cfl);
+        eprint!("time-step check at cfl {}: ", check.checked_cfl());
         on_run(&check.run);
         study.apply_time_step_check(check);
     }

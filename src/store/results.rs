@@ -62,7 +62,7 @@ impl StoredSeries {
 }
 
 /// `text` zstd-compressed at level 1. A series' full-precision numbers compress 2.8–3.5
-/// to 1 (the reference case's 0.93 MB, a 3 s run's 3.5 MB) in 3–12 ms; gzip took three
+/// to 1 (the reference case's 0.93 MB, a 3 s run's 3.5 MB) in 1.5–6.3 ms; gzip took three
 /// times as long for a smaller ratio (level 3: 2.6–3.3 to 1), and zstd's higher levels
 /// gain nothing on these numbers.
 pub fn compress(text: &str) -> Vec<u8> {

@@ -396,6 +396,13 @@ pub struct TimeStepCheck {
     pub run: GridRun,
 }
 
+impl TimeStepCheck {
+    /// The Courant number of the check's run: half the study's.
+    pub fn checked_cfl(&self) -> f64 {
+        0.5 * self.cfl
+    }
+}
+
 /// The grid a study checks its time step on: the case's own grid when it is one of
 /// `grids` (the grid the GCI is quoted on), otherwise the finest.
 pub fn check_grid(grids: &[Grid]) -> Option<Grid> {
@@ -450,7 +457,7 @@ impl Study {
             check.run.grid.cells_radial,
             check.run.grid.cell_size * 1e3,
             check.cfl,
-            0.5 * check.cfl
+            check.checked_cfl()
         );
         for m in &mut self.metrics {
             let floor = base.and_then(|b| {
@@ -477,7 +484,7 @@ impl Study {
                 "time-step check: {} × {:.3} mm at cfl {} ({} steps, {:.1} s)",
                 c.run.grid.cells_radial,
                 c.run.grid.cell_size * 1e3,
-                0.5 * c.cfl,
+                c.checked_cfl(),
                 c.run.steps,
                 c.run.wall_time_s
             );

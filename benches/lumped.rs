@@ -329,6 +329,70 @@ fn trace() {
     }
 }
 
+/// A design's scenarios as one batch (`batch::run_all`: each launch once) against each
+/// scenario on its own (`batch::run_metrics`), one thread: the reference case and the
+/// damper of examples/damper-issue-14.json (lumped), each in two scenario sets of five
+/// (the nominal point and the corners): the valves' delays (RV1 and RV2 ±10%: one launch)
+/// and the robust example's (RV2's delay ±10%, the receiver ±2%: three launches).
+fn scenario_batches(reference: &Case, runs: usize) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/damper-issue-14.json");
+    let text = std::fs::read_to_string(path).expect("examples/damper-issue-14.json");
+    let mut damper = Case::from_json(&text).expect("valid case");
+    damper.solver.fidelity = catapult::case::Fidelity::Lumped;
+    let corners = |base: &Case, edit: &dyn Fn(&mut Case, f64, f64)| -> Vec<Case> {
+        let mut cases = vec![base.clone()];
+        for (a, b) in [(0.9, 0.9), (0.9, 1.1), (1.1, 0.9), (1.1, 1.1)] {
+            let mut case = base.clone();
+            edit(&mut case, a, b);
+            cases.push(case);
+        }
+        cases
+    };
+    let delays = |c: &mut Case, a: f64, b: f64| {
+        c.valves.rv1.delay *= a;
+        c.valves.rv2.delay *= b;
+    };
+    let robust = |c: &mut Case, a: f64, b: f64| {
+        c.valves.rv2.delay *= a;
+        c.receiver.pressure *= 1.0 + 0.2 * (b - 1.0);
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
+    let batches = (runs / 25).max(4);
+    for (name, base) in [("reference", reference), ("damper-issue-14", &damper)] {
+        for (set, edit) in [
+            ("valve delays", &delays as &dyn Fn(&mut Case, f64, f64)),
+            ("RV2 delay and receiver", &robust),
+        ] {
+            let cases = corners(base, edit);
+            let mut workspace = batch::Workspace::default();
+            let own = measure(|| {
+                for _ in 0..batches {
+                    for case in &cases {
+                        black_box(batch::run_metrics(case, &mut workspace).expect("run"));
+                    }
+                }
+            });
+            let shared = measure(|| {
+                pool.install(|| {
+                    for _ in 0..batches {
+                        black_box(batch::run_all(&cases));
+                    }
+                })
+            });
+            let n = batches * cases.len();
+            println!(
+                "{name}, 5 scenarios over {set}: each on its own {:.0} runs per CPU s, as one batch (shared launch) {:.0} runs per CPU s: {:.2}x",
+                n as f64 / own.1,
+                n as f64 / shared.1,
+                own.1 / shared.1
+            );
+        }
+    }
+}
+
 fn main() {
     if std::env::args().any(|a| a == "--trace") {
         trace();
@@ -399,6 +463,8 @@ fn main() {
         "runs",
         t,
     );
+
+    scenario_batches(&case, runs);
 
     // The fixed cost of a run: the reference case to t_end = 1 µs (its 20 steps of at
     // most t_end / 20, and the set-up: model, controller, tolerances, hash, result).

@@ -25,10 +25,13 @@
 //! }
 //! ```
 
-use super::driver::{self, RunOptions, Scratch};
+use super::driver::{self, Chambers, Launch, RunOptions, Scratch, SwitchState};
 use super::{axisym, RunHooks, RunResult, SolverError};
 use crate::case::{Case, Fidelity};
 use rayon::prelude::*;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 /// Buffers reused from one run to the next. One per thread; cheap to create.
 #[derive(Debug, Default)]
@@ -77,14 +80,179 @@ pub fn run_with(
 }
 
 /// Run every case of `cases` on the current rayon pool (one [`Workspace`] per worker),
-/// metrics only; the results come back in the order of `cases`.
+/// metrics only, each launch once ([`run_shared`] with a cache of its own); the results
+/// come back in the order of `cases`.
 pub fn run_all(cases: &[Case]) -> Vec<Result<RunResult, SolverError>> {
-    cases
+    let cache = LaunchCache::default();
+    let jobs: Vec<_> = cases
+        .iter()
+        .map(|case| SharedRun::new(case, None))
+        .collect();
+    run_shared(&jobs, &cache)
+}
+
+/// Launches kept at the reed switch, by [`driver::launch_key`], for the cases that share
+/// them (see `driver::launch`). Bounded: past [`LaunchCache::CAPACITY`] states it starts
+/// afresh.
+#[derive(Debug, Default)]
+pub struct LaunchCache {
+    states: Mutex<HashMap<String, SwitchState>>,
+    resumed: AtomicUsize,
+}
+
+impl LaunchCache {
+    /// States kept at most (each a few kilobytes).
+    pub const CAPACITY: usize = 1024;
+
+    fn get(&self, key: &str) -> Option<SwitchState> {
+        let states = self.states.lock().unwrap_or_else(|e| e.into_inner());
+        states.get(key).cloned()
+    }
+
+    fn contains(&self, key: &str) -> bool {
+        let states = self.states.lock().unwrap_or_else(|e| e.into_inner());
+        states.contains_key(key)
+    }
+
+    fn insert(&self, key: String, state: SwitchState) {
+        let mut states = self.states.lock().unwrap_or_else(|e| e.into_inner());
+        if states.len() >= Self::CAPACITY {
+            states.clear();
+        }
+        states.insert(key, state);
+    }
+
+    /// Launches kept now.
+    pub fn len(&self) -> usize {
+        self.states.lock().unwrap_or_else(|e| e.into_inner()).len()
+    }
+
+    /// Runs that resumed from a kept launch so far.
+    pub fn resumed(&self) -> usize {
+        self.resumed.load(Ordering::Relaxed)
+    }
+
+    /// Whether none is kept.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// One case of [`run_shared`]: the case, its canonical hash if the caller has it, and its
+/// launch key.
+#[derive(Debug, Clone)]
+pub struct SharedRun<'c> {
+    pub case: &'c Case,
+    pub case_hash: Option<String>,
+    launch: Option<String>,
+}
+
+impl<'c> SharedRun<'c> {
+    pub fn new(case: &'c Case, case_hash: Option<String>) -> SharedRun<'c> {
+        SharedRun {
+            case,
+            case_hash,
+            launch: driver::launch_key(case),
+        }
+    }
+}
+
+/// [`run_metrics`] of each of `runs` on the current rayon pool, every launch once: the
+/// first case of each launch that more than one of them (or none in `cache`) runs keeps
+/// its state at the switch in `cache`, then every other case of that launch resumes from
+/// it. The results are [`run_metrics`]'s to the bit (but the wall time), in the order of
+/// `runs`.
+pub fn run_shared(runs: &[SharedRun], cache: &LaunchCache) -> Vec<Result<RunResult, SolverError>> {
+    let mut count: HashMap<&str, usize> = HashMap::new();
+    for run in runs {
+        if let Some(key) = &run.launch {
+            *count.entry(key).or_default() += 1;
+        }
+    }
+    // The leaders: the first case of each launch that others will resume from.
+    let mut led: HashMap<&str, usize> = HashMap::new();
+    for (i, run) in runs.iter().enumerate() {
+        if let Some(key) = run.launch.as_deref() {
+            if count[key] > 1 && !cache.contains(key) {
+                led.entry(key).or_insert(i);
+            }
+        }
+    }
+    let mut leaders: Vec<usize> = led.into_values().collect();
+    leaders.sort_unstable();
+    let first: Vec<_> = leaders
         .par_iter()
-        .map_init(Workspace::default, |workspace, case| {
-            run_metrics(case, workspace)
+        .map_init(Workspace::default, |workspace, &i| {
+            (i, run_keeping(&runs[i], workspace, cache))
         })
+        .collect();
+    let mut results: Vec<Option<Result<RunResult, SolverError>>> =
+        (0..runs.len()).map(|_| None).collect();
+    for (i, result) in first {
+        results[i] = Some(result);
+    }
+    let rest: Vec<_> = (0..runs.len())
+        .into_par_iter()
+        .filter(|&i| results[i].is_none())
+        .map_init(Workspace::default, |workspace, i| {
+            (i, run_keeping(&runs[i], workspace, cache))
+        })
+        .collect();
+    for (i, result) in rest {
+        results[i] = Some(result);
+    }
+    results
+        .into_iter()
+        .map(|r| r.unwrap_or(Err(SolverError::Cancelled { t: 0.0 })))
         .collect()
+}
+
+/// One metrics-only run that resumes from `cache`'s launch when it has the case's, and
+/// else keeps its own there.
+fn run_keeping(
+    run: &SharedRun,
+    workspace: &mut Workspace,
+    cache: &LaunchCache,
+) -> Result<RunResult, SolverError> {
+    let Some(key) = &run.launch else {
+        return run_with(
+            run.case,
+            run.case_hash.clone(),
+            &RunHooks::default(),
+            workspace,
+        );
+    };
+    let options = RunOptions {
+        metrics_only: true,
+        case_hash: run.case_hash.clone(),
+    };
+    let hooks = RunHooks::default();
+    let scratch = &mut workspace.scratch;
+    if let Some(state) = cache.get(key) {
+        cache.resumed.fetch_add(1, Ordering::Relaxed);
+        let launch = Launch::Resume(Box::new(state));
+        return driver::simulate_launch(
+            run.case,
+            Chambers::Lumped,
+            &hooks,
+            options,
+            scratch,
+            launch,
+        )
+        .map(|(output, _)| output.result);
+    }
+    let (output, state) = driver::simulate_launch(
+        run.case,
+        Chambers::Lumped,
+        &hooks,
+        options,
+        scratch,
+        Launch::Capture,
+    )?;
+    if let Some(state) = state {
+        cache.insert(key.clone(), state);
+    }
+    Ok(output.result)
 }
 
 #[cfg(test)]
@@ -113,6 +281,120 @@ mod tests {
                 run_metrics_hashed(&case, "known".into(), &mut workspace).expect("batch run");
             assert_eq!(hashed.case_hash, "known");
             assert_eq!(hashed.metrics, full.result.metrics);
+        }
+    }
+
+    /// The damper of examples/damper-issue-14.json, lumped: it stops the piston before
+    /// the cover, so most of its run is the launch.
+    fn damper() -> Case {
+        let text = include_str!("../../examples/damper-issue-14.json");
+        let value: serde_json::Value = serde_json::from_str(text).expect("json");
+        let budget = crate::case::Budget::default();
+        let mut case = Case::from_value(value, &budget).expect("a valid case");
+        case.solver.fidelity = Fidelity::Lumped;
+        case
+    }
+
+    /// Cases that differ from `base` only after the reed switch: RV1's valve, RV2's delay
+    /// and stroke, RV2's re-open rule, the limits.
+    fn after_the_switch(base: &Case) -> Vec<Case> {
+        use crate::case::Rv2Reopen;
+        type Edit = Box<dyn Fn(&mut Case)>;
+        let edits: Vec<Edit> = vec![
+            Box::new(|c| c.valves.rv1.diameter = c.valves.rv1.diameter.map(|d| 0.5 * d)),
+            Box::new(|c| c.valves.rv1.diameter = c.valves.rv1.diameter.map(|d| 2.0 * d)),
+            Box::new(|c| c.valves.rv1.delay *= 1.1),
+            Box::new(|c| c.valves.rv1.stroke_time = 0.0),
+            Box::new(|c| c.valves.rv1.discharge_coefficient = 0.6),
+            Box::new(|c| c.valves.rv2.delay *= 0.9),
+            Box::new(|c| c.valves.rv2.delay = 0.0),
+            Box::new(|c| c.valves.rv2.stroke_time *= 2.0),
+            Box::new(|c| c.control.rv2_reopen = Rv2Reopen::Delay { time: 0.004 }),
+            Box::new(|c| c.control.rv2_reopen = Rv2Reopen::Never),
+            Box::new(|c| {
+                c.control.rv2_reopen = Rv2Reopen::Position {
+                    braking_length: 0.5 * c.control.braking_length,
+                }
+            }),
+            Box::new(|c| c.limits.impact_speed = 8.0),
+            Box::new(|c| c.limits.max_pressure = Some(1e6)),
+            Box::new(|c| {
+                c.valves.rv1.delay *= 0.9;
+                c.valves.rv2.delay *= 1.1;
+                c.control.rv2_reopen = Rv2Reopen::Delay { time: 0.01 };
+            }),
+        ];
+        edits
+            .iter()
+            .map(|edit| {
+                let mut case = base.clone();
+                edit(&mut case);
+                case
+            })
+            .collect()
+    }
+
+    /// A run resumed from another case's launch gives the result of its own run, to the
+    /// bit: metrics, verdicts, events, steps and right-hand sides (but the wall time). The
+    /// oracle is each case's own run ([`run_metrics`]); the cache's count shows that every
+    /// case but the first did resume.
+    #[test]
+    fn a_shared_launch_gives_each_case_its_own_result() {
+        for base in [Case::reference(), damper()] {
+            let mut cases = vec![base.clone()];
+            cases.extend(after_the_switch(&base));
+            let key = driver::launch_key(&base);
+            assert!(key.is_some());
+            for case in &cases {
+                assert_eq!(driver::launch_key(case), key, "{:?}", case.valves);
+            }
+            let cache = LaunchCache::default();
+            let jobs: Vec<_> = cases.iter().map(|c| SharedRun::new(c, None)).collect();
+            let shared = run_shared(&jobs, &cache);
+            assert_eq!(cache.resumed(), cases.len() - 1);
+            let mut workspace = Workspace::default();
+            let mut distinct = std::collections::HashSet::new();
+            for (case, shared) in cases.iter().zip(shared) {
+                let own = run_metrics(case, &mut workspace).expect("run");
+                let mut shared = shared.expect("shared run");
+                shared.stats.wall_time_s = own.stats.wall_time_s;
+                assert_eq!(shared, own);
+                distinct.insert(format!("{:?}", own.metrics));
+            }
+            // The edits do change the runs after the switch.
+            assert!(distinct.len() > cases.len() / 2, "{}", distinct.len());
+        }
+    }
+
+    /// Cases whose launches differ do not share one; a case whose run never reaches the
+    /// switch keeps nothing, and the cases of its launch run on their own.
+    #[test]
+    fn different_launches_are_not_shared() {
+        let base = damper();
+        let mut before = base.clone();
+        before.receiver.pressure *= 0.95;
+        let mut heavier = base.clone();
+        heavier.mechanics.uav_mass += 5.0;
+        let mut wider = base.clone();
+        wider.valves.rv2.diameter = wider.valves.rv2.diameter.map(|d| 1.1 * d);
+        let mut later = base.clone();
+        later.control.braking_length *= 0.9;
+        for other in [&before, &heavier, &wider, &later] {
+            assert_ne!(driver::launch_key(other), driver::launch_key(&base));
+        }
+        let mut short = base.clone();
+        short.solver.t_end = 0.1;
+        let mut short_rv1 = short.clone();
+        short_rv1.valves.rv1.delay *= 2.0;
+        let cases = [base, before, heavier, wider, later, short, short_rv1];
+        let cache = LaunchCache::default();
+        let jobs: Vec<_> = cases.iter().map(|c| SharedRun::new(c, None)).collect();
+        let shared = run_shared(&jobs, &cache);
+        assert_eq!(cache.resumed(), 0);
+        let mut workspace = Workspace::default();
+        for (case, shared) in cases.iter().zip(shared) {
+            let own = run_metrics(case, &mut workspace).expect("run");
+            assert_eq!(shared.expect("run").metrics, own.metrics);
         }
     }
 

@@ -40,6 +40,16 @@ impl<'a> Meter<'a> {
         }
     }
 
+    /// Steps counted so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Continue the count of a run this one resumes (see [`super::driver::SwitchState`]).
+    pub fn resume_steps(&mut self, steps: u64) {
+        self.steps = steps;
+    }
+
     /// Count one step at simulated time `t`; fails past `max_steps`, or (checked every
     /// 256 steps) past `max_wall_seconds`.
     pub fn step(&mut self, t: f64) -> Result<(), SolverError> {

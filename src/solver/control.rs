@@ -82,6 +82,12 @@ impl Controller {
         }
     }
 
+    /// Take RV2's re-open rule of `case` (a run resumed at the reed switch, before the
+    /// rule is first read: [`super::driver::SwitchState`]).
+    pub fn set_reopen(&mut self, case: &Case) {
+        self.reopen = case.control.rv2_reopen.clone();
+    }
+
     /// t = 0: the supply valve is commanded open; the piston rests on the drive cover.
     pub fn start(&mut self, launcher: &mut Launcher, y: &[f64; N]) {
         launcher.valves.supply.1.command(0.0, 1.0);

@@ -277,6 +277,11 @@ impl Actuator {
         }
     }
 
+    /// Whether the valve has never been commanded (it rests at its initial fraction).
+    pub fn is_idle(&self) -> bool {
+        self.moves.is_empty()
+    }
+
     /// Command the valve at time `t` toward `target` (0 closed, 1 open).
     pub fn command(&mut self, t: f64, target: f64) {
         self.moves.push((t + self.delay, target));

@@ -13,12 +13,16 @@ use super::coupling::{close_step, LastStep};
 use super::integrate::{locate_root, Dense, Integrator, StepError, Tolerances};
 use super::launcher::{ix, Launcher, Piston, Snapshot, N};
 use super::metrics::{Phase, Recorder};
-use super::output::{
-    Constraints, FieldFrames, Metrics, RunOutput, RunResult, Sample, Series, Stats, Verdict,
-};
+use super::output::{Constraints, Metrics, RunOutput, RunResult, Sample, Series, Stats, Verdict};
 use super::{RunHooks, SolverError};
-use crate::case::{Case, DriveSide};
+use crate::case::Case;
+use frames::FrameLog;
 use std::time::Instant;
+
+mod frames;
+mod launch;
+
+pub use launch::{launch_key, SwitchState};
 
 /// Events are located to this time tolerance (s); docs/model.md asks for 1e-7.
 const EVENT_TOLERANCE: f64 = 1e-10;
@@ -77,6 +81,9 @@ struct Run<'a> {
     initial_energy: f64,
     cell_updates: u64,
     meter: Meter<'a>,
+    /// Keep the state at the reed switch in `captured` ([`Launch::Capture`]).
+    capture: bool,
+    captured: Option<SwitchState>,
 }
 
 /// The lumped run's error weights (see [`Tolerances::weight`]): every component is held to
@@ -394,11 +401,10 @@ impl<'a> Run<'a> {
             self.emit_samples(dense, end)?;
             self.check_physical(end, &last, y[ix::RECEIVER_MASS])?;
             if let Some(te) = event {
-                self.fire_events(true, te, &y)?;
-                if self.control.locate_push {
-                    self.contact_weights(it);
+                if self.capture && self.due.contains(&Trigger::Switch) {
+                    self.captured = SwitchState::capture(self, it, te, &y);
                 }
-                it.restart(&self.launcher, te, y);
+                self.take_event(it, te, &y)?;
                 return Ok(true);
             }
             if self
@@ -413,6 +419,22 @@ impl<'a> Run<'a> {
             }
         }
         Ok(false)
+    }
+
+    /// Fire the state events located at `te` (the state there `y`) and restart the
+    /// integrator after them.
+    fn take_event(
+        &mut self,
+        it: &mut Integrator<N>,
+        te: f64,
+        y: &[f64; N],
+    ) -> Result<(), SolverError> {
+        self.fire_events(true, te, y)?;
+        if self.control.locate_push {
+            self.contact_weights(it);
+        }
+        it.restart(&self.launcher, te, *y);
+        Ok(())
     }
 
     /// The lumped run's weights of the piston's position and speed for the contact
@@ -458,63 +480,52 @@ pub fn simulate(
 /// [`simulate`] with options, reusing `scratch`'s buffers.
 pub fn simulate_with(
     case: &Case,
-    mut chambers: Chambers,
+    chambers: Chambers,
     hooks: &RunHooks,
     options: RunOptions,
     scratch: &mut Scratch,
 ) -> Result<RunOutput, SolverError> {
+    simulate_launch(case, chambers, hooks, options, scratch, Launch::Fresh).map(|(run, _)| run)
+}
+
+/// How a run comes by its launch: the part before the reed switch.
+#[derive(Debug, Clone)]
+pub enum Launch {
+    /// It runs it.
+    Fresh,
+    /// It runs it and keeps its state at the switch (a lumped, metrics-only run; `None`
+    /// when the switch never comes or the run is of another kind).
+    Capture,
+    /// It starts from the state another case's run kept at the switch, which must have
+    /// the same [`launch_key`] (a lumped, metrics-only run; else it runs its own launch).
+    Resume(Box<SwitchState>),
+}
+
+/// [`simulate_with`] whose launch may be kept for, or taken from, another case's run with
+/// the same [`launch_key`]: the result is the one [`simulate_with`] gives, to the bit.
+pub fn simulate_launch(
+    case: &Case,
+    mut chambers: Chambers,
+    hooks: &RunHooks,
+    options: RunOptions,
+    scratch: &mut Scratch,
+    launch: Launch,
+) -> Result<(RunOutput, Option<SwitchState>), SolverError> {
     let started = Instant::now();
     let default_budget = RunBudget::default();
     let budget = hooks.budget.unwrap_or(&default_budget);
-    let mut launcher = Launcher::new(case);
-    let y = launcher.initial_state(case);
-    let mut control = Controller::new(case);
     let lumped = matches!(chambers, Chambers::Lumped);
-    control.locate_push = lumped;
-    control.start(&mut launcher, &y);
-    let tol = tolerances(case, &launcher, &y, lumped);
     let recording = !options.metrics_only;
-    // The regular rows, counted up front so the columns never reallocate.
-    let rows = if recording {
-        (case.solver.t_end / case.solver.series_interval).ceil() as usize + 2
-    } else {
-        0
-    };
-    let mut run = Run {
-        case,
-        recorder: Recorder::new(launcher.mechanics.tackle_ratio),
-        control,
-        recording,
-        series: Series::with_capacity(rows.min(MAX_PREALLOCATED_ROWS)),
-        event_rows: 0,
-        event_row_cap: rows.max(MIN_EVENT_ROWS),
-        next_sample: 0.0,
-        breakpoints: std::mem::take(&mut scratch.breakpoints),
-        triggers: std::mem::take(&mut scratch.triggers),
-        located: std::mem::take(&mut scratch.located),
-        due: Vec::with_capacity(4),
-        initial_mass: 0.0,
-        initial_energy: 0.0,
-        cell_updates: 0,
-        meter: Meter::new(budget),
-        launcher,
-    };
-    if let Chambers::Field(field) = &chambers {
-        run.launcher.field = Some(field.view());
-    }
-    let (m0, e0) = run.chamber_books(&y, &chambers);
-    run.initial_mass = y[ix::RECEIVER_MASS] + m0;
-    run.initial_energy = run.launcher.energy_invariant(&y, e0);
+    let shared = lumped && !recording;
     let t_end = case.solver.t_end;
-    let mut it = Integrator::new(&run.launcher, 0.0, y, tol);
-    if lumped {
-        it.keep_step_memory();
-        run.contact_weights(&mut it);
-    }
-    let s0 = run.launcher.piston(&y);
-    run.check_physical(0.0, &s0, y[ix::RECEIVER_MASS])?;
-    let phase = run.phase();
-    run.recorder.point(&s0, &phase);
+    let (mut run, mut it) = match launch {
+        Launch::Resume(state) if shared => state.resume(case, budget, scratch)?,
+        launch => {
+            let (mut run, it) = start(case, &mut chambers, budget, recording, scratch)?;
+            run.capture = shared && matches!(launch, Launch::Capture);
+            (run, it)
+        }
+    };
     let mut frames = FrameLog::new(case, &chambers);
     frames.capture(&chambers, 0.0, 0.0, &mut run.meter)?;
     let mut next_progress = 0.0;
@@ -622,11 +633,88 @@ pub fn simulate_with(
     scratch.breakpoints = std::mem::take(&mut run.breakpoints);
     scratch.triggers = std::mem::take(&mut run.triggers);
     scratch.located = std::mem::take(&mut run.located);
-    Ok(RunOutput {
+    let output = RunOutput {
         result,
         series: run.series,
         frames: frames.finish(),
-    })
+    };
+    Ok((output, run.captured))
+}
+
+/// A run at t = 0: the launcher, the controller, the integrator and the books.
+fn start<'a>(
+    case: &'a Case,
+    chambers: &mut Chambers,
+    budget: &'a RunBudget,
+    recording: bool,
+    scratch: &mut Scratch,
+) -> Result<(Run<'a>, Integrator<N>), SolverError> {
+    let mut launcher = Launcher::new(case);
+    let y = launcher.initial_state(case);
+    let mut control = Controller::new(case);
+    let lumped = matches!(chambers, Chambers::Lumped);
+    control.locate_push = lumped;
+    control.start(&mut launcher, &y);
+    let tol = tolerances(case, &launcher, &y, lumped);
+    // The regular rows, counted up front so the columns never reallocate.
+    let rows = if recording {
+        (case.solver.t_end / case.solver.series_interval).ceil() as usize + 2
+    } else {
+        0
+    };
+    let mut run = Run::new(case, launcher, control, budget, scratch);
+    run.recording = recording;
+    run.series = Series::with_capacity(rows.min(MAX_PREALLOCATED_ROWS));
+    run.event_row_cap = rows.max(MIN_EVENT_ROWS);
+    if let Chambers::Field(field) = chambers {
+        run.launcher.field = Some(field.view());
+    }
+    let (m0, e0) = run.chamber_books(&y, chambers);
+    run.initial_mass = y[ix::RECEIVER_MASS] + m0;
+    run.initial_energy = run.launcher.energy_invariant(&y, e0);
+    let mut it = Integrator::new(&run.launcher, 0.0, y, tol);
+    if lumped {
+        it.keep_step_memory();
+        run.contact_weights(&mut it);
+    }
+    let s0 = run.launcher.piston(&y);
+    run.check_physical(0.0, &s0, y[ix::RECEIVER_MASS])?;
+    let phase = run.phase();
+    run.recorder.point(&s0, &phase);
+    Ok((run, it))
+}
+
+impl<'a> Run<'a> {
+    /// A run of `case` with these launcher and controller, recording nothing yet.
+    fn new(
+        case: &'a Case,
+        launcher: Launcher,
+        control: Controller,
+        budget: &'a RunBudget,
+        scratch: &mut Scratch,
+    ) -> Run<'a> {
+        Run {
+            case,
+            recorder: Recorder::new(launcher.mechanics.tackle_ratio),
+            control,
+            recording: false,
+            series: Series::with_capacity(0),
+            event_rows: 0,
+            event_row_cap: MIN_EVENT_ROWS,
+            next_sample: 0.0,
+            breakpoints: std::mem::take(&mut scratch.breakpoints),
+            triggers: std::mem::take(&mut scratch.triggers),
+            located: std::mem::take(&mut scratch.located),
+            due: Vec::with_capacity(4),
+            initial_mass: 0.0,
+            initial_energy: 0.0,
+            cell_updates: 0,
+            meter: Meter::new(budget),
+            launcher,
+            capture: false,
+            captured: None,
+        }
+    }
 }
 
 /// The verdicts of the mission's constraints for these metrics.
@@ -638,59 +726,5 @@ pub fn constraints(case: &Case, m: &Metrics) -> Constraints {
             .limits
             .max_pressure
             .map(|limit| Verdict::at_most(m.peak_cushion_pressure, limit)),
-    }
-}
-
-/// Field frames at `t_end / frames` intervals (field models only).
-struct FrameLog {
-    frames: Option<FieldFrames>,
-    interval: f64,
-    next: f64,
-}
-
-impl FrameLog {
-    fn new(case: &Case, chambers: &Chambers) -> FrameLog {
-        let frames = match chambers {
-            Chambers::Lumped => None,
-            Chambers::Field(_) => Some(FieldFrames {
-                bore_radius: case.cylinder.bore / 2.0,
-                rod_radius: case.cylinder.rod_diameter / 2.0,
-                stroke: case.cylinder.stroke,
-                drive_side: match case.cylinder.drive_side {
-                    DriveSide::Rod => "rod",
-                    DriveSide::Cap => "cap",
-                }
-                .to_string(),
-                frames: Vec::new(),
-            }),
-        };
-        let count = case.solver.frames.max(1);
-        FrameLog {
-            frames,
-            interval: case.solver.t_end / count as f64,
-            next: 0.0,
-        }
-    }
-
-    fn capture(
-        &mut self,
-        chambers: &Chambers,
-        t: f64,
-        x: f64,
-        meter: &mut Meter,
-    ) -> Result<(), SolverError> {
-        if let (Some(log), Chambers::Field(field)) = (&mut self.frames, chambers) {
-            if t >= self.next - 1e-15 {
-                let frame = field.frame(t, x);
-                meter.frame((frame.drive.p.len() + frame.cushion.p.len()) as u64, t)?;
-                log.frames.push(frame);
-                self.next = (log.frames.len() as f64) * self.interval;
-            }
-        }
-        Ok(())
-    }
-
-    fn finish(self) -> Option<FieldFrames> {
-        self.frames
     }
 }

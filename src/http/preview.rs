@@ -16,6 +16,7 @@
 use super::{json_body, ApiError, AppState};
 use crate::case::{deserialize_document, Budget, Case, CaseError, FieldError, ValidationErrors};
 use crate::optimise::robust::{Robustness, ScenarioKind};
+use crate::solver::batch::{self, LaunchCache, SharedRun};
 use crate::solver::{
     self, Constraints, Event, Metrics, RunHooks, RunOutput, Series, SolverError, Verdict,
 };
@@ -23,7 +24,6 @@ use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::State;
 use axum::Json;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -358,19 +358,23 @@ pub fn sampling_interval(case: &Case, rows: usize) -> f64 {
         .max(case.solver.t_end / samples as f64)
 }
 
+/// `case` sampled for a series of `rows` rows (see [`sampling_interval`]).
+fn sampled(case: &Case, rows: usize) -> Case {
+    let mut sampled = case.clone();
+    sampled.solver.series_interval = sampling_interval(case, rows);
+    sampled
+}
+
 /// Run one case (on the calling thread), sampled for `rows` rows.
 fn run_case(case: &Case, rows: usize, cancel: &AtomicBool) -> Result<RunOutput, SolverError> {
     let hooks = RunHooks {
         cancel: Some(cancel),
         ..Default::default()
     };
-    let interval = sampling_interval(case, rows);
-    if interval == case.solver.series_interval {
+    if sampling_interval(case, rows) == case.solver.series_interval {
         return solver::run(case, &hooks);
     }
-    let mut sampled = case.clone();
-    sampled.solver.series_interval = interval;
-    solver::run(&sampled, &hooks)
+    solver::run(&sampled(case, rows), &hooks)
 }
 
 impl PreviewRun {
@@ -414,25 +418,43 @@ pub fn compute(plan: &PreviewPlan, cancel: &AtomicBool) -> Result<Preview, Previ
             robust: None,
         });
     }
-    // The scenarios side by side; the first is the nominal one (the case itself), whose
-    // run is also the answer's nominal run.
-    let runs = plan
+    // The scenarios side by side, each launch once (scenarios that differ only in the
+    // valves after the switch, RV2's re-open or the limits share it: the outputs are their
+    // own runs' to the bit); the first is the nominal one (the case itself), whose run is
+    // also the answer's nominal run.
+    let cases: Vec<Case> = plan
         .scenarios
-        .par_iter()
+        .iter()
         .enumerate()
-        .map(|(i, (kind, values, case))| {
+        .map(|(i, (_, _, case))| {
             let rows = if i == 0 {
                 plan.rows
             } else {
                 plan.scenario_rows
             };
-            let output = run_case(case, rows, cancel).map_err(|e| match e {
+            sampled(case, rows)
+        })
+        .collect();
+    let jobs: Vec<SharedRun> = cases.iter().map(|c| SharedRun::new(c, None)).collect();
+    let hooks = RunHooks {
+        cancel: Some(cancel),
+        ..Default::default()
+    };
+    let outputs = batch::run_series_shared(&jobs, &LaunchCache::default(), &hooks);
+    let runs = plan
+        .scenarios
+        .iter()
+        .zip(&cases)
+        .zip(outputs)
+        .enumerate()
+        .map(|(i, (((kind, values, _), case), output))| {
+            let output = output.map_err(|e| match e {
                 SolverError::Cancelled { .. } => failed(e),
                 other => PreviewError::Failed(format!(
                     "scenario {i} {values:?}: the run failed: {other}"
                 )),
             })?;
-            let interval = sampling_interval(case, rows);
+            let interval = case.solver.series_interval;
             let nominal = (i == 0).then(|| PreviewRun::of(&output, plan.rows, interval));
             let scenario = ScenarioPreview {
                 kind: *kind,

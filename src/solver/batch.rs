@@ -26,7 +26,7 @@
 //! ```
 
 use super::driver::{self, Chambers, Launch, RunOptions, Scratch, SwitchState};
-use super::{axisym, RunHooks, RunResult, SolverError};
+use super::{axisym, RunHooks, RunOutput, RunResult, SolverError};
 use crate::case::{Case, Fidelity};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -67,16 +67,21 @@ pub fn run_with(
         metrics_only: true,
         case_hash,
     };
-    let chambers = match case.solver.fidelity {
-        Fidelity::Lumped => driver::Chambers::Lumped,
+    let chambers = chambers(case, hooks)?;
+    driver::simulate_with(case, chambers, hooks, options, &mut workspace.scratch)
+        .map(|output| output.result)
+}
+
+/// Where `case`'s gas lives.
+fn chambers(case: &Case, hooks: &RunHooks) -> Result<Chambers, SolverError> {
+    Ok(match case.solver.fidelity {
+        Fidelity::Lumped => Chambers::Lumped,
         Fidelity::Axisymmetric => {
             let mut field = axisym::AxisymChambers::new(case)?;
             field.set_parallel(hooks.parallel);
-            driver::Chambers::Field(Box::new(field))
+            Chambers::Field(Box::new(field))
         }
-    };
-    driver::simulate_with(case, chambers, hooks, options, &mut workspace.scratch)
-        .map(|output| output.result)
+    })
 }
 
 /// Run every case of `cases` on the current rayon pool (one [`Workspace`] per worker),
@@ -163,16 +168,41 @@ impl<'c> SharedRun<'c> {
 /// it. The results are [`run_metrics`]'s to the bit (but the wall time), in the order of
 /// `runs`.
 pub fn run_shared(runs: &[SharedRun], cache: &LaunchCache) -> Vec<Result<RunResult, SolverError>> {
+    shared(runs, cache, &RunHooks::default(), true)
+        .into_iter()
+        .map(|run| run.map(|output| output.result))
+        .collect()
+}
+
+/// [`run_shared`] of full runs, with their series: each output is [`super::run`]'s to
+/// the bit (but the wall time). For the live bench's scenarios.
+pub fn run_series_shared(
+    runs: &[SharedRun],
+    cache: &LaunchCache,
+    hooks: &RunHooks,
+) -> Vec<Result<RunOutput, SolverError>> {
+    shared(runs, cache, hooks, false)
+}
+
+fn shared(
+    runs: &[SharedRun],
+    cache: &LaunchCache,
+    hooks: &RunHooks,
+    metrics_only: bool,
+) -> Vec<Result<RunOutput, SolverError>> {
+    // A kept launch holds the series up to the switch or not: the key says which.
+    let keys: Vec<Option<String>> = runs
+        .iter()
+        .map(|run| run.launch.as_ref().map(|k| format!("{k}/{metrics_only}")))
+        .collect();
     let mut count: HashMap<&str, usize> = HashMap::new();
-    for run in runs {
-        if let Some(key) = &run.launch {
-            *count.entry(key).or_default() += 1;
-        }
+    for key in keys.iter().flatten() {
+        *count.entry(key).or_default() += 1;
     }
     // The leaders: the first case of each launch that others will resume from.
     let mut led: HashMap<&str, usize> = HashMap::new();
-    for (i, run) in runs.iter().enumerate() {
-        if let Some(key) = run.launch.as_deref() {
+    for (i, key) in keys.iter().enumerate() {
+        if let Some(key) = key.as_deref() {
             if count[key] > 1 && !cache.contains(key) {
                 led.entry(key).or_insert(i);
             }
@@ -180,13 +210,18 @@ pub fn run_shared(runs: &[SharedRun], cache: &LaunchCache) -> Vec<Result<RunResu
     }
     let mut leaders: Vec<usize> = led.into_values().collect();
     leaders.sort_unstable();
+    let one = |workspace: &mut Workspace, i: usize| {
+        let key = keys[i].as_deref();
+        (
+            i,
+            run_keeping(&runs[i], key, workspace, cache, hooks, metrics_only),
+        )
+    };
     let first: Vec<_> = leaders
         .par_iter()
-        .map_init(Workspace::default, |workspace, &i| {
-            (i, run_keeping(&runs[i], workspace, cache))
-        })
+        .map_init(Workspace::default, |workspace, &i| one(workspace, i))
         .collect();
-    let mut results: Vec<Option<Result<RunResult, SolverError>>> =
+    let mut results: Vec<Option<Result<RunOutput, SolverError>>> =
         (0..runs.len()).map(|_| None).collect();
     for (i, result) in first {
         results[i] = Some(result);
@@ -194,9 +229,7 @@ pub fn run_shared(runs: &[SharedRun], cache: &LaunchCache) -> Vec<Result<RunResu
     let rest: Vec<_> = (0..runs.len())
         .into_par_iter()
         .filter(|&i| results[i].is_none())
-        .map_init(Workspace::default, |workspace, i| {
-            (i, run_keeping(&runs[i], workspace, cache))
-        })
+        .map_init(Workspace::default, one)
         .collect();
     for (i, result) in rest {
         results[i] = Some(result);
@@ -207,52 +240,50 @@ pub fn run_shared(runs: &[SharedRun], cache: &LaunchCache) -> Vec<Result<RunResu
         .collect()
 }
 
-/// One metrics-only run that resumes from `cache`'s launch when it has the case's, and
-/// else keeps its own there.
+/// One run that resumes from `cache`'s launch `key` when it has it, and else keeps its
+/// own there.
 fn run_keeping(
     run: &SharedRun,
+    key: Option<&str>,
     workspace: &mut Workspace,
     cache: &LaunchCache,
-) -> Result<RunResult, SolverError> {
-    let Some(key) = &run.launch else {
-        return run_with(
-            run.case,
-            run.case_hash.clone(),
-            &RunHooks::default(),
-            workspace,
-        );
-    };
+    hooks: &RunHooks,
+    metrics_only: bool,
+) -> Result<RunOutput, SolverError> {
     let options = RunOptions {
-        metrics_only: true,
+        metrics_only,
         case_hash: run.case_hash.clone(),
     };
-    let hooks = RunHooks::default();
     let scratch = &mut workspace.scratch;
+    let Some(key) = key else {
+        let chambers = chambers(run.case, hooks)?;
+        return driver::simulate_with(run.case, chambers, hooks, options, scratch);
+    };
     if let Some(state) = cache.get(key) {
         cache.resumed.fetch_add(1, Ordering::Relaxed);
         let launch = Launch::Resume(Box::new(state));
         return driver::simulate_launch(
             run.case,
             Chambers::Lumped,
-            &hooks,
+            hooks,
             options,
             scratch,
             launch,
         )
-        .map(|(output, _)| output.result);
+        .map(|(output, _)| output);
     }
     let (output, state) = driver::simulate_launch(
         run.case,
         Chambers::Lumped,
-        &hooks,
+        hooks,
         options,
         scratch,
         Launch::Capture,
     )?;
     if let Some(state) = state {
-        cache.insert(key.clone(), state);
+        cache.insert(key.to_string(), state);
     }
-    Ok(output.result)
+    Ok(output)
 }
 
 #[cfg(test)]
@@ -363,6 +394,26 @@ mod tests {
             }
             // The edits do change the runs after the switch.
             assert!(distinct.len() > cases.len() / 2, "{}", distinct.len());
+        }
+    }
+
+    /// The same with the series: a resumed full run's output, series and all, is the
+    /// case's own [`super::super::run`]'s (but the wall time).
+    #[test]
+    fn a_shared_launch_gives_each_case_its_own_series() {
+        let base = damper();
+        let mut cases = vec![base.clone()];
+        cases.extend(after_the_switch(&base).into_iter().take(6));
+        let cache = LaunchCache::default();
+        let jobs: Vec<_> = cases.iter().map(|c| SharedRun::new(c, None)).collect();
+        let shared = run_series_shared(&jobs, &cache, &RunHooks::default());
+        assert_eq!(cache.resumed(), cases.len() - 1);
+        for (case, shared) in cases.iter().zip(shared) {
+            let own = super::super::run(case, &RunHooks::default()).expect("run");
+            let mut shared = shared.expect("shared run");
+            assert!(shared.series.len() > 1000);
+            shared.result.stats.wall_time_s = own.result.stats.wall_time_s;
+            assert_eq!(shared, own);
         }
     }
 

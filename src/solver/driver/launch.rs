@@ -1,5 +1,5 @@
 //! A shared launch: cases that differ only in what acts after the reed switch run the
-//! launch once.
+//! launch once (a lumped run, with or without its series).
 //!
 //! Before the switch RV1 is shut and RV2 has not moved, so RV1's valve, RV2's delay and
 //! stroke, RV2's re-open rule and the limits change nothing a run computes up to the
@@ -18,6 +18,7 @@ use crate::solver::budget::RunBudget;
 use crate::solver::control::{Controller, Trigger};
 use crate::solver::launcher::Launcher;
 use crate::solver::metrics::Recorder;
+use crate::solver::output::Series;
 use crate::solver::valves::{Actuator, Orifice};
 use crate::solver::SolverError;
 
@@ -35,6 +36,17 @@ pub struct SwitchState {
     initial_mass: f64,
     initial_energy: f64,
     steps: u64,
+    /// The series so far, for a run that records one (its rows up to the switch).
+    recording: Option<Recording>,
+}
+
+/// A recording run's series at the switch, and where its sampling stands.
+#[derive(Debug, Clone)]
+struct Recording {
+    series: Series,
+    next_sample: f64,
+    event_rows: usize,
+    event_row_cap: usize,
 }
 
 /// The key of a case's launch: equal for two lumped cases exactly when they run the same
@@ -63,6 +75,12 @@ pub fn launch_key(case: &Case) -> Option<String> {
 }
 
 impl SwitchState {
+    /// Whether the run it was kept from recorded a series (a resumed run records one
+    /// exactly when the kept one did).
+    pub fn records(&self) -> bool {
+        self.recording.is_some()
+    }
+
     /// The state of `run` at the switch `te` (the state `y`), which the integrator `it`
     /// has just located; `None` if a valve that a resumed case may change has moved.
     pub(super) fn capture(
@@ -87,6 +105,12 @@ impl SwitchState {
             initial_mass: run.initial_mass,
             initial_energy: run.initial_energy,
             steps: run.meter.steps(),
+            recording: run.recording.then(|| Recording {
+                series: run.series.clone(),
+                next_sample: run.next_sample,
+                event_rows: run.event_rows,
+                event_row_cap: run.event_row_cap,
+            }),
         })
     }
 
@@ -113,6 +137,13 @@ impl SwitchState {
         run.initial_mass = self.initial_mass;
         run.initial_energy = self.initial_energy;
         run.meter.resume_steps(self.steps);
+        if let Some(recording) = self.recording {
+            run.recording = true;
+            run.series = recording.series;
+            run.next_sample = recording.next_sample;
+            run.event_rows = recording.event_rows;
+            run.event_row_cap = recording.event_row_cap;
+        }
         let mut it = self.it;
         run.take_event(&mut it, self.te, &self.y)?;
         Ok((run, it))

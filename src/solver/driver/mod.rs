@@ -495,11 +495,12 @@ pub fn simulate_with(
 pub enum Launch {
     /// It runs it.
     Fresh,
-    /// It runs it and keeps its state at the switch (a lumped, metrics-only run; `None`
-    /// when the switch never comes or the run is of another kind).
+    /// It runs it and keeps its state at the switch (a lumped run; `None` when the
+    /// switch never comes or the run is of another kind).
     Capture,
     /// It starts from the state another case's run kept at the switch, which must have
-    /// the same [`launch_key`] (a lumped, metrics-only run; else it runs its own launch).
+    /// the same [`launch_key`] (a lumped run that records a series exactly when the kept
+    /// one did; else it runs its own launch).
     Resume(Box<SwitchState>),
 }
 
@@ -518,13 +519,14 @@ pub fn simulate_launch(
     let budget = hooks.budget.unwrap_or(&default_budget);
     let lumped = matches!(chambers, Chambers::Lumped);
     let recording = !options.metrics_only;
-    let shared = lumped && !recording;
     let t_end = case.solver.t_end;
     let (mut run, mut it) = match launch {
-        Launch::Resume(state) if shared => state.resume(case, budget, scratch)?,
+        Launch::Resume(state) if lumped && state.records() == recording => {
+            state.resume(case, budget, scratch)?
+        }
         launch => {
             let (mut run, it) = start(case, &mut chambers, budget, recording, scratch)?;
-            run.capture = shared && matches!(launch, Launch::Capture);
+            run.capture = lumped && matches!(launch, Launch::Capture);
             (run, it)
         }
     };

@@ -121,6 +121,11 @@ pub struct BenchArgs {
     /// Solver threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// The digit-perturbation gate: run every trial at each of these multipliers of each
+    /// case's `solver.rtol` (the references unchanged) and print the success counts per
+    /// problem and multiplier, e.g. `--rtol-scale 0.8,0.9,1,1.1,1.25`.
+    #[arg(long, value_delimiter = ',')]
+    pub rtol_scale: Vec<f64>,
 }
 
 /// A study that could not run: invalid (status 2) or failed (1).
@@ -195,6 +200,17 @@ pub fn bench_problems(args: BenchArgs) -> CliResult {
             )),
         })
         .collect::<anyhow::Result<Vec<Method>>>()?;
+    if let Some(s) = args
+        .rtol_scale
+        .iter()
+        .find(|s| !(s.is_finite() && **s > 0.0))
+    {
+        return Err(CliError::Invalid(format!(
+            "--rtol-scale: each multiplier must be a finite number > 0, got {s}"
+        )));
+    }
+    let gate = !args.rtol_scale.is_empty();
+    let scales = if gate { &args.rtol_scale[..] } else { &[1.0] };
     let mut trials = Vec::new();
     let mut missed = 0;
     for name in &names {
@@ -244,32 +260,43 @@ pub fn bench_problems(args: BenchArgs) -> CliResult {
                 .with_context(|| format!("parsing {}", reference_path.display()))?
         };
         for &method in &methods {
-            for &seed in seeds {
-                // A fresh evaluator per trial: no trial profits from another's cache.
-                let evaluator = LocalEvaluator::new(args.threads).context("solver threads")?;
-                let t = benchmark::trial(
-                    name,
-                    &study,
-                    method,
-                    !args.local_only,
-                    seed,
-                    args.max_evaluations,
-                    reference.best_objective,
-                    0.01,
-                    &evaluator,
-                )
-                .map_err(study_failed)?;
-                eprintln!(
-                    "{name} {:?} seed {seed}: {:?} (ratio {:?}) at {:?}",
-                    method, t.best, t.ratio, t.best_at
-                );
-                missed += usize::from(!t.pass);
-                trials.push(t);
+            for &scale in scales {
+                for &seed in seeds {
+                    // A fresh evaluator per trial: no trial profits from another's cache.
+                    let evaluator = LocalEvaluator::new(args.threads).context("solver threads")?;
+                    let t = benchmark::trial(
+                        name,
+                        &study,
+                        method,
+                        !args.local_only,
+                        seed,
+                        scale,
+                        args.max_evaluations,
+                        reference.best_objective,
+                        0.01,
+                        &evaluator,
+                    )
+                    .map_err(study_failed)?;
+                    let at = if gate {
+                        format!(" rtol ×{scale}")
+                    } else {
+                        String::new()
+                    };
+                    eprintln!(
+                        "{name} {:?} seed {seed}{at}: {:?} (ratio {:?}) at {:?}",
+                        method, t.best, t.ratio, t.best_at
+                    );
+                    missed += usize::from(!t.pass);
+                    trials.push(t);
+                }
             }
         }
     }
     if !trials.is_empty() {
-        print!("{}", benchmark::table(&trials));
+        print!("{}", benchmark::table(&trials, gate));
+        if gate {
+            print!("\n{}", benchmark::summary(&trials));
+        }
     }
     match missed {
         0 => Ok(()),

@@ -173,11 +173,41 @@ pub struct Trial {
     pub ratio: Option<f64>,
     /// Within `tolerance` of the reference.
     pub pass: bool,
+    /// The multiplier of every case's `solver.rtol` the trial ran at (1 = the problem's
+    /// own digits): the digit-perturbation gate (`bench-problems --rtol-scale`).
+    #[serde(default = "unit_scale")]
+    pub rtol_scale: f64,
+}
+
+fn unit_scale() -> f64 {
+    1.0
+}
+
+/// `study` with its case's `solver.rtol` multiplied by `scale` (the robustness block's
+/// scenarios are built from that case, so they carry it too): the same problem solved
+/// with other last digits. The scaled tolerance must stay one the case validation
+/// accepts (`solver.rtol` in [1e-12, 1e-2]).
+pub fn with_rtol_scale(study: &Study, scale: f64) -> Result<Study, StudyError> {
+    let mut s = study.clone();
+    let rtol = study.case.solver.rtol * scale;
+    if !(scale.is_finite() && scale > 0.0 && (1e-12..=1e-2).contains(&rtol)) {
+        return Err(StudyError::Invalid(crate::case::ValidationErrors(vec![
+            crate::case::FieldError {
+                path: "case.solver.rtol".into(),
+                message: format!(
+                    "scaled by {scale}: {rtol} is outside [1e-12, 1e-2] (the scale must be > 0)"
+                ),
+            },
+        ])));
+    }
+    s.case.solver.rtol = rtol;
+    Ok(s)
 }
 
 /// Run `study` with `method` and its default options, `seed`, at most `max_evaluations`
 /// designs: a problem whose study asks for fewer (its own `max_evaluations`) keeps its own
-/// budget (`global = false`: the local method alone, as before the global search).
+/// budget (`global = false`: the local method alone, as before the global search), every
+/// case's `solver.rtol` multiplied by `rtol_scale` ([`with_rtol_scale`]).
 #[allow(clippy::too_many_arguments)]
 pub fn trial(
     name: &str,
@@ -185,12 +215,13 @@ pub fn trial(
     method: Method,
     global: bool,
     seed: u64,
+    rtol_scale: f64,
     max_evaluations: usize,
     reference: f64,
     tolerance: f64,
     evaluator: &dyn Evaluator,
 ) -> Result<Trial, StudyError> {
-    let mut s = study.clone();
+    let mut s = with_rtol_scale(study, rtol_scale)?;
     s.method = method;
     s.seed = seed;
     s.max_evaluations = max_evaluations.min(study.max_evaluations);
@@ -215,24 +246,24 @@ pub fn trial(
         reference,
         ratio,
         pass: ratio.is_some_and(|r| r >= 1.0 - tolerance),
+        rtol_scale,
     })
 }
 
-/// The trials as a Markdown table.
-pub fn table(trials: &[Trial]) -> String {
-    let mut out = String::from(
-        "| problem | method | seed | reference | best | best / reference | best at / used | within 1% |\n|---|---|---|---|---|---|---|---|\n",
-    );
+/// The trials as a Markdown table; with `scales`, a column of each trial's rtol multiplier.
+pub fn table(trials: &[Trial], scales: bool) -> String {
+    let mut out = String::from(match scales {
+        false => "| problem | method | seed | reference | best | best / reference | best at / used | within 1% |\n|---|---|---|---|---|---|---|---|\n",
+        true => "| problem | method | seed | rtol × | reference | best | best / reference | best at / used | within 1% |\n|---|---|---|---|---|---|---|---|---|\n",
+    });
     for t in trials {
-        let method = match (t.method, t.global) {
-            (Method::NelderMead, true) => "nelder-mead",
-            (Method::Gradient, true) => "gradient",
-            (Method::NelderMead, false) => "nelder-mead, local only",
-            (Method::Gradient, false) => "gradient, local only",
-            (Method::Sweep, _) => "sweep",
+        let method = method_name(t);
+        let scale = match scales {
+            true => format!(" {} |", t.rtol_scale),
+            false => String::new(),
         };
         out.push_str(&format!(
-            "| {} | {method} | {} | {:.3} | {} | {} | {} / {} | {} |\n",
+            "| {} | {method} | {} |{scale} {:.3} | {} | {} | {} / {} | {} |\n",
             t.problem,
             t.seed,
             t.reference,
@@ -243,5 +274,75 @@ pub fn table(trials: &[Trial]) -> String {
             if t.pass { "yes" } else { "**no**" },
         ));
     }
+    out
+}
+
+fn method_name(t: &Trial) -> &'static str {
+    match (t.method, t.global) {
+        (Method::NelderMead, true) => "nelder-mead",
+        (Method::Gradient, true) => "gradient",
+        (Method::NelderMead, false) => "nelder-mead, local only",
+        (Method::Gradient, false) => "gradient, local only",
+        (Method::Sweep, _) => "sweep",
+    }
+}
+
+/// The digit-perturbation gate's summary (Markdown): per problem and method, the trials
+/// within the tolerance at each rtol multiplier, in all, and the worst ratio (– when a
+/// trial found no feasible design); then the same per multiplier over every problem.
+pub fn summary(trials: &[Trial]) -> String {
+    let mut scales: Vec<f64> = Vec::new();
+    let mut rows: Vec<(&str, &str)> = Vec::new();
+    for t in trials {
+        if !scales.contains(&t.rtol_scale) {
+            scales.push(t.rtol_scale);
+        }
+        let row = (t.problem.as_str(), method_name(t));
+        if !rows.contains(&row) {
+            rows.push(row);
+        }
+    }
+    let count = |of: &dyn Fn(&Trial) -> bool| {
+        let chosen: Vec<&Trial> = trials.iter().filter(|t| of(t)).collect();
+        let passed = chosen.iter().filter(|t| t.pass).count();
+        let worst = chosen
+            .iter()
+            .map(|t| t.ratio)
+            .try_fold(f64::INFINITY, |w, r| r.map(|r| w.min(r)));
+        (passed, chosen.len(), worst)
+    };
+    let cell = |(passed, n, _): (usize, usize, Option<f64>)| format!("{passed} of {n}");
+    let worst = |(_, _, w): (usize, usize, Option<f64>)| {
+        w.filter(|w| w.is_finite())
+            .map_or("–".into(), |w| format!("{w:.4}"))
+    };
+    let mut out = String::from("| problem | method |");
+    for s in &scales {
+        out.push_str(&format!(" rtol × {s} |"));
+    }
+    out.push_str(" all | worst ratio |\n|---|---|");
+    out.push_str(&"---|".repeat(scales.len() + 2));
+    out.push('\n');
+    for &(problem, method) in &rows {
+        let of_row = |t: &Trial| t.problem == problem && method_name(t) == method;
+        out.push_str(&format!("| {problem} | {method} |"));
+        for &s in &scales {
+            out.push_str(&format!(
+                " {} |",
+                cell(count(&|t: &Trial| of_row(t) && t.rtol_scale == s))
+            ));
+        }
+        let all = count(&of_row);
+        out.push_str(&format!(" {} | {} |\n", cell(all), worst(all)));
+    }
+    out.push_str("| all | all |");
+    for &s in &scales {
+        out.push_str(&format!(
+            " {} |",
+            cell(count(&|t: &Trial| t.rtol_scale == s))
+        ));
+    }
+    let all = count(&|_| true);
+    out.push_str(&format!(" {} | {} |\n", cell(all), worst(all)));
     out
 }

@@ -178,3 +178,74 @@ fn run_with_robustness_checks_every_scenario_or_names_the_bad_field() {
         "{stderr}"
     );
 }
+
+/// `bench-problems --rtol-scale`: every trial runs at each multiplier (a column of the
+/// table), the gate's summary counts the trials per multiplier; without the option the
+/// table is as before; a multiplier ≤ 0 is refused naming the option.
+#[test]
+fn bench_problems_runs_each_trial_at_each_rtol_multiplier() {
+    let dir = tempfile::tempdir().unwrap();
+    let problems = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/problems");
+    for suffix in ["json", "reference.json"] {
+        std::fs::copy(
+            format!("{problems}/uav55-3var.{suffix}"),
+            dir.path().join(format!("tiny.{suffix}")),
+        )
+        .unwrap();
+    }
+    let bench = |extra: &[&str]| {
+        catapult()
+            .args(["bench-problems", dir.path().to_str().unwrap()])
+            .args(["--seeds", "0", "--methods", "nelder-mead"])
+            .args(["--max-evaluations", "6", "--threads", "1"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = bench(&["--rtol-scale", "0.5,2"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Six designs find nothing within 1 % of the reference: the trials miss (exit 1).
+    assert_eq!(out.status.code(), Some(1), "{stdout}\n{stderr}");
+    assert!(
+        stdout.contains("| problem | method | seed | rtol × |"),
+        "{stdout}"
+    );
+    let rows: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.starts_with("| tiny | nelder-mead | 0 |"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{stdout}");
+    assert!(rows[0].contains("| 0 | 0.5 |") && rows[1].contains("| 0 | 2 |"));
+    assert!(
+        rows.iter().all(|r| r.ends_with("/ 6 | **no** |")),
+        "{rows:?}"
+    );
+    assert!(
+        stdout.contains("| problem | method | rtol × 0.5 | rtol × 2 | all | worst ratio |"),
+        "{stdout}"
+    );
+    let summary = stdout
+        .lines()
+        .find(|l| l.starts_with("| tiny | nelder-mead | 0 of 1 |"))
+        .unwrap_or_else(|| panic!("summary row in {stdout}"));
+    assert!(
+        summary.contains("| 0 of 1 | 0 of 1 | 0 of 2 |"),
+        "{summary}"
+    );
+    assert!(stdout.contains("| all | all | 0 of 1 | 0 of 1 | 0 of 2 |"));
+    assert!(stderr.contains("seed 0 rtol ×0.5:"), "{stderr}");
+
+    let out = bench(&[]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.starts_with("| problem | method | seed | reference | best |"),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("rtol"), "{stdout}");
+    assert_eq!(stdout.lines().count(), 3, "{stdout}");
+
+    let out = bench(&["--rtol-scale", "1,0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--rtol-scale"));
+}

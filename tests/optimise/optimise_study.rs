@@ -692,3 +692,74 @@ fn a_design_that_never_launches_is_never_feasible() {
     let best = result.best.expect("a launching design is feasible");
     assert!(best.evaluation.metrics.unwrap().release_time.is_some());
 }
+
+/// The digit-perturbation gate (`benchmark::trial` with an rtol multiplier): every case
+/// the trial asks for, each scenario of each robust design included, carries the study's
+/// `solver.rtol` times the multiplier; the summary counts the trials per multiplier; a
+/// multiplier that takes the tolerance out of the case's range is refused by its path.
+#[test]
+fn a_benchmark_trial_runs_every_case_at_the_scaled_rtol() {
+    use catapult::optimise::benchmark;
+    struct Recording {
+        inner: ClosedForm,
+        rtols: Mutex<Vec<f64>>,
+    }
+    impl Evaluator for Recording {
+        fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
+            let mut rtols = self.rtols.lock().unwrap();
+            rtols.extend(cases.iter().map(|c| c.solver.rtol));
+            drop(rtols);
+            self.inner.evaluate(cases)
+        }
+    }
+    let study = closed_form_study("nelder-mead", "nominal");
+    let rtol = study.case.solver.rtol;
+    let mut trials = Vec::new();
+    for scale in [0.9, 1.25] {
+        let evaluator = Recording {
+            inner: ClosedForm::new(false),
+            rtols: Mutex::new(Vec::new()),
+        };
+        let t = benchmark::trial(
+            "closed-form",
+            &study,
+            Method::NelderMead,
+            true,
+            0,
+            scale,
+            600,
+            0.99,
+            0.01,
+            &evaluator,
+        )
+        .unwrap();
+        let rtols = evaluator.rtols.into_inner().unwrap();
+        // Three scenarios (nominal, m = 40, m = 50) for each design of the trial.
+        assert_eq!(rtols.len(), 3 * t.evaluations);
+        assert!(
+            rtols.iter().all(|&r| r == rtol * scale),
+            "{scale}: {rtols:?}"
+        );
+        assert_eq!(t.rtol_scale, scale);
+        // The closed form does not depend on the solver's digits: the optimum 0.99.
+        assert!(t.pass, "{t:?}");
+        trials.push(t);
+    }
+    trials[1].pass = false;
+    trials[1].ratio = None;
+    let summary = benchmark::summary(&trials);
+    assert!(
+        summary.contains("| closed-form | nelder-mead | 1 of 1 | 0 of 1 | 1 of 2 | – |"),
+        "{summary}"
+    );
+    let table = benchmark::table(&trials, true);
+    assert!(
+        table.contains("| closed-form | nelder-mead | 0 | 0.9 | 0.990 |"),
+        "{table}"
+    );
+
+    match benchmark::with_rtol_scale(&study, 1e7) {
+        Err(StudyError::Invalid(errors)) => assert_eq!(errors.0[0].path, "case.solver.rtol"),
+        other => panic!("expected a field error, got {other:?}"),
+    }
+}

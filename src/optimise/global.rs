@@ -27,7 +27,9 @@
 //!    variable, so two ends far apart in coordinates can be one pocket. On a robust
 //!    problem each run first reaches the nominal feasible set (it sees the designs at
 //!    the nominal scenario only and ends at the first feasible one there, or after
-//!    `8 (n + 1)`), and the robust run goes on from there. The search goes back to 2
+//!    `8 (n + 1)`), then the robust feasible set with the constraints alone (it sees
+//!    no objective, and ends at its first robust-feasible design; a run that finds none
+//!    ends there), and the robust run goes on from there. The search goes back to 2
 //!    until the budget is used up but for a quarter.
 //! 4. Restoration, while no design is feasible (a problem without scenarios): from each
 //!    exploring run's own best, best first and distinct by `radius`, a restoring run
@@ -40,7 +42,9 @@
 //!    budget (no stall window: an augmented-Lagrangian run approaches the constraint from
 //!    outside, which Deb's rules do not count as progress): see [`run_with_models`] for
 //!    which runs (a model run then the study's own method from a feasible best,
-//!    Nelder–Mead then the own method from an infeasible one).
+//!    Nelder–Mead then the own method from an infeasible one; on a robust problem a model
+//!    run then the own method from an infeasible best, and a model run alone from a
+//!    feasible one, which hands the rest of the budget back to 6).
 //! 6. A polish that converges before the budget ends hands the rest back: back to 2 with
 //!    a quarter of what is left kept for the next polish, until the budget is used up or
 //!    a round asks for no new design.
@@ -74,13 +78,20 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// The default plan for `session`'s budget: `samples` (0 = a fifth of the budget, at
-    /// least 2 per variable) first, runs of at most a third of the budget, a new start at
-    /// least 0.1 from the others.
+    /// The default plan for `session`'s budget: `samples` (0 = a fifth of the budget, a
+    /// tenth on a robust problem, at least 2 per variable) first, runs of at most a third
+    /// of the budget, a new start at least 0.1 from the others. A robust problem's
+    /// samples are starts only (1 in 20 000 of the robust reference problem's box is
+    /// robust-feasible), and its runs are long: the designs go to the runs.
     pub fn new(session: &Session, samples: usize, seed: u64, stall: usize) -> Plan {
         let budget = session.max_evaluations();
+        let share = if nominal(session) {
+            NOMINAL_SAMPLES
+        } else {
+            ROBUST_SAMPLES
+        };
         let samples = if samples == 0 {
-            (budget / 5)
+            (budget / share)
                 .max(2 * session.dimension())
                 .min(budget.saturating_sub(1))
         } else {
@@ -97,6 +108,11 @@ impl Plan {
         }
     }
 }
+
+/// The default space-filling start is a fifth of the budget, a tenth on a robust problem
+/// (measured in the seventh round, see docs/optimisation.md).
+const NOMINAL_SAMPLES: usize = 5;
+const ROBUST_SAMPLES: usize = 10;
 
 /// A run's deadline per vertex of a simplex (`n + 1` designs): measured on the benchmark
 /// set, the exploring runs that reach the feasible set do so within 1 to 36 fresh
@@ -212,6 +228,30 @@ pub fn run(
                     Some(end) if !session.finished() => from = end,
                     _ => break,
                 }
+                // Then down to the robust feasible set with the constraints alone: the
+                // way there is a long valley of falling violation along which the
+                // objective rises, and a run that weighs both crawls (seventh round).
+                let room = plan
+                    .room
+                    .min(explore_until.saturating_sub(session.evaluations()));
+                if room == 0 {
+                    break;
+                }
+                session.begin_local(from, plan.stall, room);
+                session.set_feasibility_view();
+                let outcome = explore(session);
+                let reached = session.best_unit().is_some_and(|(_, b)| b.feasible());
+                let end = session.end_local();
+                outcome?;
+                match end {
+                    Some(end) if reached && !session.finished() => from = end,
+                    Some(end) => {
+                        // No robust design: the run ends here (a start for no one else).
+                        taken.push(end);
+                        continue;
+                    }
+                    None => break,
+                }
             }
             let room = plan
                 .room
@@ -290,8 +330,12 @@ pub fn run(
 /// best (no run has found a feasible design yet) it is `restore` and then `own`:
 /// a thin sheet behind a cliff in the constraints (the bounce-back jumps where the impact
 /// speed falls below its limit) defeats a linear model, which a simplex method steps
-/// onto. A problem without constraints keeps `own` throughout (a linear model has no
-/// curvature to follow a valley with).
+/// onto. On a robust problem the polish is a model run whatever the best (its way to
+/// the robust set is a valley that the per-scenario models follow and a simplex crawls
+/// along), then `own` from an infeasible best only: from a feasible one the model run
+/// has converged in its pocket, and the rest of the budget goes to more exploring
+/// rounds, which may find a better pocket. A problem without constraints keeps `own`
+/// throughout (a linear model has no curvature to follow a valley with).
 pub fn run_with_models(
     session: &Session,
     plan: &Plan,
@@ -305,10 +349,17 @@ pub fn run_with_models(
     };
     let polish = |s: &Session| {
         if constrained(s) {
-            let feasible = s.score_one(&s.initial_unit()).is_ok_and(|f| f.feasible());
-            match feasible {
+            let first = s.score_one(&s.initial_unit());
+            let feasible = first.as_ref().is_ok_and(|f| f.feasible());
+            let robust = first.is_ok_and(|f| !f.parts.is_empty());
+            match feasible || robust {
                 true => model(s)?,
                 false => restore(s)?,
+            }
+            if feasible && robust {
+                // The model run has converged in its pocket: the rest of the budget
+                // goes back to exploring rounds, which may find a better pocket.
+                return Ok(());
             }
             s.start_from_best();
         }

@@ -303,10 +303,7 @@ impl<'a> Session<'a> {
                 for d in designs {
                     if let Some(&at) = index.get(&key(d)) {
                         if noted.insert(at) {
-                            let score = match local.nominal {
-                                true => scored[at].score.nominal(),
-                                false => scored[at].score.clone(),
-                            };
+                            let score = local.view(&scored[at].score);
                             local.note(&scored[at].design, &score, at >= first_fresh);
                         }
                     }
@@ -323,14 +320,13 @@ impl<'a> Session<'a> {
             }
             return Err(Stop::Stalled);
         }
-        let nominal = ledger.local.as_ref().is_some_and(|l| l.nominal);
         Ok(designs
             .iter()
             .map(|d| {
                 let score = &ledger.scored[ledger.index[&key(d)]].score;
-                match nominal {
-                    true => score.nominal(),
-                    false => score.clone(),
+                match &ledger.local {
+                    Some(local) => local.view(score),
+                    None => score.clone(),
                 }
             })
             .collect())
@@ -355,7 +351,18 @@ impl<'a> Session<'a> {
             period: 0,
             checkpoint: f64::INFINITY,
             nominal: false,
+            feasibility: false,
         });
+    }
+
+    /// Let the current local run see no objective (every design's objective 0: the
+    /// constraints alone), and end it at its first feasible design: a robust run's way
+    /// down a valley of falling violation, without the objective pulling it back up
+    /// (see [`super::global`]).
+    pub fn set_feasibility_view(&self) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.feasibility = true;
+        }
     }
 
     /// Let the current local run see every design at its nominal scenario only

@@ -33,6 +33,9 @@ pub(super) struct LocalRun {
     /// The run sees each design at its nominal scenario only, and ends at its first
     /// feasible design ([`super::Session::set_nominal_view`]).
     pub(super) nominal: bool,
+    /// The run sees no objective (the constraints alone) and ends at its first feasible
+    /// design ([`super::Session::set_feasibility_view`]).
+    pub(super) feasibility: bool,
 }
 
 /// Relative objective gain (or violation drop) that counts as progress of a local run.
@@ -57,6 +60,19 @@ fn significant(new: &Score, old: &Score) -> bool {
 }
 
 impl LocalRun {
+    /// A design's score as the run sees it: its nominal scenario alone
+    /// ([`Score::nominal`]), its constraints alone (objective 0), or as it is.
+    pub(super) fn view(&self, score: &Score) -> Score {
+        if self.nominal {
+            return score.nominal();
+        }
+        let mut seen = score.clone();
+        if self.feasibility && !score.failed {
+            seen.objective = 0.0;
+        }
+        seen
+    }
+
     /// Take note of a design asked for during the run; `fresh` when it was just scored.
     pub(super) fn note(&mut self, design: &[f64], score: &Score, fresh: bool) {
         let improves = match &self.best {
@@ -106,7 +122,8 @@ impl LocalRun {
                             .any(|k| (b.objective - k).abs() <= SAME_POCKET * k.abs())
                 });
             // A run of the nominal view ends on reaching the nominal feasible set.
-            let arrived = self.nominal && self.best.as_ref().is_some_and(|(_, b)| b.feasible());
+            let arrived = (self.nominal || self.feasibility)
+                && self.best.as_ref().is_some_and(|(_, b)| b.feasible());
             if self.since >= self.stall || self.room == 0 || hopeless || revisited || arrived {
                 self.stalled = true;
             }

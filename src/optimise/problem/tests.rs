@@ -225,6 +225,28 @@ fn the_nominal_view_sees_the_nominal_scenario_and_ends_on_reaching_it() {
 }
 
 #[test]
+fn the_feasibility_view_sees_the_constraints_alone_and_ends_on_reaching_them() {
+    let s = Session::new(&TwoScenarios, 100, None);
+    s.begin_local(vec![0.1], usize::MAX, 100);
+    s.set_feasibility_view();
+    // Every scenario's constraint is seen (robust-infeasible below 0.8), the objective not.
+    let seen = s.score_one(&[0.5]).unwrap();
+    assert!(!seen.feasible() && seen.objective == 0.0, "{seen:?}");
+    assert!((seen.constraints[0] - 0.3).abs() < 1e-12);
+    assert_eq!(seen.parts.len(), 2);
+    // Two robust-feasible designs in one batch: the objective (x) would rank 0.85 first;
+    // the view sees them equal and keeps the first.
+    let both = s.score_unit(&[vec![0.95], vec![0.85]]).unwrap();
+    assert!(both.iter().all(|b| b.feasible() && b.objective == 0.0));
+    // Robust-feasible reached: the run takes no fresh design.
+    assert_eq!(s.score_one(&[0.9]), Err(Stop::Stalled));
+    assert_eq!(s.end_local(), Some(vec![0.95]));
+    // Outside the view the designs keep their objective, and the best is by it.
+    assert_eq!(s.score_one(&[0.85]).unwrap().objective, 0.85);
+    assert_eq!(s.best_unit().map(|b| b.0), Some(vec![0.85]));
+}
+
+#[test]
 fn cancel_stops_new_designs() {
     let p = sphere();
     let flag = AtomicBool::new(true);

@@ -288,8 +288,9 @@ fn method_name(t: &Trial) -> &'static str {
 }
 
 /// The digit-perturbation gate's summary (Markdown): per problem and method, the trials
-/// within the tolerance at each rtol multiplier, in all, and the worst ratio (– when a
-/// trial found no feasible design); then the same per multiplier over every problem.
+/// within the tolerance at each rtol multiplier, in all, and the worst ratio of those
+/// that found a feasible design (and how many found none); then the same per multiplier
+/// over every problem.
 pub fn summary(trials: &[Trial]) -> String {
     let mut scales: Vec<f64> = Vec::new();
     let mut rows: Vec<(&str, &str)> = Vec::new();
@@ -302,19 +303,28 @@ pub fn summary(trials: &[Trial]) -> String {
             rows.push(row);
         }
     }
-    let count = |of: &dyn Fn(&Trial) -> bool| {
+    // (passed, trials, worst ratio of those that found a feasible design, none found)
+    type Count = (usize, usize, f64, usize);
+    let count = |of: &dyn Fn(&Trial) -> bool| -> Count {
         let chosen: Vec<&Trial> = trials.iter().filter(|t| of(t)).collect();
         let passed = chosen.iter().filter(|t| t.pass).count();
         let worst = chosen
             .iter()
-            .map(|t| t.ratio)
-            .try_fold(f64::INFINITY, |w, r| r.map(|r| w.min(r)));
-        (passed, chosen.len(), worst)
+            .filter_map(|t| t.ratio)
+            .fold(f64::INFINITY, f64::min);
+        let none = chosen.iter().filter(|t| t.ratio.is_none()).count();
+        (passed, chosen.len(), worst, none)
     };
-    let cell = |(passed, n, _): (usize, usize, Option<f64>)| format!("{passed} of {n}");
-    let worst = |(_, _, w): (usize, usize, Option<f64>)| {
-        w.filter(|w| w.is_finite())
-            .map_or("–".into(), |w| format!("{w:.4}"))
+    let cell = |(passed, n, _, _): Count| format!("{passed} of {n}");
+    let worst = |(_, _, w, none): Count| {
+        let w = match w.is_finite() {
+            true => format!("{w:.4}"),
+            false => "–".into(),
+        };
+        match none {
+            0 => w,
+            k => format!("{w}, {k} none feasible"),
+        }
     };
     let mut out = String::from("| problem | method |");
     for s in &scales {

@@ -233,6 +233,11 @@ fn bench_problems_runs_each_trial_at_each_rtol_multiplier() {
         summary.contains("| 0 of 1 | 0 of 1 | 0 of 2 |"),
         "{summary}"
     );
+    // Neither trial's six designs holds a feasible one (45 in 20 000 samples of the box).
+    assert!(
+        summary.ends_with("| 0 of 2 | –, 2 none feasible |"),
+        "{summary}"
+    );
     assert!(stdout.contains("| all | all | 0 of 1 | 0 of 1 | 0 of 2 |"));
     assert!(stderr.contains("seed 0 rtol ×0.5:"), "{stderr}");
 

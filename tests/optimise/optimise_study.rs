@@ -749,7 +749,10 @@ fn a_benchmark_trial_runs_every_case_at_the_scaled_rtol() {
     trials[1].ratio = None;
     let summary = benchmark::summary(&trials);
     assert!(
-        summary.contains("| closed-form | nelder-mead | 1 of 1 | 0 of 1 | 1 of 2 | – |"),
+        summary.contains(&format!(
+            "| closed-form | nelder-mead | 1 of 1 | 0 of 1 | 1 of 2 | {:.4}, 1 none feasible |",
+            trials[0].ratio.unwrap()
+        )),
         "{summary}"
     );
     let table = benchmark::table(&trials, true);

@@ -208,6 +208,14 @@ pub fn run(
     loop {
         let before = session.evaluations();
         let explore_until = session.max_evaluations().saturating_sub(polish_share);
+        // The next run's share: its room, within what exploring has left (None: nothing).
+        let share = || {
+            Some(
+                plan.room
+                    .min(explore_until.saturating_sub(session.evaluations())),
+            )
+            .filter(|&room| room > 0)
+        };
         while !session.finished() && session.evaluations() < explore_until {
             let Some(start) = next_start(session, &samples, &taken, plan.radius) else {
                 break;
@@ -217,7 +225,7 @@ pub fn run(
             if deadline.is_none() {
                 // A robust problem: the run first reaches the nominal feasible set (the
                 // designs robust ones are found from), then goes on robustly from there.
-                let room = plan.room.min(explore_until - session.evaluations());
+                let Some(room) = share() else { break };
                 session.begin_local(from.clone(), plan.stall, room);
                 session.set_nominal_view();
                 session.set_deadline(plan.deadline);
@@ -231,12 +239,7 @@ pub fn run(
                 // Then down to the robust feasible set with the constraints alone: the
                 // way there is a long valley of falling violation along which the
                 // objective rises, and a run that weighs both crawls (seventh round).
-                let room = plan
-                    .room
-                    .min(explore_until.saturating_sub(session.evaluations()));
-                if room == 0 {
-                    break;
-                }
+                let Some(room) = share() else { break };
                 session.begin_local(from, plan.stall, room);
                 session.set_feasibility_view();
                 let outcome = explore(session);
@@ -253,12 +256,7 @@ pub fn run(
                     None => break,
                 }
             }
-            let room = plan
-                .room
-                .min(explore_until.saturating_sub(session.evaluations()));
-            if room == 0 {
-                break;
-            }
+            let Some(room) = share() else { break };
             session.begin_local(from, plan.stall, room);
             if let Some(deadline) = deadline {
                 session.set_deadline(deadline);

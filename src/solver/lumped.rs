@@ -49,10 +49,11 @@ impl LumpedChamber {
     /// Uniform state from mass (kg) and internal energy (J) at volume `volume` (m³).
     #[inline]
     pub fn state(gas: &GasProps, mass: f64, energy: f64, volume: f64) -> GasState {
-        let t = energy / (mass * gas.cv);
+        // p = m R T / V = (γ − 1) U / V: formed from the energy, not from T, so the
+        // two divisions do not wait for each other.
         GasState {
-            p: mass * gas.r * t / volume,
-            t,
+            p: (gas.gamma - 1.0) * energy / volume,
+            t: energy / (mass * gas.cv),
         }
     }
 

@@ -63,7 +63,7 @@ impl GasProps {
     }
 }
 
-/// Terms of [`Power`]'s binomial series.
+/// Terms of [`Power`]'s binomial series (its evaluation is written out for eight).
 const POWER_TERMS: usize = 8;
 /// How far (relative) [`Power`] takes an argument from its last exact power.
 const POWER_RADIUS: f64 = 1e-2;
@@ -78,8 +78,8 @@ pub struct Power {
     exponent: f64,
     /// C(a, k) for k = 1..=POWER_TERMS.
     coefficients: [f64; POWER_TERMS],
-    /// (x₀, x₀^a) of the last exact power (NaN before the first).
-    last: std::cell::Cell<(f64, f64)>,
+    /// (x₀, 1/x₀, x₀^a) of the last exact power (NaN before the first).
+    last: std::cell::Cell<(f64, f64, f64)>,
 }
 
 impl Power {
@@ -93,20 +93,26 @@ impl Power {
         Power {
             exponent,
             coefficients,
-            last: std::cell::Cell::new((f64::NAN, f64::NAN)),
+            last: std::cell::Cell::new((f64::NAN, f64::NAN, f64::NAN)),
         }
     }
 
     #[inline]
     pub fn pow(&self, x: f64) -> f64 {
-        let (x0, y0) = self.last.get();
-        let d = x / x0 - 1.0;
+        let (_, inverse, y0) = self.last.get();
+        // x/x₀ − 1 by the stored 1/x₀ (a product instead of a division on the
+        // right-hand side's critical path).
+        let d = x * inverse - 1.0;
         if d.abs() <= POWER_RADIUS {
+            // The series 1 + d (c₁ + c₂ d + … + c₈ d⁷) in Estrin's form: four pairs and
+            // d², d⁴ in parallel, a dependency chain of five products and sums where
+            // Horner's has fourteen.
             let c = &self.coefficients;
-            let mut sum = c[POWER_TERMS - 1];
-            for k in (0..POWER_TERMS - 1).rev() {
-                sum = c[k] + d * sum;
-            }
+            let d2 = d * d;
+            let d4 = d2 * d2;
+            let q0 = (c[0] + c[1] * d) + d2 * (c[2] + c[3] * d);
+            let q1 = (c[4] + c[5] * d) + d2 * (c[6] + c[7] * d);
+            let sum = q0 + d4 * q1;
             return y0 + y0 * (d * sum);
         }
         self.exact(x)
@@ -118,7 +124,7 @@ impl Power {
     #[inline(never)]
     fn exact(&self, x: f64) -> f64 {
         let y = x.powf(self.exponent);
-        self.last.set((x, y));
+        self.last.set((x, 1.0 / x, y));
         y
     }
 }

@@ -77,7 +77,26 @@ struct Run<'a> {
     initial_energy: f64,
     cell_updates: u64,
     meter: Meter<'a>,
+    /// The lumped run's step limit by reach (see [`Run::reach_limit`]).
+    reach: Option<Reach>,
 }
+
+/// The step limit of a lumped run: half an end-stop contact period (`contact`, the limit
+/// of every step before) only on a cover or while one can be reached within a step,
+/// else `free` ([`REACH_FREE_STEP`]).
+#[derive(Debug, Clone, Copy)]
+struct Reach {
+    contact: f64,
+    free: f64,
+    stroke: f64,
+}
+
+/// The lumped run's step limit while no cover is within reach (s). Chosen by the bar's
+/// distribution (docs/performance.md, "Seventh session"): at 4 ms the errors'
+/// quantiles at the default rtol and at a tenth of it match those of the fixed limit
+/// (−7% right-hand sides); at 5 ms the errors at a tenth of the rtol no longer fall with
+/// it (the step limit, not the tolerance, sets them), at 10 ms the upper tail grows.
+const REACH_FREE_STEP: f64 = 4e-3;
 
 /// The lumped run's error weights (see [`Tolerances::weight`]): every component is held to
 /// `FREE_WEIGHT` times its tolerance, and the piston's position and speed to
@@ -364,6 +383,9 @@ impl<'a> Run<'a> {
                 return Err(SolverError::Cancelled { t: it.t });
             }
             self.meter.step(it.t)?;
+            if let Some(reach) = self.reach {
+                it.tol.max_step = self.reach_limit(&reach, &it.y, it.derivative());
+            }
             let y0 = it.y;
             let dense = it.step(&self.launcher, until).map_err(|e| match e {
                 StepError::Underflow { t, h } => SolverError::StepUnderflow { t, dt: h },
@@ -413,6 +435,33 @@ impl<'a> Run<'a> {
             }
         }
         Ok(false)
+    }
+
+    /// The step limit now: `reach.contact` on a cover, else the time the piston takes to
+    /// reach the nearer cover at its speed and acceleration now, clamped to
+    /// [`reach.contact`, `reach.free`] (a contact cannot start and end unseen inside a
+    /// step: one within reach holds the step to the contact limit).
+    fn reach_limit(&self, reach: &Reach, y: &[f64; N], dy: &[f64; N]) -> f64 {
+        if self.launcher.mode.contact.is_some() {
+            return reach.contact;
+        }
+        let (x, v, a) = (y[ix::X], y[ix::V], dy[ix::V]);
+        // The first time t > 0 with d = u t + a t² / 2, at speed u and acceleration a
+        // toward a cover d away (2d / (u + sqrt(u² + 2ad)), no cancellation), else ∞.
+        let time = |d: f64, u: f64, a: f64| {
+            if d <= 0.0 {
+                return 0.0;
+            }
+            let disc = u * u + 2.0 * a * d;
+            let s = if disc >= 0.0 { u + disc.sqrt() } else { -1.0 };
+            if s > 0.0 {
+                2.0 * d / s
+            } else {
+                f64::INFINITY
+            }
+        };
+        let t = time(x, -v, -a).min(time(reach.stroke - x, v, a));
+        t.clamp(reach.contact, reach.free)
     }
 
     /// The lumped run's weights of the piston's position and speed for the contact
@@ -497,8 +546,18 @@ pub fn simulate_with(
         initial_energy: 0.0,
         cell_updates: 0,
         meter: Meter::new(budget),
+        reach: None,
         launcher,
     };
+    if lumped {
+        run.reach = Some(Reach {
+            contact: tol.max_step,
+            free: REACH_FREE_STEP
+                .min(case.solver.t_end / 20.0)
+                .max(tol.max_step),
+            stroke: case.cylinder.stroke,
+        });
+    }
     if let Chambers::Field(field) = &chambers {
         run.launcher.field = Some(field.view());
     }

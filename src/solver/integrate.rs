@@ -148,6 +148,12 @@ pub struct Integrator<const N: usize> {
 }
 
 impl<const N: usize> Integrator<N> {
+    /// The derivative at `t` (the last step's FSAL stage).
+    #[inline]
+    pub fn derivative(&self) -> &[f64; N] {
+        &self.dy
+    }
+
     pub fn new<S: System<N>>(sys: &S, t: f64, y: [f64; N], tol: Tolerances) -> Self {
         let mut me = Integrator {
             t,

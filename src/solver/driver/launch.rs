@@ -12,7 +12,7 @@
 //! is the result, at the cost of the run after the switch alone. On a damper that stops
 //! the piston that is about a fifth of the run (`cargo bench --bench lumped`).
 
-use super::{Integrator, Run, Scratch, N};
+use super::{Integrator, Reach, Run, Scratch, N};
 use crate::case::{Case, Fidelity, Limits, Rv2Reopen, Valve};
 use crate::solver::budget::RunBudget;
 use crate::solver::control::{Controller, Trigger};
@@ -36,6 +36,7 @@ pub struct SwitchState {
     initial_mass: f64,
     initial_energy: f64,
     steps: u64,
+    reach: Option<Reach>,
     /// The series so far, for a run that records one (its rows up to the switch).
     recording: Option<Recording>,
 }
@@ -105,6 +106,7 @@ impl SwitchState {
             initial_mass: run.initial_mass,
             initial_energy: run.initial_energy,
             steps: run.meter.steps(),
+            reach: run.reach,
             recording: run.recording.then(|| Recording {
                 series: run.series.clone(),
                 next_sample: run.next_sample,
@@ -137,6 +139,7 @@ impl SwitchState {
         run.initial_mass = self.initial_mass;
         run.initial_energy = self.initial_energy;
         run.meter.resume_steps(self.steps);
+        run.reach = self.reach;
         if let Some(recording) = self.recording {
             run.recording = true;
             run.series = recording.series;

@@ -10,7 +10,7 @@ use super::budget::{Meter, RunBudget};
 use super::chambers::{Delivery, FieldChambers, PistonMotion, PortDeliveries};
 use super::control::{Controller, Trigger};
 use super::coupling::{close_step, LastStep};
-use super::integrate::{locate_root, Dense, Integrator, StepError, Tolerances};
+use super::integrate::{locate_root, Dense, Integrator, StepError};
 use super::launcher::{ix, Launcher, Piston, Snapshot, N};
 use super::metrics::{Phase, Recorder};
 use super::output::{Constraints, Metrics, RunOutput, RunResult, Sample, Series, Stats, Verdict};
@@ -86,7 +86,26 @@ struct Run<'a> {
     /// Keep the state at the reed switch in `captured` ([`Launch::Capture`]).
     capture: bool,
     captured: Option<SwitchState>,
+    /// The lumped run's step limit by reach (see [`Run::reach_limit`]).
+    reach: Option<Reach>,
 }
+
+/// The step limit of a lumped run: half an end-stop contact period (`contact`, the limit
+/// of every step before) only on a cover or while one can be reached within a step,
+/// else `free` ([`REACH_FREE_STEP`]).
+#[derive(Debug, Clone, Copy)]
+struct Reach {
+    contact: f64,
+    free: f64,
+    stroke: f64,
+}
+
+/// The lumped run's step limit while no cover is within reach (s). Chosen by the bar's
+/// distribution (docs/performance.md, "Seventh session"): at 4 ms the errors'
+/// quantiles at the default rtol and at a tenth of it match those of the fixed limit
+/// (−7% right-hand sides); at 5 ms the errors at a tenth of the rtol no longer fall with
+/// it (the step limit, not the tolerance, sets them), at 10 ms the upper tail grows.
+const REACH_FREE_STEP: f64 = 4e-3;
 
 /// The lumped run's error weights (see [`Tolerances::weight`]): every component is held to
 /// `FREE_WEIGHT` times its tolerance, and the piston's position and speed to
@@ -99,54 +118,6 @@ struct Run<'a> {
 /// ten multipliers (4 before), at the same number of right-hand sides.
 const FREE_WEIGHT: f64 = 1.5;
 const CONTACT_WEIGHT: f64 = 0.1;
-
-fn tolerances(case: &Case, launcher: &Launcher, y0: &[f64; N], lumped: bool) -> Tolerances {
-    let mut atol = [0.0; 32];
-    let rtol = case.solver.rtol;
-    let mass = y0[ix::RECEIVER_MASS] + y0[ix::DRIVE_MASS] + y0[ix::CUSHION_MASS];
-    let energy = launcher.receiver_energy(y0[ix::RECEIVER_MASS]);
-    atol[ix::X] = rtol * case.cylinder.stroke;
-    atol[ix::V] = rtol * 10.0;
-    for i in [
-        ix::RECEIVER_MASS,
-        ix::SUPPLY_MASS,
-        ix::RV1_MASS,
-        ix::RV2_MASS,
-    ] {
-        atol[i] = rtol * mass;
-    }
-    // Chamber masses are small next to the receiver's: scale them to the chamber.
-    atol[ix::DRIVE_MASS] = rtol * y0[ix::DRIVE_MASS].max(1e-9);
-    atol[ix::CUSHION_MASS] = rtol * y0[ix::CUSHION_MASS].max(1e-9);
-    atol[ix::DRIVE_ENERGY] = rtol * y0[ix::DRIVE_ENERGY].max(1e-6);
-    atol[ix::CUSHION_ENERGY] = rtol * y0[ix::CUSHION_ENERGY].max(1e-6);
-    for i in [
-        ix::SUPPLY_ENERGY,
-        ix::RV1_ENERGY,
-        ix::RV2_ENERGY,
-        ix::ATMOSPHERE_WORK,
-        ix::DISSIPATED,
-        ix::STOP_WORK,
-        ix::WALL_HEAT,
-    ] {
-        atol[i] = rtol * energy;
-    }
-    // A step must not jump over a whole end-stop contact (half a period of the piston on
-    // the cover's spring), or the contact would go unseen.
-    let stiffness = case.mechanics.end_stop.stiffness;
-    let contact = if stiffness > 0.0 {
-        std::f64::consts::PI * (launcher.mechanics.reduced_mass(true) / stiffness).sqrt()
-    } else {
-        f64::INFINITY
-    };
-    Tolerances {
-        rtol,
-        atol,
-        weight: [if lumped { FREE_WEIGHT } else { 1.0 }; 32],
-        max_step: (0.5 * contact).min(5e-3).min(case.solver.t_end / 20.0),
-        min_step: 1e-13,
-    }
-}
 
 fn sample(s: &Snapshot, t: f64, tackle_ratio: f64) -> Sample {
     Sample {
@@ -373,6 +344,9 @@ impl<'a> Run<'a> {
                 return Err(SolverError::Cancelled { t: it.t });
             }
             self.meter.step(it.t)?;
+            if let Some(reach) = self.reach {
+                it.tol.max_step = self.reach_limit(&reach, &it.y, it.derivative());
+            }
             let y0 = it.y;
             let dense = it.step(&self.launcher, until).map_err(|e| match e {
                 StepError::Underflow { t, h } => SolverError::StepUnderflow { t, dt: h },
@@ -437,6 +411,33 @@ impl<'a> Run<'a> {
         }
         it.restart(&self.launcher, te, *y);
         Ok(())
+    }
+
+    /// The step limit now: `reach.contact` on a cover, else the time the piston takes to
+    /// reach the nearer cover at its speed and acceleration now, clamped to
+    /// [`reach.contact`, `reach.free`] (a contact cannot start and end unseen inside a
+    /// step: one within reach holds the step to the contact limit).
+    fn reach_limit(&self, reach: &Reach, y: &[f64; N], dy: &[f64; N]) -> f64 {
+        if self.launcher.mode.contact.is_some() {
+            return reach.contact;
+        }
+        let (x, v, a) = (y[ix::X], y[ix::V], dy[ix::V]);
+        // The first time t > 0 with d = u t + a t² / 2, at speed u and acceleration a
+        // toward a cover d away (2d / (u + sqrt(u² + 2ad)), no cancellation), else ∞.
+        let time = |d: f64, u: f64, a: f64| {
+            if d <= 0.0 {
+                return 0.0;
+            }
+            let disc = u * u + 2.0 * a * d;
+            let s = if disc >= 0.0 { u + disc.sqrt() } else { -1.0 };
+            if s > 0.0 {
+                2.0 * d / s
+            } else {
+                f64::INFINITY
+            }
+        };
+        let t = time(x, -v, -a).min(time(reach.stroke - x, v, a));
+        t.clamp(reach.contact, reach.free)
     }
 
     /// The lumped run's weights of the piston's position and speed for the contact

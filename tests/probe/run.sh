@@ -87,16 +87,17 @@ submit_case() {
   [ "$code" = 202 ] || fail "submit: $code $(cat "$dir/body")"
   field "['id']"
 }
-# A cover as stiff as 1e18 N/m: its contact period (~1e-8 s) bounds the step. (A
-# friction velocity of 2e-14 m/s was one until the lumped run located the end stop's
-# kink and held the piston tighter on a cover: it now runs in 10 ms.)
-runaway_stiff=$(submit_case "c['mechanics']['end_stop']['stiffness'] = 1e18")
+# The paper's model on a grid four times finer than the paper's (40 radial cells, 5 mm):
+# within the work estimate, but minutes of a solver thread. (A cover as stiff as 1e18 N/m
+# was one until the lumped step limit by reach: it now runs in 0.3 s, its contacts
+# resolved at 1e-9 s steps and the flight between them at the accuracy's.)
+runaway_slow=$(submit_case "c['solver'].update(fidelity='axisymmetric', cell_size=0.005, cells_radial=40, frames=10)")
 runaway_gamma=$(submit_case "c['gas']['gamma'] = 5e5")
 neighbour=$(submit_case "c['control']['braking_length'] = 0.74")
-reasons[$runaway_stiff]="max_series_samples|max_events|max_steps|max_wall_seconds"
+reasons[$runaway_slow]="max_wall_seconds"
 reasons[$runaway_gamma]="max_steps|max_wall_seconds"
 deadline=$((SECONDS + 2 * RUN_SECONDS + 30))
-for id in "$runaway_stiff" "$runaway_gamma" "$neighbour"; do
+for id in "$runaway_slow" "$runaway_gamma" "$neighbour"; do
   while :; do
     rss
     curl -s "$base/api/v1/cases/$id" -o "$dir/body"

@@ -1,6 +1,6 @@
 //! The service: configuration, the solver worker pool, the job loops that claim jobs
-//! from the store's queue with leases ([`lease`]; one runner per kind: [`case`],
-//! [`study`], [`batch`]), and start-up / shutdown. The HTTP layer sits above it.
+//! from the store's queue with leases (`lease`; one runner per kind: `case`,
+//! [`study`], `batch`), and start-up / shutdown. The HTTP layer sits above it.
 
 mod batch;
 mod case;

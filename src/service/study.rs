@@ -1,6 +1,6 @@
 //! Studies in the service: the study job (the *driver*), and the [`Evaluator`] that
 //! answers from the store's result cache and otherwise queues the cache misses as batch
-//! jobs ([`super::batch`]) that every worker process claims, then waits for their ends
+//! jobs (`super::batch`) that every worker process claims, then waits for their ends
 //! (woken when a batch of this process ends, else polling the store with a growing
 //! pause). The driver holds no solver thread while it waits, so one process with its own
 //! study runner and solver threads finishes a study alone, and N workers share one.

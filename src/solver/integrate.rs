@@ -21,7 +21,7 @@ pub struct Tolerances {
     /// Absolute tolerance per component (units of that component).
     pub atol: [f64; 32],
     /// Per-component weight of both tolerances: component i is held to
-    /// weight[i] · (atol[i] + rtol · |y_i|) (1 for all: the plain mixed tolerance).
+    /// `weight[i] · (atol[i] + rtol · |y_i|)` (1 for all: the plain mixed tolerance).
     pub weight: [f64; 32],
     /// Largest step (s).
     pub max_step: f64,

@@ -126,7 +126,7 @@ impl super::Store {
         }
     }
 
-    /// PostgreSQL: a listener on [`QUEUED_CHANNEL`] (its own connection, re-established
+    /// PostgreSQL: a listener on `QUEUED_CHANNEL` (its own connection, re-established
     /// by sqlx when lost). None on SQLite.
     pub async fn listen_queued(
         &self,

@@ -375,7 +375,7 @@ impl<'a> Session<'a> {
 
     /// End the current local run ([`Stop::Stalled`]) once its best is feasible, at the
     /// level of one of `objectives` (the pockets earlier runs ended in, within
-    /// [`run::SAME_POCKET`] relative) and has not gained significantly for `window` fresh
+    /// `run::SAME_POCKET` relative) and has not gained significantly for `window` fresh
     /// designs: the run has come back to a pocket already found.
     pub fn set_known_pockets(&self, objectives: Vec<f64>, window: usize) {
         if let Some(local) = self.lock().local.as_mut() {

@@ -1,6 +1,6 @@
 //! A study document as a [`Problem`]: scoring a design's run (or its scenario runs) and
 //! summarising the search as a [`StudyResult`]. Reading and checking the document, and
-//! building the case of a design, are in [`validate`].
+//! building the case of a design, are in `validate`.
 
 use super::problem::{Bounds, Problem, Score, Stop};
 use super::robust::{self, RobustObjective, Robustness, ScenarioRun, Spread};

@@ -40,7 +40,7 @@ impl Chamber {
     /// [`Chamber::piston_face_pressure`]; its momentum flux follows each substep's
     /// state (the wall problem at the piston's mean speed over each sweep). A substep
     /// that turns a cell non-physical is retaken as two halves
-    /// ([`Chamber::substep_retrying`]). Returns the cell updates done.
+    /// (`Chamber::substep_retrying`). Returns the cell updates done.
     pub fn advance(
         &mut self,
         t: f64,

@@ -46,7 +46,7 @@ impl Chamber {
     /// receives (the cushion, whose piston is its low end, gains when the piston moves
     /// +z). The work goes into the piston row's cells in proportion to their internal
     /// energy, so each loses the same fraction when it is taken, at most
-    /// [`MAX_CLOSE_FRACTION`] (a cell by a receding piston in a squeeze film holds
+    /// `MAX_CLOSE_FRACTION` (a cell by a receding piston in a squeeze film holds
     /// little energy; beyond the bound the work is not taken, never met in the
     /// studies). Then the piston's speed is set to `speed` (m/s, its corrected end
     /// speed) and the primitives recomputed. Returns the energy added (J).

@@ -29,7 +29,9 @@
 //!    the nominal scenario only and ends at the first feasible one there, or after
 //!    `8 (n + 1)`), then the robust feasible set with the constraints alone (it sees
 //!    no objective, and ends at its first robust-feasible design; a run that finds none
-//!    ends there), and the robust run goes on from there. The search goes back to 2
+//!    ends there, unless it stalled just outside the robust set, when it goes on from
+//!    its best aiming a margin inside the constraints, [`super::trust_region::MARGIN`]),
+//!    and the robust run goes on from there. The search goes back to 2
 //!    until the budget is used up but for a quarter.
 //! 4. Restoration, while no design is feasible (a problem without scenarios): from each
 //!    exploring run's own best, best first and distinct by `radius`, a restoring run
@@ -243,9 +245,27 @@ pub fn run(
                 session.begin_local(from, plan.stall, room);
                 session.set_feasibility_view();
                 let outcome = explore(session);
-                let reached = session.best_unit().is_some_and(|(_, b)| b.feasible());
-                let end = session.end_local();
+                let best = session.best_unit().map(|(_, b)| b);
+                let mut reached = best.as_ref().is_some_and(Score::feasible);
+                let near_miss = best.is_some_and(|b| {
+                    !b.feasible() && b.worst_violation() <= super::trust_region::NEAR_MISS
+                });
+                let mut end = session.end_local();
                 outcome?;
+                // A run that stalled just outside the robust set (its models converge
+                // onto the sheet from outside) goes on from its best, aiming a margin
+                // inside the constraints ([`super::trust_region::MARGIN`]).
+                if let (true, Some(near)) = (near_miss && !session.finished(), end.clone()) {
+                    if let Some(room) = share() {
+                        session.begin_local(near, plan.stall, room);
+                        session.set_feasibility_view();
+                        session.set_margin(super::trust_region::MARGIN);
+                        let outcome = explore(session);
+                        reached = session.best_unit().is_some_and(|(_, b)| b.feasible());
+                        end = session.end_local().or(end);
+                        outcome?;
+                    }
+                }
                 match end {
                     Some(end) if reached && !session.finished() => from = end,
                     Some(end) => {

@@ -25,13 +25,41 @@ const REFUSED: f64 = 1e3;
 /// Trust-region radius at which a run ends, relative to its first one.
 const RHO_END: f64 = 1e-4;
 
+/// A run that converges just outside the feasible set (its best's largest normalised
+/// violation at most `NEAR_MISS`) runs again from that best, aiming `MARGIN` inside
+/// every constraint (COBYLA sees `g + MARGIN ≤ 0`). COBYLA converges onto an active
+/// constraint within its own tolerance, from either side: on a thin robust sheet every
+/// design of a run can read `g` = 10⁻⁶–10⁻⁴ and none be feasible
+/// (`examples/study-robust.json` at half its tolerances, seeds 0, 2 and 3 of 0–5). A
+/// ten-thousandth of a limit is 0.11 mm/s of a 1.1 m/s impact. Only such a run is
+/// affected: one that ends feasible, or far from the feasible set, or stopped by the
+/// session, runs once, as before (a margin in every run moved the other problems'
+/// searches and cost 4 of 42 benchmark trials).
+pub const MARGIN: f64 = 1e-4;
+pub const NEAR_MISS: f64 = 1e-2;
+
 /// One COBYLA run from the session's start with a first trust-region radius `rhobeg`
 /// (unit coordinates), until it converges or the session stops taking designs.
 pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
-    let start = session.initial_unit();
-    let Ok(first) = session.score_one(&start) else {
-        return Ok(());
+    minimize(session, &session.initial_unit(), rhobeg, 0.0);
+    let near_miss = session
+        .best_unit()
+        .filter(|(_, best)| !best.feasible() && best.worst_violation() <= NEAR_MISS);
+    if let Some((best, _)) = near_miss {
+        if session.stopped().is_none() {
+            minimize(session, &best, FEASIBLE_RHO, MARGIN);
+        }
+    }
+    Ok(())
+}
+
+/// One COBYLA run from `start` with a first radius `rhobeg`, aiming `margin` inside
+/// every normalised constraint.
+fn minimize(session: &Session, start: &[f64], rhobeg: f64, margin: f64) {
+    let Ok(first) = session.score_one(start) else {
+        return;
     };
+    let margin = margin.max(session.margin());
     // A robust design's constraints are modelled per scenario (each part as smooth as
     // the nominal problem), not as their maximum.
     let parts = !first.parts.is_empty();
@@ -69,7 +97,7 @@ pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
                     let values = if parts { &s.parts } else { &s.constraints };
                     let g = values.get(i).copied().unwrap_or(f64::INFINITY);
                     if g.is_finite() {
-                        -g
+                        -g - margin
                     } else {
                         -REFUSED
                     }
@@ -89,7 +117,7 @@ pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
     };
     let _ = cobyla::minimize(
         objective,
-        &start,
+        start,
         &bounds,
         &constraints,
         (),
@@ -97,7 +125,6 @@ pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
         cobyla::RhoBeg::All(rhobeg),
         Some(tolerances),
     );
-    Ok(())
 }
 
 /// First trust-region radius of a run from a feasible start: such a start lies on a thin

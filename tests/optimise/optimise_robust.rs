@@ -421,3 +421,60 @@ fn a_benchmark_trial_runs_every_case_at_the_scaled_rtol() {
         other => panic!("expected a field error, got {other:?}"),
     }
 }
+
+/// `examples/study-robust.json` with its tolerances halved about their middles (RV2's
+/// delay ±5 %, the receiver ±1 %): its robust set is a thin sheet that the model runs
+/// converge onto. Without the near-miss runs (a margin inside the constraints) they
+/// converged onto it from outside: seeds 0, 2 and 3 of 0–5 ended with their best designs
+/// 10⁻⁶–10⁻⁴ over a limit and none feasible (the price-of-robustness curve then showed
+/// the ×1 design at ×0.5). Seed 0's runs converged there (the retry inside a model run),
+/// seed 3's stalled there (the retry of the feasibility phase). The design returned must
+/// hold in each of its scenarios, re-run through the solver, and beat the full-width
+/// optimum (44.4 m/s): a narrower tolerance costs less.
+#[test]
+fn a_robust_study_at_half_its_tolerances_ends_inside_every_limit() {
+    let path = format!("{}/examples/study-robust.json", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(path).expect("example study");
+    for seed in [0u64, 3] {
+        let mut value: serde_json::Value = serde_json::from_str(&text).expect("json");
+        value["seed"] = serde_json::json!(seed);
+        for p in value["robustness"]["parameters"]
+            .as_array_mut()
+            .expect("parameters")
+        {
+            let (lower, upper) = (p["lower"].as_f64().unwrap(), p["upper"].as_f64().unwrap());
+            let (middle, half) = (0.5 * (lower + upper), 0.25 * (upper - lower));
+            p["lower"] = serde_json::json!(middle - half);
+            p["upper"] = serde_json::json!(middle + half);
+        }
+        let study = Study::from_value(value, &Budget::default()).expect("valid study");
+        let result = run_study(&study, &evaluator(), &StudyHooks::default()).expect("runs");
+        let best = result
+            .best
+            .unwrap_or_else(|| panic!("seed {seed}: no robust design"));
+        let exit = best.evaluation.metrics.as_ref().map(|m| m.uav_exit_speed);
+        assert!(
+            exit.flatten().is_some_and(|e| e > 45.0),
+            "seed {seed}: exit {exit:?}"
+        );
+        let robustness = study.robustness.as_ref().expect("robust study");
+        let cases = robustness
+            .scenario_cases(&best.case, &Budget::default())
+            .expect("scenario cases");
+        assert_eq!(cases.len(), 5, "nominal and four corners");
+        for case in &cases {
+            let m = solver::run(case, &Default::default())
+                .expect("solver")
+                .result
+                .metrics;
+            assert!(
+                m.impact_speed <= 1.1 && m.bounce_back <= 0.005,
+                "seed {seed}, RV2 delay {} s, receiver {} Pa: impact {} m/s, bounce-back {} m",
+                case.valves.rv2.delay,
+                case.receiver.pressure,
+                m.impact_speed,
+                m.bounce_back
+            );
+        }
+    }
+}

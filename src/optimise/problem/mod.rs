@@ -352,7 +352,21 @@ impl<'a> Session<'a> {
             checkpoint: f64::INFINITY,
             nominal: false,
             feasibility: false,
+            margin: 0.0,
         });
+    }
+
+    /// Let the current local run's model steps aim `margin` inside every normalised
+    /// constraint (see [`super::trust_region`]).
+    pub fn set_margin(&self, margin: f64) {
+        if let Some(local) = self.lock().local.as_mut() {
+            local.margin = margin;
+        }
+    }
+
+    /// The current local run's margin (0 outside a run).
+    pub fn margin(&self) -> f64 {
+        self.lock().local.as_ref().map_or(0.0, |l| l.margin)
     }
 
     /// Let the current local run see no objective (every design's objective 0: the

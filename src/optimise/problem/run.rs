@@ -36,6 +36,9 @@ pub(super) struct LocalRun {
     /// The run sees no objective (the constraints alone) and ends at its first feasible
     /// design ([`super::Session::set_feasibility_view`]).
     pub(super) feasibility: bool,
+    /// How far inside each normalised constraint a model run aims
+    /// ([`super::Session::set_margin`]).
+    pub(super) margin: f64,
 }
 
 /// Relative objective gain (or violation drop) that counts as progress of a local run.

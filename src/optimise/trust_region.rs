@@ -36,10 +36,13 @@ const RHO_END: f64 = 1e-4;
 /// session, runs once, as before (a margin in every run moved the other problems'
 /// searches and cost 4 of 42 benchmark trials).
 pub const MARGIN: f64 = 1e-4;
+/// The largest normalised violation of a run's best that counts as a near miss (see
+/// `MARGIN`).
 pub const NEAR_MISS: f64 = 1e-2;
 
 /// One COBYLA run from the session's start with a first trust-region radius `rhobeg`
-/// (unit coordinates), until it converges or the session stops taking designs.
+/// (unit coordinates), until it converges or the session stops taking designs; a run
+/// that converged to a near miss goes on from its best with the margin (`MARGIN`).
 pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
     minimize(session, &session.initial_unit(), rhobeg, 0.0);
     let near_miss = session

@@ -241,31 +241,30 @@ pub fn run(
                 // Then down to the robust feasible set with the constraints alone: the
                 // way there is a long valley of falling violation along which the
                 // objective rises, and a run that weighs both crawls (seventh round).
+                // Its best and end, at a margin inside the constraints.
+                let feasibility_run = |start: Vec<f64>, room: usize, margin: f64| {
+                    session.begin_local(start, plan.stall, room);
+                    session.set_feasibility_view();
+                    session.set_margin(margin);
+                    let outcome = explore(session);
+                    let best = session.best_unit().map(|(_, b)| b);
+                    let end = session.end_local();
+                    outcome.map(|()| (best, end))
+                };
                 let Some(room) = share() else { break };
-                session.begin_local(from, plan.stall, room);
-                session.set_feasibility_view();
-                let outcome = explore(session);
-                let best = session.best_unit().map(|(_, b)| b);
-                let mut reached = best.as_ref().is_some_and(Score::feasible);
-                let near_miss = best.is_some_and(|b| {
-                    !b.feasible() && b.worst_violation() <= super::trust_region::NEAR_MISS
-                });
-                let mut end = session.end_local();
-                outcome?;
+                let (mut best, mut end) = feasibility_run(from, room, 0.0)?;
                 // A run that stalled just outside the robust set (its models converge
                 // onto the sheet from outside) goes on from its best, aiming a margin
                 // inside the constraints ([`super::trust_region::MARGIN`]).
-                if let (true, Some(near)) = (near_miss && !session.finished(), end.clone()) {
-                    if let Some(room) = share() {
-                        session.begin_local(near, plan.stall, room);
-                        session.set_feasibility_view();
-                        session.set_margin(super::trust_region::MARGIN);
-                        let outcome = explore(session);
-                        reached = session.best_unit().is_some_and(|(_, b)| b.feasible());
-                        end = session.end_local().or(end);
-                        outcome?;
-                    }
+                let near_miss = best.as_ref().is_some_and(super::trust_region::is_near_miss);
+                if let (true, false, Some(near), Some(room)) =
+                    (near_miss, session.finished(), end.clone(), share())
+                {
+                    let (again, last) = feasibility_run(near, room, super::trust_region::MARGIN)?;
+                    best = again;
+                    end = last.or(end);
                 }
+                let reached = best.is_some_and(|b| b.feasible());
                 match end {
                     Some(end) if reached && !session.finished() => from = end,
                     Some(end) => {

@@ -44,25 +44,29 @@ pub const NEAR_MISS: f64 = 1e-2;
 /// (unit coordinates), until it converges or the session stops taking designs; a run
 /// that converged to a near miss goes on from its best with the margin (`MARGIN`).
 pub fn local(session: &Session, rhobeg: f64) -> Result<(), String> {
-    minimize(session, &session.initial_unit(), rhobeg, 0.0);
-    let near_miss = session
-        .best_unit()
-        .filter(|(_, best)| !best.feasible() && best.worst_violation() <= NEAR_MISS);
+    minimize(session, &session.initial_unit(), rhobeg);
+    let near_miss = session.best_unit().filter(|(_, best)| is_near_miss(best));
     if let Some((best, _)) = near_miss {
         if session.stopped().is_none() {
-            minimize(session, &best, FEASIBLE_RHO, MARGIN);
+            session.set_margin(MARGIN);
+            minimize(session, &best, FEASIBLE_RHO);
         }
     }
     Ok(())
 }
 
-/// One COBYLA run from `start` with a first radius `rhobeg`, aiming `margin` inside
-/// every normalised constraint.
-fn minimize(session: &Session, start: &[f64], rhobeg: f64, margin: f64) {
+/// Whether `score` is a near miss: infeasible, by at most `NEAR_MISS`.
+pub fn is_near_miss(score: &Score) -> bool {
+    !score.feasible() && score.worst_violation() <= NEAR_MISS
+}
+
+/// One COBYLA run from `start` with a first radius `rhobeg`, aiming the local run's
+/// margin ([`Session::margin`]) inside every normalised constraint.
+fn minimize(session: &Session, start: &[f64], rhobeg: f64) {
     let Ok(first) = session.score_one(start) else {
         return;
     };
-    let margin = margin.max(session.margin());
+    let margin = session.margin();
     // A robust design's constraints are modelled per scenario (each part as smooth as
     // the nominal problem), not as their maximum.
     let parts = !first.parts.is_empty();

@@ -78,8 +78,8 @@ pub struct Power {
     exponent: f64,
     /// C(a, k) for k = 1..=POWER_TERMS.
     coefficients: [f64; POWER_TERMS],
-    /// (x₀, 1/x₀, x₀^a) of the last exact power (NaN before the first).
-    last: std::cell::Cell<(f64, f64, f64)>,
+    /// (1/x₀, x₀^a) of the last exact power x₀ (NaN before the first).
+    last: std::cell::Cell<(f64, f64)>,
 }
 
 impl Power {
@@ -93,13 +93,13 @@ impl Power {
         Power {
             exponent,
             coefficients,
-            last: std::cell::Cell::new((f64::NAN, f64::NAN, f64::NAN)),
+            last: std::cell::Cell::new((f64::NAN, f64::NAN)),
         }
     }
 
     #[inline]
     pub fn pow(&self, x: f64) -> f64 {
-        let (_, inverse, y0) = self.last.get();
+        let (inverse, y0) = self.last.get();
         // x/x₀ − 1 by the stored 1/x₀ (a product instead of a division on the
         // right-hand side's critical path).
         let d = x * inverse - 1.0;
@@ -124,7 +124,7 @@ impl Power {
     #[inline(never)]
     fn exact(&self, x: f64) -> f64 {
         let y = x.powf(self.exponent);
-        self.last.set((x, 1.0 / x, y));
+        self.last.set((1.0 / x, y));
         y
     }
 }

@@ -4,6 +4,7 @@
 use super::jobs::{find, new_job, stored_json, Kind};
 use super::{query, ApiError, AppState};
 use crate::case::{Case, CaseError};
+use crate::service::pool::RunFailure;
 use crate::solver::{FieldFrames, Series};
 use crate::store::{CasePayload, CaseRow, JobStatus, NewJob, NewPayload, ResultPart, Store};
 use axum::body::{Body, Bytes};
@@ -129,6 +130,9 @@ pub(super) async fn series(
 ) -> Result<Response, ApiError> {
     let csv = wants_csv(query(q)?, &headers)?;
     let row = succeeded(&state, &id).await?;
+    if state.store.series_kept(&row.case_hash).await? == Some(false) {
+        compute_series(&state, &id, &row.case_hash).await?;
+    }
     let missing = || ApiError::NotFound(format!("case {id} has no stored series"));
     let vary = (header::VARY, "accept-encoding");
     if !csv {
@@ -193,6 +197,37 @@ pub(super) async fn series(
         return Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], text).into_response());
     }
     Ok(([(header::CONTENT_TYPE, "application/json"), vary], text).into_response())
+}
+
+/// Run case `id` again for the series its stored result does not keep (a study stored
+/// the result of the same case as an evaluation, without it: `pool::Keep::Result`), and
+/// store it. The run is the same run, to the bit; on the solver pool, under the run
+/// budget, a few at once (the permits of the large reads).
+async fn compute_series(state: &AppState, id: &str, case_hash: &str) -> Result<(), ApiError> {
+    let job = find::<Cases>(state, id).await?;
+    let document = job.header.document.unwrap_or_default();
+    let case: Case = serde_json::from_str(&document)
+        .map_err(|e| ApiError::Internal(format!("stored case unreadable: {e}")))?;
+    let _permit = state
+        .big_reads
+        .acquire()
+        .await
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
+    let cancel = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let outcome = state.pool.submit(case, cancel, Default::default()).await;
+    let stored = match outcome {
+        Ok(Ok((_, stored))) => stored,
+        Ok(Err(RunFailure::Failed(reason))) => {
+            return Err(ApiError::Internal(format!(
+                "the series had to be computed again, and the run failed: {reason}"
+            )))
+        }
+        Ok(Err(RunFailure::Cancelled)) | Err(_) => return Err(ApiError::Unavailable),
+    };
+    if let Some(bytes) = stored.series_zstd {
+        state.store.put_series(case_hash, &bytes).await?;
+    }
+    Ok(())
 }
 
 #[derive(Debug, serde::Deserialize)]

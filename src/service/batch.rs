@@ -1,11 +1,12 @@
 //! The batch job: a chunk of a study's cases (queued by its driver, [`super::study`]),
 //! claimed by whichever worker is free. Its runs go to this process's solver pool, all
-//! at once; each result is stored as it arrives (by case hash), the failed runs with the
-//! batch's end. A case whose result is stored already (another job ran it meanwhile) is
+//! at once, as evaluations (results only, the cases of one launch sharing it:
+//! [`super::pool::SolverPool::submit_evaluations`]); each result is stored as it arrives
+//! (by case hash), the failed runs with the batch's end. A case whose result is stored already (another job ran it meanwhile) is
 //! not run again.
 
 use super::lease::supervise;
-use super::pool::{Progress, RunFailure};
+use super::pool::RunFailure;
 use super::ServiceState;
 use crate::case::Case;
 use crate::store::{ClaimedJob, JobStatus};
@@ -45,17 +46,13 @@ async fn run(state: &ServiceState, job: ClaimedJob) {
     let cancel = state.running.register(id);
     let total = cases.len().max(1);
     let done = AtomicUsize::new(0);
-    let runs: Vec<_> = cases
+    let (todo, hashes): (Vec<Case>, Vec<String>) = cases
         .into_iter()
         .zip(hashes)
         .filter(|(_, hash)| !stored.contains(hash))
-        .map(|(case, hash)| {
-            let rx = state
-                .pool
-                .submit(case, cancel.clone(), Arc::new(Progress::default()));
-            (hash, rx)
-        })
-        .collect();
+        .unzip();
+    let outcomes = state.pool.submit_evaluations(todo, cancel.clone());
+    let runs: Vec<_> = hashes.into_iter().zip(outcomes).collect();
     done.store(total - runs.len(), Ordering::Relaxed);
     let work = async {
         let mut failures = Vec::new();

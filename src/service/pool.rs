@@ -5,10 +5,13 @@
 //! is validated against the service's [`Budget`] first and runs under its run budget.
 
 use super::config::SolverPriority;
-use crate::case::{Budget, Case};
+use crate::case::{Budget, Case, Fidelity};
+use crate::solver::batch::{self, LaunchCache, SharedRun};
 use crate::solver::budget::check_result_bytes;
 use crate::solver::{self, RunHooks, RunResult, SolverError};
 use crate::store::StoredOutput;
+use rayon::prelude::*;
+use std::collections::HashSet;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -39,15 +42,40 @@ impl Progress {
     }
 }
 
+/// What a run stores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Keep {
+    /// The result, the series and a field model's frames: a posted case.
+    Everything,
+    /// The result alone when the case is lumped (a study's evaluation): its series is
+    /// the same run's to the bit, so it is computed again when someone asks for it
+    /// (`GET /api/v1/cases/{id}/series`) instead of being stored for every design and
+    /// scenario. A field model's run keeps everything either way.
+    Result,
+}
+
+/// One run's request to the solver function.
+pub struct Request<'a> {
+    pub cancel: &'a AtomicBool,
+    pub progress: &'a Progress,
+    pub budget: &'a Budget,
+    pub keep: Keep,
+    /// Launches kept at the reed switch: a [`Keep::Result`] run resumes from the one of
+    /// its launch, or keeps its own there for the cases that share it
+    /// ([`batch::run_shared`]).
+    pub launches: &'a LaunchCache,
+}
+
 /// What runs one case on a solver thread: [`solve`], or a wrapper of it (a test that
 /// counts the runs or watches one stop).
-pub type SolveFn = dyn Fn(&Case, &AtomicBool, &Progress, &Budget) -> Solved + Send + Sync;
+pub type SolveFn = dyn Fn(&Case, &Request) -> Solved + Send + Sync;
 
 /// A fixed set of solver threads with a FIFO queue.
 pub struct SolverPool {
     threads: rayon::ThreadPool,
     budget: Arc<Budget>,
     solve: Arc<SolveFn>,
+    launches: Arc<LaunchCache>,
 }
 
 impl SolverPool {
@@ -71,6 +99,7 @@ impl SolverPool {
             threads,
             budget: Arc::new(budget),
             solve,
+            launches: Arc::new(LaunchCache::default()),
         })
     }
 
@@ -78,7 +107,7 @@ impl SolverPool {
         self.threads.current_num_threads()
     }
 
-    /// Queue a run; the receiver gets its outcome.
+    /// Queue a run that keeps everything; the receiver gets its outcome.
     pub fn submit(
         &self,
         case: Case,
@@ -86,21 +115,76 @@ impl SolverPool {
         progress: Arc<Progress>,
     ) -> oneshot::Receiver<Solved> {
         let (tx, rx) = oneshot::channel();
-        let (budget, solve) = (self.budget.clone(), self.solve.clone());
+        let (budget, solve, launches) = (
+            self.budget.clone(),
+            self.solve.clone(),
+            self.launches.clone(),
+        );
         self.threads.spawn_fifo(move || {
-            let outcome = if cancel.load(Ordering::Relaxed) {
-                Err(RunFailure::Cancelled)
-            } else {
-                catch_unwind(AssertUnwindSafe(|| {
-                    solve(&case, &cancel, &progress, &budget)
-                }))
-                .unwrap_or_else(|payload| Err(panicked(payload.as_ref())))
+            let request = Request {
+                cancel: &cancel,
+                progress: &progress,
+                budget: &budget,
+                keep: Keep::Everything,
+                launches: &launches,
             };
             // The job may have given up waiting; nothing to do then.
-            let _ = tx.send(outcome);
+            let _ = tx.send(run_guarded(solve.as_ref(), &case, &request));
         });
         rx
     }
+
+    /// Queue a study's evaluations ([`Keep::Result`]), one receiver per case in order.
+    /// The first case of each launch runs first, the cases that share its launch (a
+    /// design's scenarios over valve delays, designs apart only in RV1 or the re-open
+    /// time) after it, so they resume from its state at the reed switch; all of them side
+    /// by side on the pool's threads.
+    pub fn submit_evaluations(
+        &self,
+        cases: Vec<Case>,
+        cancel: Arc<AtomicBool>,
+    ) -> Vec<oneshot::Receiver<Solved>> {
+        let (senders, receivers): (Vec<_>, Vec<_>) =
+            (0..cases.len()).map(|_| oneshot::channel()).unzip();
+        let (budget, solve, launches) = (
+            self.budget.clone(),
+            self.solve.clone(),
+            self.launches.clone(),
+        );
+        self.threads.spawn_fifo(move || {
+            let mut leaders = HashSet::new();
+            let (first, rest): (Vec<_>, Vec<_>) =
+                cases.into_iter().zip(senders).partition(|(case, _)| {
+                    (case.solver.fidelity != Fidelity::Lumped)
+                        || SharedRun::new(case, None)
+                            .launch_key()
+                            .is_none_or(|key| leaders.insert(key.to_string()))
+                });
+            let progress = Progress::default();
+            let request = Request {
+                cancel: &cancel,
+                progress: &progress,
+                budget: &budget,
+                keep: Keep::Result,
+                launches: &launches,
+            };
+            for phase in [first, rest] {
+                phase.into_par_iter().for_each(|(case, tx)| {
+                    let _ = tx.send(run_guarded(solve.as_ref(), &case, &request));
+                });
+            }
+        });
+        receivers
+    }
+}
+
+/// One run by `solve` unless already cancelled, a panic becoming a failure.
+fn run_guarded(solve: &SolveFn, case: &Case, request: &Request) -> Solved {
+    if request.cancel.load(Ordering::Relaxed) {
+        return Err(RunFailure::Cancelled);
+    }
+    catch_unwind(AssertUnwindSafe(|| solve(case, request)))
+        .unwrap_or_else(|payload| Err(panicked(payload.as_ref())))
 }
 
 /// Lower this solver thread's scheduling priority (Linux, this thread only), so the API's
@@ -155,10 +239,11 @@ fn abort_trigger() -> Option<&'static str> {
     .as_deref()
 }
 
-/// Run one case on this thread under `budget`, a panic becoming a failure with its
-/// message. The case is validated against `budget` first: a design, scenario or
-/// verification a study builds gets the checks a posted case gets.
-pub fn solve(case: &Case, cancel: &AtomicBool, progress: &Progress, budget: &Budget) -> Solved {
+/// Run one case on this thread under the request's budget, a panic becoming a failure
+/// with its message. The case is validated against the budget first: a design, scenario
+/// or verification a study builds gets the checks a posted case gets.
+pub fn solve(case: &Case, request: &Request) -> Solved {
+    let budget = request.budget;
     if let Err(errors) = case.validate(budget) {
         return Err(RunFailure::Failed(format!(
             "invalid case: {}",
@@ -169,17 +254,37 @@ pub fn solve(case: &Case, cancel: &AtomicBool, progress: &Progress, budget: &Bud
         tracing::error!(name = %case.name, "CATAPULT_TEST_ABORT_ON: aborting the process");
         std::process::abort();
     }
-    let report = |f: f64| progress.set(f);
+    let report = |f: f64| request.progress.set(f);
     let hooks = RunHooks {
         progress: Some(&report),
-        cancel: Some(cancel),
+        cancel: Some(request.cancel),
         parallel: false,
         budget: Some(&budget.run),
     };
+    let failure = |e: SolverError| match e {
+        SolverError::Cancelled { .. } => RunFailure::Cancelled,
+        e => RunFailure::Failed(e.to_string()),
+    };
+    if request.keep == Keep::Result && case.solver.fidelity == Fidelity::Lumped {
+        let runs = [SharedRun::new(case, Some(case.canonical_hash()))];
+        let solved = catch_unwind(AssertUnwindSafe(|| {
+            batch::run_shared_with(&runs, request.launches, &hooks)
+        }));
+        let result = match solved {
+            Ok(mut results) => results
+                .pop()
+                .unwrap_or(Err(SolverError::Cancelled { t: 0.0 }))
+                .map_err(failure)?,
+            Err(payload) => return Err(panicked(payload.as_ref())),
+        };
+        return match serialise_result(&result, budget) {
+            Ok(stored) => Ok((result, stored)),
+            Err(e) => Err(RunFailure::Failed(e)),
+        };
+    }
     let output = match catch_unwind(AssertUnwindSafe(|| solver::run(case, &hooks))) {
         Ok(Ok(output)) => output,
-        Ok(Err(SolverError::Cancelled { .. })) => return Err(RunFailure::Cancelled),
-        Ok(Err(e)) => return Err(RunFailure::Failed(e.to_string())),
+        Ok(Err(e)) => return Err(failure(e)),
         Err(payload) => return Err(panicked(payload.as_ref())),
     };
     let mut output = output;
@@ -188,6 +293,23 @@ pub fn solve(case: &Case, cancel: &AtomicBool, progress: &Progress, budget: &Bud
         Ok(stored) => Ok((output.result, stored)),
         Err(e) => Err(RunFailure::Failed(e)),
     }
+}
+
+/// A result alone as stored (no series, no frames: [`Keep::Result`]).
+fn serialise_result(result: &RunResult, budget: &Budget) -> Result<StoredOutput, String> {
+    let metrics = json(&result.metrics)?;
+    let text = json(result)?;
+    check_result_bytes(&budget.run, (metrics.len() + text.len()) as u64)
+        .map_err(|e| e.to_string())?;
+    Ok(StoredOutput {
+        fidelity: result.fidelity.as_str().to_string(),
+        feasible: result.feasible,
+        metrics,
+        result: text,
+        series_zstd: None,
+        frames: None,
+        frame_parts: Vec::new(),
+    })
 }
 
 /// The output's parts as stored: the frames one by one (the header apart), each part
@@ -223,7 +345,7 @@ fn serialise(
         feasible: output.result.feasible,
         metrics,
         result,
-        series_zstd: crate::store::compress(&series),
+        series_zstd: Some(crate::store::compress(&series)),
         frames: header,
         frame_parts,
     })
@@ -232,4 +354,50 @@ fn serialise(
 fn json<T: serde::Serialize>(value: &T) -> Result<String, String> {
     serde_json::to_string(value)
         .map_err(|e| format!("result not serialisable (non-finite value?): {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A design's five scenarios over the valve delays (one launch), as evaluations: each
+    /// result is the case's own full run's (metrics, verdicts, events, steps), four of
+    /// them resumed from the first's launch, and none stores a series.
+    #[test]
+    fn evaluations_share_their_launch_and_give_each_case_its_own_result() {
+        let pool = SolverPool::new(2, Budget::default()).expect("pool");
+        let nominal = Case::reference();
+        let scenarios: Vec<Case> = [(1.0, 1.0), (0.9, 1.0), (1.1, 1.0), (1.0, 0.9), (1.0, 1.1)]
+            .into_iter()
+            .map(|(rv1, rv2)| {
+                let mut case = nominal.clone();
+                case.valves.rv1.delay *= rv1;
+                case.valves.rv2.delay *= rv2;
+                case
+            })
+            .collect();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let outcomes = pool.submit_evaluations(scenarios.clone(), cancel);
+        for (case, rx) in scenarios.iter().zip(outcomes) {
+            let (result, stored) = rx.blocking_recv().expect("sent").expect("solved");
+            let own = solver::run(case, &RunHooks::default())
+                .expect("runs")
+                .result;
+            assert_eq!(result.metrics, own.metrics);
+            assert_eq!(result.constraints, own.constraints);
+            assert_eq!(result.events, own.events);
+            assert_eq!(result.stats.steps, own.stats.steps);
+            assert_eq!(result.case_hash, case.canonical_hash());
+            assert!(stored.series_zstd.is_none() && stored.frames.is_none());
+        }
+        assert_eq!(pool.launches.resumed(), 4);
+        // A posted case keeps its series.
+        let rx = pool.submit(
+            nominal,
+            Arc::new(AtomicBool::new(false)),
+            Default::default(),
+        );
+        let (_, stored) = rx.blocking_recv().expect("sent").expect("solved");
+        assert!(stored.series_zstd.is_some_and(|bytes| !bytes.is_empty()));
+    }
 }

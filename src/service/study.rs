@@ -13,7 +13,7 @@
 //! (the store's `inflight`), not queued again.
 
 use super::lease::{finish, supervise};
-use super::pool::{Progress, RunFailure};
+use super::pool::RunFailure;
 use super::ServiceState;
 use crate::case::{Case, Fidelity};
 use crate::optimise::{
@@ -91,11 +91,6 @@ struct CachedEvaluator<'a> {
     solved: AtomicUsize,
 }
 
-enum Pending {
-    Ready(Box<Result<RunResult, String>>),
-    Running(String, tokio::sync::oneshot::Receiver<super::pool::Solved>),
-}
-
 /// A stored `RunResult` JSON, read.
 fn parse_result(json: &str) -> Result<RunResult, String> {
     serde_json::from_str(json).map_err(|e| format!("stored result unreadable: {e}"))
@@ -137,32 +132,33 @@ impl CachedEvaluator<'_> {
         }
     }
 
-    /// Every case on this process's solver pool (all at once), cache hits aside.
+    /// Every case on this process's solver pool (all at once, results only: see
+    /// [`super::pool::Keep::Result`]), cache hits aside.
     fn evaluate_locally(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
-        let pending: Vec<Pending> = cases
-            .iter()
-            .map(|case| {
-                let hash = case.canonical_hash();
-                match self.cached(&hash) {
-                    Some(result) => Pending::Ready(Box::new(Ok(result))),
-                    None => {
-                        self.solved.fetch_add(1, Ordering::Relaxed);
-                        let rx = self.state.pool.submit(
-                            case.clone(),
-                            self.cancel.clone(),
-                            Arc::new(Progress::default()),
-                        );
-                        Pending::Running(hash, rx)
-                    }
+        let mut answers: Vec<Option<Result<RunResult, String>>> = Vec::with_capacity(cases.len());
+        let mut misses: Vec<(usize, String)> = Vec::new();
+        for (i, case) in cases.iter().enumerate() {
+            let hash = case.canonical_hash();
+            match self.cached(&hash) {
+                Some(result) => answers.push(Some(Ok(result))),
+                None => {
+                    answers.push(None);
+                    misses.push((i, hash));
                 }
-            })
-            .collect();
-        pending
+            }
+        }
+        self.solved.fetch_add(misses.len(), Ordering::Relaxed);
+        let runs = misses.iter().map(|&(i, _)| cases[i].clone()).collect();
+        let outcomes = self
+            .state
+            .pool
+            .submit_evaluations(runs, self.cancel.clone());
+        for ((i, hash), rx) in misses.into_iter().zip(outcomes) {
+            answers[i] = Some(self.wait(&hash, rx));
+        }
+        answers
             .into_iter()
-            .map(|p| match p {
-                Pending::Ready(r) => *r,
-                Pending::Running(hash, rx) => self.wait(&hash, rx),
-            })
+            .map(|a| a.unwrap_or_else(|| Err("no outcome".into())))
             .collect()
     }
 

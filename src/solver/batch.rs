@@ -160,6 +160,12 @@ impl<'c> SharedRun<'c> {
             launch: driver::launch_key(case),
         }
     }
+
+    /// The case's launch key ([`driver::launch_key`]): cases with the same one share their
+    /// run up to the reed switch. None: it shares with no other case.
+    pub fn launch_key(&self) -> Option<&str> {
+        self.launch.as_deref()
+    }
 }
 
 /// [`run_metrics`] of each of `runs` on the current rayon pool, every launch once: the
@@ -168,7 +174,17 @@ impl<'c> SharedRun<'c> {
 /// it. The results are [`run_metrics`]'s to the bit (but the wall time), in the order of
 /// `runs`.
 pub fn run_shared(runs: &[SharedRun], cache: &LaunchCache) -> Vec<Result<RunResult, SolverError>> {
-    shared(runs, cache, &RunHooks::default(), true)
+    run_shared_with(runs, cache, &RunHooks::default())
+}
+
+/// [`run_shared`] with hooks: every run under the hooks' budget and cancel flag (the
+/// service's evaluations).
+pub fn run_shared_with(
+    runs: &[SharedRun],
+    cache: &LaunchCache,
+    hooks: &RunHooks,
+) -> Vec<Result<RunResult, SolverError>> {
+    shared(runs, cache, hooks, true)
         .into_iter()
         .map(|run| run.map(|output| output.result))
         .collect()

@@ -10,8 +10,10 @@ pub struct StoredOutput {
     pub feasible: bool,
     pub metrics: String,
     pub result: String,
-    /// The series JSON, zstd-compressed ([`compress`]).
-    pub series_zstd: Vec<u8>,
+    /// The series JSON, zstd-compressed ([`compress`]); None: not kept (a study's
+    /// lumped evaluation, whose series is computed again on request and then stored by
+    /// [`Store::put_series`]).
+    pub series_zstd: Option<Vec<u8>>,
     /// The frames' header (`FieldFrames` with an empty `frames` list).
     pub frames: Option<String>,
     /// Each `FieldFrame`, in order, stored one row each.
@@ -218,6 +220,34 @@ impl Store {
         .fetch_all(pool)
         .await?);
         Ok(rows)
+    }
+
+    /// Whether the result of `case_hash` keeps its series (None: no result). A row stored
+    /// without one (see [`StoredOutput::series_zstd`]) has neither the compressed bytes
+    /// nor the JSON text of a row stored before series were compressed.
+    pub async fn series_kept(&self, case_hash: &str) -> Result<Option<bool>, StoreError> {
+        let kept: Option<bool> = with_pool!(self, pool => sqlx::query_scalar(
+            "SELECT series_zstd IS NOT NULL OR series <> '' FROM results WHERE case_hash = $1",
+        )
+        .bind(case_hash)
+        .fetch_optional(pool)
+        .await?);
+        Ok(kept)
+    }
+
+    /// Store the series of a result stored without one (the first one stored wins).
+    pub async fn put_series(&self, case_hash: &str, series_zstd: &[u8]) -> Result<(), StoreError> {
+        with_pool!(self, pool => {
+            sqlx::query(
+                "UPDATE results SET series_zstd = $2
+                 WHERE case_hash = $1 AND series_zstd IS NULL AND series = ''",
+            )
+            .bind(case_hash)
+            .bind(series_zstd)
+            .execute(pool)
+            .await?;
+        });
+        Ok(())
     }
 
     /// The stored series of the result of `case_hash`, as stored (None: no result).

@@ -16,6 +16,41 @@ fn sweep(samples: usize, t_end: f64) -> Value {
     crate::support::sweep_study("braking sweep", case, samples)
 }
 
+/// A study's lumped evaluation stores its result alone; the series of the same case,
+/// asked for as a case's, is computed then (and stored: a second read is the same), and is
+/// the solver's own run's series.
+async fn series_is_the_runs_own(server: &crate::support::TestApp, case: &Value, id: &str) {
+    let parsed = catapult::case::Case::from_value(case.clone(), &Default::default()).unwrap();
+    let state = server.service.as_ref().unwrap().state();
+    let store = &state.store;
+    let hash = parsed.canonical_hash();
+    assert_eq!(
+        store.series_kept(&hash).await.unwrap(),
+        Some(false),
+        "no series stored"
+    );
+    let own = catapult::solver::run(&parsed, &Default::default()).unwrap();
+    let own = serde_json::to_value(&own.series).unwrap();
+    let path = format!("/api/v1/cases/{id}/series");
+    let (code, first) = server.get_json(&path).await;
+    assert_eq!(code, 200, "{first}");
+    assert!(
+        first["t"].as_array().is_some_and(|t| t.len() > 100),
+        "a series"
+    );
+    assert_eq!(first, own, "the series is the run's own");
+    assert_eq!(
+        store.series_kept(&hash).await.unwrap(),
+        Some(true),
+        "now stored"
+    );
+    let csv = server
+        .send("GET", &format!("{path}?format=csv"), &[], None)
+        .await;
+    assert_eq!(csv.status, 200);
+    assert_eq!(server.get_json(&path).await, (200, own));
+}
+
 fn finished(s: &str) -> bool {
     matches!(s, "succeeded" | "failed" | "cancelled")
 }
@@ -91,6 +126,7 @@ async fn a_sweep_stores_every_evaluation_in_the_cache() {
             ))
             .await;
         assert_eq!(c["metrics"], e["metrics"]);
+        series_is_the_runs_own(&server, &case, accepted["id"].as_str().unwrap()).await;
     }
     let (_, list) = server.get_json("/api/v1/studies?status=succeeded").await;
     assert_eq!(list["total"], 1);

@@ -147,17 +147,18 @@ async fn series_is_stored_compressed_and_read_in_pieces(store: &Store) {
         feasible: true,
         metrics: "{}".into(),
         result: "{}".into(),
-        series_zstd: compress(&json),
+        series_zstd: Some(compress(&json)),
         frames: None,
         frame_parts: Vec::new(),
     };
     store.put_result("hash-series", &out).await.expect("put");
+    let compressed = out.series_zstd.clone().expect("compressed");
     let len = store
         .result_part_len("hash-series", ResultPart::SeriesZstd)
         .await
         .expect("length")
         .expect("a compressed series");
-    assert_eq!(len as usize, out.series_zstd.len());
+    assert_eq!(len as usize, compressed.len());
     assert!(len as usize * 2 < json.len(), "{len} of {}", json.len());
     let mut joined = Vec::new();
     while (joined.len() as i64) < len {
@@ -173,7 +174,7 @@ async fn series_is_stored_compressed_and_read_in_pieces(store: &Store) {
         assert!(!piece.is_empty() && piece.len() <= 1000);
         joined.extend(piece);
     }
-    assert_eq!(joined, out.series_zstd);
+    assert_eq!(joined, compressed);
     let stored = store
         .series("hash-series")
         .await
@@ -190,6 +191,58 @@ async fn series_is_stored_compressed_and_read_in_pieces(store: &Store) {
         None
     );
     assert!(store.series("hash-none").await.expect("read").is_none());
+    assert_eq!(store.series_kept("hash-none").await.expect("read"), None);
+    assert_eq!(
+        store.series_kept("hash-series").await.expect("read"),
+        Some(true)
+    );
+
+    // A result stored without its series (a study's evaluation) says so, and takes one
+    // later, once; a row that keeps its series is left as it is.
+    let bare = StoredOutput {
+        series_zstd: None,
+        ..out.clone()
+    };
+    store.put_result("hash-bare", &bare).await.expect("put");
+    assert_eq!(
+        store.series_kept("hash-bare").await.expect("read"),
+        Some(false)
+    );
+    assert_eq!(
+        store
+            .result_part_len("hash-bare", ResultPart::SeriesZstd)
+            .await
+            .expect("length"),
+        None
+    );
+    store
+        .put_series("hash-bare", &compressed)
+        .await
+        .expect("put series");
+    assert_eq!(
+        store.series_kept("hash-bare").await.expect("read"),
+        Some(true)
+    );
+    let later = store
+        .series("hash-bare")
+        .await
+        .expect("read")
+        .expect("a row");
+    assert_eq!(later.into_json().expect("decompresses"), json);
+    store
+        .put_series("hash-series", &compress("{}"))
+        .await
+        .expect("put series");
+    let kept = store
+        .series("hash-series")
+        .await
+        .expect("read")
+        .expect("a row");
+    assert_eq!(
+        kept.into_json().expect("decompresses"),
+        json,
+        "not replaced"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

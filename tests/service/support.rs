@@ -398,11 +398,11 @@ impl Watched {
     /// recorded as it ends; a case named `panic` panics inside the solver thread instead.
     pub fn solver(&self) -> Arc<SolveFn> {
         let runs = self.runs.clone();
-        Arc::new(move |case, cancel, progress, budget| {
+        Arc::new(move |case, request| {
             if case.name == "panic" {
                 panic!("the test's solver panics on `panic`");
             }
-            let solved = catapult::service::pool::solve(case, cancel, progress, budget);
+            let solved = catapult::service::pool::solve(case, request);
             let end = match &solved {
                 Ok(_) => RunEnd::Solved,
                 Err(catapult::service::pool::RunFailure::Cancelled) => RunEnd::Cancelled,

@@ -13,6 +13,9 @@
 //!
 //! - `--wakeup`: how soon an idle worker claims a job another process queued (on
 //!   PostgreSQL it is told by `NOTIFY`; on SQLite it polls every 0.5 s).
+//! - `--study FILE`: one study (e.g. `examples/study-robust.json`) posted to the real
+//!   server: the wall time to its end, its evaluations and solver runs, and what the
+//!   store holds after it (the SQLite file's bytes, or the PostgreSQL database's size).
 //!
 //! `cargo bench --bench api [-- --database URL] [--solver-priority idle|low|normal]
 //! [--submissions N] [--rounds N]`; `cargo bench --bench api -- --claims [--database URL]
@@ -60,6 +63,9 @@ struct Args {
     /// Concurrent claimers, one run each.
     #[arg(long, value_delimiter = ',', default_value = "1,2,4,8")]
     claimers: Vec<usize>,
+    /// Post this study (a JSON file) and report its wall time and the store's size.
+    #[arg(long)]
+    study: Option<std::path::PathBuf>,
     /// Keep the database (PostgreSQL) after the run and print its URL, to inspect it.
     #[arg(long)]
     keep: bool,
@@ -164,6 +170,24 @@ impl Database {
             Dialect::Sqlite => "sqlite",
             Dialect::Postgres => "postgres",
         }
+    }
+
+    /// Bytes the store holds: the SQLite file with its WAL, or the PostgreSQL database.
+    async fn size(&self) -> u64 {
+        if self.admin.is_some() {
+            let pool = sqlx::PgPool::connect(&self.url).await.unwrap();
+            let n: i64 = sqlx::query_scalar("SELECT pg_database_size(current_database())")
+                .fetch_one(&pool)
+                .await
+                .unwrap();
+            pool.close().await;
+            return n as u64;
+        }
+        ["", "-wal"]
+            .iter()
+            .filter_map(|suffix| std::fs::metadata(format!("{}{suffix}", self.url)).ok())
+            .map(|m| m.len())
+            .sum()
     }
 
     async fn drop_it(self, keep: bool) {
@@ -579,6 +603,58 @@ async fn wakeup(args: &Args, db: &Database) {
     service.shutdown().await;
 }
 
+/// One study through the real server, to its end: wall time, evaluations, solver runs
+/// and the store's size after it.
+async fn study(path: &std::path::Path, db: &Database) {
+    let document: Value = serde_json::from_str(&std::fs::read_to_string(path).expect("the study"))
+        .expect("the study is JSON");
+    let mut config = ServiceConfig::with_database(&db.url);
+    config.token = None;
+    let workers = config.worker_count();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let base = format!("http://{}", listener.local_addr().unwrap());
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(catapult::http::serve(config, listener, async {
+        let _ = stopped.await;
+    }));
+    let client = reqwest::Client::new();
+    while client.get(format!("{base}/healthz")).send().await.is_err() {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let t = Instant::now();
+    let r = client
+        .post(format!("{base}/api/v1/studies"))
+        .json(&document)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let id = r.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_string();
+    let done = loop {
+        let s = get_json(&client, &format!("{base}/api/v1/studies/{id}")).await;
+        if !matches!(s["status"].as_str(), Some("queued" | "running")) {
+            break s;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    let wall = t.elapsed();
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let _ = stop.send(());
+    server.await.unwrap().unwrap();
+    let bytes = db.size().await;
+    println!(
+        "study {} ({}, {workers} solver threads): {:.2} s wall to its end, {} evaluations, \
+         {} solver runs, best {}; the store holds {:.1} MB after it",
+        path.display(),
+        db.label(),
+        wall.as_secs_f64(),
+        done["evaluations"],
+        done["result"]["solver_runs"],
+        done["best"]["objective"],
+        bytes as f64 / 1e6,
+    );
+}
+
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let args = Args::parse();
@@ -587,6 +663,8 @@ async fn main() {
         claims(&args, &db).await;
     } else if args.wakeup {
         wakeup(&args, &db).await;
+    } else if let Some(path) = &args.study {
+        study(path, &db).await;
     } else {
         api(&args, &db).await;
     }

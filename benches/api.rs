@@ -629,7 +629,10 @@ async fn study(path: &std::path::Path, db: &Database) {
         .await
         .unwrap();
     assert_eq!(r.status(), 202);
-    let id = r.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_string();
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
     let done = loop {
         let s = get_json(&client, &format!("{base}/api/v1/studies/{id}")).await;
         if !matches!(s["status"].as_str(), Some("queued" | "running")) {

@@ -21,8 +21,8 @@ use crate::optimise::{
     StudyHooks,
 };
 use crate::solver::RunResult;
-use crate::store::{ClaimedJob, Ended, JobKind, JobStatus, ResultPart};
-use std::collections::HashMap;
+use crate::store::{ClaimedJob, Ended, JobKind, JobStatus};
+use std::collections::{HashMap, HashSet};
 use std::future::Future;
 use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -97,68 +97,54 @@ fn parse_result(json: &str) -> Result<RunResult, String> {
 }
 
 impl CachedEvaluator<'_> {
-    fn cached(&self, hash: &str) -> Option<RunResult> {
-        let stored = self
-            .runtime
-            .block_on(self.state.store.result_part(hash, ResultPart::Result));
-        match stored {
-            Ok(Some(Some(json))) => serde_json::from_str(&json).ok(),
-            Ok(_) => None,
-            Err(e) => {
-                tracing::warn!(error = %e, "result cache lookup failed");
-                None
-            }
-        }
-    }
-
-    fn wait(
-        &self,
-        hash: &str,
-        outcome: tokio::sync::oneshot::Receiver<super::pool::Solved>,
-    ) -> Result<RunResult, String> {
-        match outcome.blocking_recv() {
-            Ok(Ok((result, stored))) => {
-                if let Err(e) = self
-                    .runtime
-                    .block_on(self.state.store.put_result(hash, &stored))
-                {
-                    tracing::error!(error = %e, "storing an evaluation's result failed");
-                }
-                Ok(result)
-            }
-            Ok(Err(RunFailure::Cancelled)) => Err(CANCELLED_RUN.into()),
-            Ok(Err(RunFailure::Failed(reason))) => Err(reason),
-            Err(_) => Err("solver thread lost".into()),
-        }
-    }
-
     /// Every case on this process's solver pool (all at once, results only: see
-    /// [`super::pool::Keep::Result`]), cache hits aside.
+    /// [`super::pool::Keep::Result`]; a case twice in the batch runs once), cache hits
+    /// aside: the hits read in one query, the new results stored in one transaction.
     fn evaluate_locally(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
-        let mut answers: Vec<Option<Result<RunResult, String>>> = Vec::with_capacity(cases.len());
-        let mut misses: Vec<(usize, String)> = Vec::new();
-        for (i, case) in cases.iter().enumerate() {
-            let hash = case.canonical_hash();
-            match self.cached(&hash) {
-                Some(result) => answers.push(Some(Ok(result))),
-                None => {
-                    answers.push(None);
-                    misses.push((i, hash));
-                }
+        let hashes: Vec<String> = cases.iter().map(Case::canonical_hash).collect();
+        let mut unique: Vec<String> = Vec::new();
+        let mut seen: HashSet<&str> = HashSet::new();
+        for hash in &hashes {
+            if seen.insert(hash) {
+                unique.push(hash.clone());
             }
         }
+        let mut answers: HashMap<String, Result<RunResult, String>> = HashMap::new();
+        self.read_results(&unique, &mut answers);
+        let mut first: HashSet<&str> = HashSet::new();
+        let misses: Vec<usize> = (0..cases.len())
+            .filter(|&i| !answers.contains_key(&hashes[i]) && first.insert(&hashes[i]))
+            .collect();
         self.solved.fetch_add(misses.len(), Ordering::Relaxed);
-        let runs = misses.iter().map(|&(i, _)| cases[i].clone()).collect();
+        let runs = misses.iter().map(|&i| cases[i].clone()).collect();
         let outcomes = self
             .state
             .pool
             .submit_evaluations(runs, self.cancel.clone());
-        for ((i, hash), rx) in misses.into_iter().zip(outcomes) {
-            answers[i] = Some(self.wait(&hash, rx));
+        let mut solved = Vec::new();
+        for (&i, outcome) in misses.iter().zip(outcomes) {
+            let answer = match outcome.blocking_recv() {
+                Ok(Ok((result, stored))) => {
+                    solved.push((hashes[i].clone(), stored));
+                    Ok(result)
+                }
+                Ok(Err(RunFailure::Cancelled)) => Err(CANCELLED_RUN.into()),
+                Ok(Err(RunFailure::Failed(reason))) => Err(reason),
+                Err(_) => Err("solver thread lost".into()),
+            };
+            answers.insert(hashes[i].clone(), answer);
         }
-        answers
-            .into_iter()
-            .map(|a| a.unwrap_or_else(|| Err("no outcome".into())))
+        if let Err(e) = self.runtime.block_on(self.state.store.put_results(&solved)) {
+            tracing::error!(error = %e, "storing evaluations' results failed");
+        }
+        hashes
+            .iter()
+            .map(|h| {
+                answers
+                    .get(h)
+                    .cloned()
+                    .unwrap_or_else(|| Err("no outcome".into()))
+            })
             .collect()
     }
 

@@ -83,35 +83,47 @@ impl Store {
     /// Store a run's output under its case hash (the first one stored wins), its frames
     /// one row each, in one transaction.
     pub async fn put_result(&self, case_hash: &str, out: &StoredOutput) -> Result<(), StoreError> {
+        self.put_results(&[(case_hash.to_string(), out.clone())])
+            .await
+    }
+
+    /// [`Store::put_result`] of several outputs, all in one transaction (a study's batch
+    /// of evaluations: one commit, not one per run).
+    pub async fn put_results(&self, outputs: &[(String, StoredOutput)]) -> Result<(), StoreError> {
+        if outputs.is_empty() {
+            return Ok(());
+        }
         with_pool!(self, pool => {
             let mut tx = pool.begin().await?;
-            let inserted = sqlx::query(
-                "INSERT INTO results
-                     (case_hash, fidelity, feasible, metrics, result, series, series_zstd,
-                      frames, created_at)
-                 VALUES ($1, $2, $3, $4, $5, '', $6, $7, $8)
-                 ON CONFLICT (case_hash) DO NOTHING",
-            )
-            .bind(case_hash)
-            .bind(&out.fidelity)
-            .bind(out.feasible)
-            .bind(&out.metrics)
-            .bind(&out.result)
-            .bind(&out.series_zstd)
-            .bind(&out.frames)
-            .bind(now_ms())
-            .execute(&mut *tx)
-            .await?;
-            if inserted.rows_affected() == 1 {
-                for (idx, frame) in out.frame_parts.iter().enumerate() {
-                    sqlx::query(
-                        "INSERT INTO result_frames (case_hash, idx, frame) VALUES ($1, $2, $3)",
-                    )
-                    .bind(case_hash)
-                    .bind(idx as i64)
-                    .bind(frame)
-                    .execute(&mut *tx)
-                    .await?;
+            for (case_hash, out) in outputs {
+                let inserted = sqlx::query(
+                    "INSERT INTO results
+                         (case_hash, fidelity, feasible, metrics, result, series, series_zstd,
+                          frames, created_at)
+                     VALUES ($1, $2, $3, $4, $5, '', $6, $7, $8)
+                     ON CONFLICT (case_hash) DO NOTHING",
+                )
+                .bind(case_hash)
+                .bind(&out.fidelity)
+                .bind(out.feasible)
+                .bind(&out.metrics)
+                .bind(&out.result)
+                .bind(&out.series_zstd)
+                .bind(&out.frames)
+                .bind(now_ms())
+                .execute(&mut *tx)
+                .await?;
+                if inserted.rows_affected() == 1 {
+                    for (idx, frame) in out.frame_parts.iter().enumerate() {
+                        sqlx::query(
+                            "INSERT INTO result_frames (case_hash, idx, frame) VALUES ($1, $2, $3)",
+                        )
+                        .bind(case_hash)
+                        .bind(idx as i64)
+                        .bind(frame)
+                        .execute(&mut *tx)
+                        .await?;
+                    }
                 }
             }
             tx.commit().await?;

@@ -154,7 +154,10 @@ paths:
           description: >-
             The series. It is stored zstd-compressed: JSON goes out as stored, with
             `Content-Encoding: zstd`, to a client whose `Accept-Encoding` takes `zstd`,
-            and decompressed to any other (CSV is never compressed).
+            and decompressed to any other (CSV is never compressed). A case whose
+            result a study stored as a lumped evaluation (results only) is run again for
+            its series on the first request, the same run to the bit, and the series is
+            stored then.
           headers:
             Content-Encoding:
               description: "`zstd` when the request's `Accept-Encoding` takes it (JSON only)."
@@ -170,6 +173,7 @@ paths:
                 description: "Header `t,x,v,a_cart_g,p_drive,p_cushion,p_receiver,f_supply,f_rv1,f_rv2,T_drive,T_cushion,…` then one row per sample."
         "400": { $ref: "#/components/responses/BadRequest" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/cases/{id}/frames:
     get:
       tags: [cases]

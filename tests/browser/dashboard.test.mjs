@@ -214,10 +214,19 @@ async function testStudy(page) {
   for (const n of pixels) assert.ok(n > 300, `every scatter is drawn (${pixels})`);
   const design = page.locator('#open-best, #open-closest');
   assert.equal(await design.count(), 1, 'the best (or, with none feasible, the closest) design is offered');
+  // The study stored the design's result without its series (a study keeps results
+  // only): the case page's series is computed on request, and its charts drawn from it.
+  const designSeries = page.waitForResponse((r) => /\/api\/v1\/cases\/[^/]+\/series$/.test(r.url()), { timeout: CASE_TIMEOUT });
   await design.click();
   await page.waitForURL(/#\/cases\/[^/]+$/);
   await page.locator('#verdicts').waitFor({ timeout: CASE_TIMEOUT });
-  step(`its case opens: ${page.url()}`);
+  const served = await designSeries;
+  assert.equal(served.status(), 200, 'the design\'s series is served');
+  assert.ok(served.url().includes(page.url().split('/').pop()), 'the series of the opened case');
+  await page.locator('#charts .uplot').nth(3).waitFor();
+  const designPixels = await drawnPixels(page, '#charts .uplot canvas');
+  for (const n of designPixels) assert.ok(n > 500, `the design's charts are drawn (drawn pixels: ${designPixels})`);
+  step(`its case opens with its series computed on request: ${page.url()}, drawn pixels ${designPixels.join(', ')}`);
   await page.goBack();
   await page.locator('#evaluations tbody tr').first().waitFor();
   await shot(page, 'study');

@@ -55,6 +55,13 @@ pub const DEFAULT_METRICS: [&str; 4] = [
 /// Two grid values closer than this (relative to their size) count as equal.
 const EXACT: f64 = 1e-12;
 
+/// Two grid values closer than this in the metric's SI unit count as equal too: a metric
+/// that is zero on some grids and round-off on others (an impact speed of 0 / 0 /
+/// 8.6e-18 m/s: a damper that touches the cover at rest on one grid) is zero, not a
+/// divergent sequence. Every metric of a run is far above it when it is not zero (the
+/// balance errors are round-off measures themselves).
+const NEGLIGIBLE: f64 = 1e-12;
+
 /// How a metric behaves over the three finest grids.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -65,7 +72,8 @@ pub enum Behaviour {
     Oscillatory,
     /// R ≥ 1: the changes do not shrink.
     Divergent,
-    /// The three values are equal (to 1e-12): nothing to extrapolate.
+    /// The three values are equal (to 1e-12 of their size, or 1e-12 in the metric's SI
+    /// unit: a metric that is zero on every grid): nothing to extrapolate.
     Exact,
     /// A value is missing on some grid (e.g. no release), or fewer than three grids.
     Undefined,
@@ -125,7 +133,7 @@ pub struct MetricConvergence {
 fn order_of(f1: f64, f2: f64, f3: f64, r: f64) -> (Behaviour, Option<f64>, Option<f64>) {
     let scale = f1.abs().max(f2.abs()).max(f3.abs()).max(f64::MIN_POSITIVE);
     let (e21, e32) = (f2 - f1, f3 - f2);
-    let zero = |e: f64| e.abs() <= EXACT * scale;
+    let zero = |e: f64| e.abs() <= (EXACT * scale).max(NEGLIGIBLE);
     if zero(e21) && zero(e32) {
         return (Behaviour::Exact, None, None);
     }

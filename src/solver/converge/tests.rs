@@ -68,6 +68,13 @@ fn oscillatory_divergent_exact_and_missing() {
     let exact = analyse("x", &[Some(0.0), Some(0.0), Some(0.0)], 2.0);
     assert_eq!(exact.behaviour, Behaviour::Exact);
     assert_eq!(exact.richardson, Some(0.0));
+    // Zero but for round-off on one grid (a damper touching its cover at rest): zero on
+    // every grid, not a divergent sequence; a small but real value still converges.
+    let touch = analyse("impact_speed", &[Some(0.0), Some(0.0), Some(8.6e-18)], 2.0);
+    assert_eq!(touch.behaviour, Behaviour::Exact);
+    assert_eq!(touch.gci, vec![Some(0.0); 3]);
+    let small = analyse("x", &[Some(1.0e-3), Some(1.2e-3), Some(1.25e-3)], 2.0);
+    assert_eq!(small.behaviour, Behaviour::Monotonic);
     let missing = analyse("x", &[Some(1.0), None, Some(1.5)], 2.0);
     assert_eq!(missing.behaviour, Behaviour::Undefined);
     assert_eq!(missing.richardson, None);

@@ -120,6 +120,40 @@ fn case(i: usize) -> Value {
     case
 }
 
+/// The real server on a loopback port, answering `/healthz`.
+struct Server {
+    base: String,
+    client: reqwest::Client,
+    stop: tokio::sync::oneshot::Sender<()>,
+    task: tokio::task::JoinHandle<Result<(), catapult::service::ServiceError>>,
+}
+
+impl Server {
+    async fn start(config: ServiceConfig) -> Server {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let base = format!("http://{}", listener.local_addr().unwrap());
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(catapult::http::serve(config, listener, async {
+            let _ = stopped.await;
+        }));
+        let client = reqwest::Client::new();
+        while client.get(format!("{base}/healthz")).send().await.is_err() {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        Server {
+            base,
+            client,
+            stop,
+            task,
+        }
+    }
+
+    async fn stop(self) {
+        let _ = self.stop.send(());
+        self.task.await.unwrap().unwrap();
+    }
+}
+
 /// A throw-away database for the run: a fresh one on a PostgreSQL server (dropped by
 /// [`Database::drop_it`]), or a SQLite file in a temp dir.
 struct Database {
@@ -353,16 +387,8 @@ async fn api(args: &Args, db: &Database) {
     config.token = None;
     config.solver_priority = args.solver_priority;
     let workers = config.worker_count();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let base = format!("http://{}", listener.local_addr().unwrap());
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(catapult::http::serve(config, listener, async {
-        let _ = stopped.await;
-    }));
-    let client = reqwest::Client::new();
-    while client.get(format!("{base}/healthz")).send().await.is_err() {
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    let server = Server::start(config).await;
+    let (client, base) = (server.client.clone(), server.base.clone());
 
     // Submissions per second: CONCURRENCY clients posting distinct cases.
     let submissions = args.submissions;
@@ -460,8 +486,7 @@ async fn api(args: &Args, db: &Database) {
         health["running"], health["queued"]
     );
     drop(store);
-    let _ = stop.send(());
-    server.await.unwrap().unwrap();
+    server.stop().await;
 }
 
 /// `jobs` queued cases with distinct hashes (nothing stored for them).
@@ -611,16 +636,8 @@ async fn study(path: &std::path::Path, db: &Database) {
     let mut config = ServiceConfig::with_database(&db.url);
     config.token = None;
     let workers = config.worker_count();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let base = format!("http://{}", listener.local_addr().unwrap());
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(catapult::http::serve(config, listener, async {
-        let _ = stopped.await;
-    }));
-    let client = reqwest::Client::new();
-    while client.get(format!("{base}/healthz")).send().await.is_err() {
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    let server = Server::start(config).await;
+    let (client, base) = (server.client.clone(), server.base.clone());
     let t = Instant::now();
     let r = client
         .post(format!("{base}/api/v1/studies"))
@@ -642,8 +659,7 @@ async fn study(path: &std::path::Path, db: &Database) {
     };
     let wall = t.elapsed();
     assert_eq!(done["status"], "succeeded", "{done}");
-    let _ = stop.send(());
-    server.await.unwrap().unwrap();
+    server.stop().await;
     let bytes = db.size().await;
     println!(
         "study {} ({}, {workers} solver threads): {:.2} s wall to its end, {} evaluations, \

@@ -6,7 +6,7 @@ use super::input::valid_case;
 use anyhow::Context;
 use catapult::case::Fidelity;
 use catapult::solver::converge::{self, GridRun, DEFAULT_METRICS};
-use catapult::solver::{Metrics, RunHooks};
+use catapult::solver::{Metrics, RunBudget, RunHooks};
 use clap::Args;
 use std::path::PathBuf;
 
@@ -33,6 +33,10 @@ pub struct ConvergeArgs {
     /// Write the study as JSON to this file.
     #[arg(long, default_value = "converge.json")]
     pub json: PathBuf,
+    /// Longest wall-clock time of each grid's run (s): a grid finer than the case's may
+    /// need more than a run's default budget (300 s).
+    #[arg(long, default_value_t = RunBudget::default().max_wall_seconds)]
+    pub max_run_seconds: f64,
 }
 
 /// The grids one after another (each on 2 threads), a line per finished run on
@@ -51,8 +55,19 @@ pub fn converge(args: ConvergeArgs) -> CliResult {
     }
     let grids = converge::grids(&case, args.grids, args.finest)
         .map_err(|e| CliError::Invalid(e.to_string()))?;
+    if args.max_run_seconds.is_nan() || args.max_run_seconds <= 0.0 {
+        return Err(CliError::Invalid(format!(
+            "--max-run-seconds: must be > 0, got {}",
+            args.max_run_seconds
+        )));
+    }
+    let budget = RunBudget {
+        max_wall_seconds: args.max_run_seconds,
+        ..RunBudget::default()
+    };
     let hooks = RunHooks {
         parallel: true,
+        budget: Some(&budget),
         ..Default::default()
     };
     let names: Vec<&str> = args.metrics.iter().map(String::as_str).collect();

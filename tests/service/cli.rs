@@ -142,3 +142,30 @@ fn bad_case_exits_non_zero_naming_every_field() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("malformed JSON"));
 }
+
+/// `converge --max-run-seconds` is each grid's wall-clock budget: 0 is refused naming the
+/// flag, and a budget shorter than the coarsest grid's run stops the study naming it.
+#[test]
+fn converge_takes_a_run_budget() {
+    let case = reference_path();
+    let out = catapult()
+        .args(["converge", &case, "--max-run-seconds", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--max-run-seconds"));
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("study.json");
+    let out = catapult()
+        .args(["converge", &case, "--max-run-seconds", "0.05", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("max_wall_seconds") && stderr.contains("0.05"),
+        "{stderr}"
+    );
+    assert!(!json.exists(), "no study written");
+}

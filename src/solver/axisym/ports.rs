@@ -38,6 +38,18 @@ const ISO_T0: f64 = 293.15;
 /// tenth of the opening's, both are gone.
 pub const APPROACH_REACH: f64 = 1.0;
 
+/// The approach region's radial edge is soft: the weight of the gas falls linearly from 1
+/// to 0 over `(0.5 + APPROACH_REACH) · d ± APPROACH_TAPER · d` from the opening's centre
+/// (each ring's share the exact integral of that weight over its cover area), not a
+/// step that each grid resolves only to its own ring width. Measured with `catapult
+/// converge` on the reference and four dampers (docs/validation-axisymmetric.md,
+/// "A soft edge of the approach region"): at 0.25 the reference's peak cushion pressure
+/// converges at order 1.06 (0.78 with a step), three dampers meet every convergence
+/// target (two with a step), and no exit speed or peak loses its order; at 0.5 two
+/// dampers' lowest drive pressure fell below order 1.
+pub const APPROACH_TAPER: f64 = 0.25;
+const _: () = assert!(APPROACH_TAPER > 0.0, "the weight divides by the taper");
+
 /// Where a port sits on its chamber's cover: the rings it overlaps and their weights.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PortFootprint {
@@ -61,13 +73,18 @@ impl PortFootprint {
     /// that holds the clamped radius.
     pub fn new(r_faces: &[f64], port_radius: f64, diameter: f64, flow_area: f64) -> Self {
         let half = (0.5 + APPROACH_REACH) * diameter;
+        let taper = APPROACH_TAPER * diameter;
         let (inner, outer) = (r_faces[0], r_faces[r_faces.len() - 1]);
-        let lo = (port_radius - half).clamp(inner, outer);
-        let hi = (port_radius + half).clamp(inner, outer);
+        let lo = (port_radius - half - taper).clamp(inner, outer);
+        let hi = (port_radius + half + taper).clamp(inner, outer);
         let mut rings: Vec<(usize, f64)> = (0..r_faces.len() - 1)
             .filter_map(|j| {
                 let (a, b) = (r_faces[j].max(lo), r_faces[j + 1].min(hi));
-                (b > a).then_some((j, b * b - a * a))
+                if b <= a {
+                    return None;
+                }
+                let share = tapered_share(a, b, port_radius, half, taper);
+                (share > 0.0).then_some((j, share))
             })
             .collect();
         if rings.is_empty() {
@@ -119,6 +136,33 @@ impl PortFootprint {
     }
 }
 
+/// `2 ∫_a^b w(r) r dr` for the weight `w` falling linearly from 1 at `|r − c| = half −
+/// taper` to 0 at `half + taper`: Simpson's rule on each piece between the weight's
+/// kinks, exact for its piecewise-quadratic integrand.
+fn tapered_share(a: f64, b: f64, c: f64, half: f64, taper: f64) -> f64 {
+    let w = |r: f64| ((half + taper - (r - c).abs()) / (2.0 * taper)).clamp(0.0, 1.0);
+    let mut cuts = vec![a, b];
+    for k in [
+        c - half - taper,
+        c - half + taper,
+        c,
+        c + half - taper,
+        c + half + taper,
+    ] {
+        if k > a && k < b {
+            cuts.push(k);
+        }
+    }
+    cuts.sort_by(f64::total_cmp);
+    cuts.windows(2)
+        .map(|p| {
+            let (x, y) = (p[0], p[1]);
+            let m = 0.5 * (x + y);
+            (y - x) / 3.0 * (w(x) * x + 4.0 * w(m) * m + w(y) * y)
+        })
+        .sum()
+}
+
 /// A valve's flow area (m²): `πd²/4` for an orifice; for ISO 6358 data the orifice
 /// area with the same choked flow (`C ρ₀ √(R T₀/γ) / ((2/(γ+1))^((γ+1)/(2(γ−1))))`).
 pub fn valve_flow_area(valve: &Valve, gamma: f64, gas_constant: f64) -> f64 {
@@ -154,24 +198,37 @@ mod tests {
     use super::*;
 
     #[test]
-    fn footprint_shares_are_cover_area_overlaps() {
+    fn footprint_shares_are_the_soft_edge_weight_over_cover_area() {
         let faces = [0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06];
-        // A 20 mm axis port reaches a disc of radius 0.01 + 0.02 = 0.03: rings 0, 1, 2
-        // whole, shares ∝ ring areas 1 : 3 : 5.
-        let reach = (0.5 + APPROACH_REACH) * 0.02;
-        assert!((reach - 0.03).abs() < 1e-15);
+        // A 20 mm axis port: the weight is 1 to R − t = 0.025 and falls to 0 at R + t =
+        // 0.035 (R = 0.01 + 0.02, t = 0.25 · 0.02): rings 0–3, the cover area of the
+        // weighted disc π (R² + t²/3), ring 0 whole.
+        let (r, t) = ((0.5 + APPROACH_REACH) * 0.02, APPROACH_TAPER * 0.02);
+        assert!((r - 0.03).abs() < 1e-15 && (t - 0.005).abs() < 1e-15);
         let fp = PortFootprint::new(&faces, 0.0, 0.02, 1e-3);
-        assert_eq!(fp.rings().len(), 3);
-        assert!((fp.rings()[0].1 - 1.0 / 9.0).abs() < 1e-12);
-        assert!((fp.rings()[2].1 - 5.0 / 9.0).abs() < 1e-12);
-        assert!((fp.area() - PI * 0.03f64.powi(2)).abs() < 1e-15);
-        assert!((fp.depth() - 0.03).abs() < 1e-15);
-        // A 10 mm annular port at r = 0.0275 reaches 0.0125–0.0425: rings 2 and 3
-        // whole, rings 1 and 4 in part (by cover area).
-        let fp = PortFootprint::new(&faces, 0.0275, 0.01, 1e-3);
         assert_eq!(fp.rings().len(), 4);
-        let total = 0.0425f64.powi(2) - 0.0125f64.powi(2);
-        assert!((fp.rings()[0].1 - (0.02f64.powi(2) - 0.0125f64.powi(2)) / total).abs() < 1e-12);
+        let total = r * r + t * t / 3.0;
+        assert!((fp.area() - PI * total).abs() < 1e-15, "{}", fp.area());
+        assert!((fp.rings()[0].1 - 0.01f64.powi(2) / total).abs() < 1e-12);
+        assert!((fp.rings().iter().map(|x| x.1).sum::<f64>() - 1.0).abs() < 1e-12);
+        assert!((fp.depth() - 0.03).abs() < 1e-15);
+        // A 10 mm annular port at c = 0.0275 reaches 0.01–0.045 (R 0.015, t 0.0025):
+        // rings 1–4; the weight is symmetric about c and integrates to 2R across, so the
+        // cover area is π · 4 c R.
+        let fp = PortFootprint::new(&faces, 0.0275, 0.01, 1e-3);
+        assert_eq!(
+            fp.rings().iter().map(|x| x.0).collect::<Vec<_>>(),
+            [1, 2, 3, 4]
+        );
+        assert!(
+            (fp.area() - PI * 4.0 * 0.0275 * 0.015).abs() < 1e-15,
+            "{}",
+            fp.area()
+        );
+        // Rings 2 and 3 lie where the weight is 1 (0.0150–0.0400): shares ∝ their areas.
+        let whole = |j: usize| (faces[j + 1].powi(2) - faces[j].powi(2)) / (4.0 * 0.0275 * 0.015);
+        assert!((fp.rings()[1].1 - whole(2)).abs() < 1e-12);
+        assert!((fp.rings()[2].1 - whole(3)).abs() < 1e-12);
         // A port inside a rod falls back to the innermost ring, covered whole.
         let rod = [0.05, 0.06, 0.07];
         let fp = PortFootprint::new(&rod, 0.0, 0.01, 1e-3);

@@ -2,8 +2,8 @@
 //! claimed by whichever worker is free. Its runs go to this process's solver pool, all
 //! at once, as evaluations (results only, the cases of one launch sharing it:
 //! [`super::pool::SolverPool::submit_evaluations`]); each result is stored as it arrives
-//! (by case hash), the failed runs with the batch's end. A case whose result is stored already (another job ran it meanwhile) is
-//! not run again.
+//! (by case hash), the failed runs with the batch's end. A case whose result is stored
+//! already (another job ran it meanwhile) is not run again.
 
 use super::lease::supervise;
 use super::pool::RunFailure;
@@ -46,11 +46,12 @@ async fn run(state: &ServiceState, job: ClaimedJob) {
     let cancel = state.running.register(id);
     let total = cases.len().max(1);
     let done = AtomicUsize::new(0);
-    let (todo, hashes): (Vec<Case>, Vec<String>) = cases
+    let todo: Vec<(Case, String)> = cases
         .into_iter()
         .zip(hashes)
         .filter(|(_, hash)| !stored.contains(hash))
-        .unzip();
+        .collect();
+    let hashes: Vec<String> = todo.iter().map(|(_, hash)| hash.clone()).collect();
     let outcomes = state.pool.submit_evaluations(todo, cancel.clone());
     let runs: Vec<_> = hashes.into_iter().zip(outcomes).collect();
     done.store(total - runs.len(), Ordering::Relaxed);

@@ -43,15 +43,16 @@ impl Progress {
 }
 
 /// What a run stores.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Keep {
+#[derive(Debug, Clone, Copy)]
+pub enum Keep<'a> {
     /// The result, the series and a field model's frames: a posted case.
     Everything,
-    /// The result alone when the case is lumped (a study's evaluation): its series is
-    /// the same run's to the bit, so it is computed again when someone asks for it
-    /// (`GET /api/v1/cases/{id}/series`) instead of being stored for every design and
-    /// scenario. A field model's run keeps everything either way.
-    Result,
+    /// The result alone when the case is lumped (a study's evaluation, with its canonical
+    /// hash and launch key computed once): its series is the same run's to the bit, so
+    /// it is computed again when someone asks for it (`GET /api/v1/cases/{id}/series`)
+    /// instead of being stored for every design and scenario. A field model's run keeps
+    /// everything either way.
+    Result(&'a SharedRun<'a>),
 }
 
 /// One run's request to the solver function.
@@ -59,7 +60,7 @@ pub struct Request<'a> {
     pub cancel: &'a AtomicBool,
     pub progress: &'a Progress,
     pub budget: &'a Budget,
-    pub keep: Keep,
+    pub keep: Keep<'a>,
     /// Launches kept at the reed switch: a [`Keep::Result`] run resumes from the one of
     /// its launch, or keeps its own there for the cases that share it
     /// ([`batch::run_shared`]).
@@ -134,14 +135,14 @@ impl SolverPool {
         rx
     }
 
-    /// Queue a study's evaluations ([`Keep::Result`]), one receiver per case in order.
-    /// The first case of each launch runs first, the cases that share its launch (a
-    /// design's scenarios over valve delays, designs apart only in RV1 or the re-open
-    /// time) after it, so they resume from its state at the reed switch; all of them side
-    /// by side on the pool's threads.
+    /// Queue a study's evaluations ([`Keep::Result`]): each case with its canonical
+    /// hash, one receiver per case in order. The first case of each launch runs first,
+    /// the cases that share its launch (a design's scenarios over valve delays, designs
+    /// apart only in RV1 or the re-open time) after it, so they resume from its state at
+    /// the reed switch; all of them side by side on the pool's threads.
     pub fn submit_evaluations(
         &self,
-        cases: Vec<Case>,
+        cases: Vec<(Case, String)>,
         cancel: Arc<AtomicBool>,
     ) -> Vec<oneshot::Receiver<Solved>> {
         let (senders, receivers): (Vec<_>, Vec<_>) =
@@ -153,24 +154,25 @@ impl SolverPool {
         );
         self.threads.spawn_fifo(move || {
             let mut leaders = HashSet::new();
-            let (first, rest): (Vec<_>, Vec<_>) =
-                cases.into_iter().zip(senders).partition(|(case, _)| {
-                    (case.solver.fidelity != Fidelity::Lumped)
-                        || SharedRun::new(case, None)
-                            .launch_key()
-                            .is_none_or(|key| leaders.insert(key.to_string()))
+            let (first, rest): (Vec<_>, Vec<_>) = cases
+                .iter()
+                .map(|(case, hash)| SharedRun::new(case, Some(hash.clone())))
+                .zip(senders)
+                .partition(|(run, _)| {
+                    run.launch_key()
+                        .is_none_or(|key| leaders.insert(key.to_string()))
                 });
             let progress = Progress::default();
-            let request = Request {
-                cancel: &cancel,
-                progress: &progress,
-                budget: &budget,
-                keep: Keep::Result,
-                launches: &launches,
-            };
             for phase in [first, rest] {
-                phase.into_par_iter().for_each(|(case, tx)| {
-                    let _ = tx.send(run_guarded(solve.as_ref(), &case, &request));
+                phase.into_par_iter().for_each(|(run, tx)| {
+                    let request = Request {
+                        cancel: &cancel,
+                        progress: &progress,
+                        budget: &budget,
+                        keep: Keep::Result(&run),
+                        launches: &launches,
+                    };
+                    let _ = tx.send(run_guarded(solve.as_ref(), run.case, &request));
                 });
             }
         });
@@ -265,10 +267,9 @@ pub fn solve(case: &Case, request: &Request) -> Solved {
         SolverError::Cancelled { .. } => RunFailure::Cancelled,
         e => RunFailure::Failed(e.to_string()),
     };
-    if request.keep == Keep::Result && case.solver.fidelity == Fidelity::Lumped {
-        let runs = [SharedRun::new(case, Some(case.canonical_hash()))];
+    if let (Keep::Result(run), Fidelity::Lumped) = (request.keep, case.solver.fidelity) {
         let solved = catch_unwind(AssertUnwindSafe(|| {
-            batch::run_shared_with(&runs, request.launches, &hooks)
+            batch::run_shared_with(std::slice::from_ref(run), request.launches, &hooks)
         }));
         let result = match solved {
             Ok(mut results) => results
@@ -377,7 +378,8 @@ mod tests {
             })
             .collect();
         let cancel = Arc::new(AtomicBool::new(false));
-        let outcomes = pool.submit_evaluations(scenarios.clone(), cancel);
+        let batch = scenarios.iter().map(|c| (c.clone(), c.canonical_hash()));
+        let outcomes = pool.submit_evaluations(batch.collect(), cancel);
         for (case, rx) in scenarios.iter().zip(outcomes) {
             let (result, stored) = rx.blocking_recv().expect("sent").expect("solved");
             let own = solver::run(case, &RunHooks::default())

@@ -91,6 +91,22 @@ struct CachedEvaluator<'a> {
     solved: AtomicUsize,
 }
 
+/// The answer for each of `hashes`, in order.
+fn in_order(
+    hashes: &[String],
+    answers: &HashMap<String, Result<RunResult, String>>,
+) -> Vec<Result<RunResult, String>> {
+    hashes
+        .iter()
+        .map(|h| {
+            answers
+                .get(h)
+                .cloned()
+                .unwrap_or_else(|| Err("no outcome".into()))
+        })
+        .collect()
+}
+
 /// A stored `RunResult` JSON, read.
 fn parse_result(json: &str) -> Result<RunResult, String> {
     serde_json::from_str(json).map_err(|e| format!("stored result unreadable: {e}"))
@@ -102,21 +118,23 @@ impl CachedEvaluator<'_> {
     /// aside: the hits read in one query, the new results stored in one transaction.
     fn evaluate_locally(&self, cases: &[Case]) -> Vec<Result<RunResult, String>> {
         let hashes: Vec<String> = cases.iter().map(Case::canonical_hash).collect();
-        let mut unique: Vec<String> = Vec::new();
+        // The first case of each distinct hash.
         let mut seen: HashSet<&str> = HashSet::new();
-        for hash in &hashes {
-            if seen.insert(hash) {
-                unique.push(hash.clone());
-            }
-        }
+        let firsts: Vec<usize> = (0..cases.len())
+            .filter(|&i| seen.insert(&hashes[i]))
+            .collect();
+        let unique: Vec<String> = firsts.iter().map(|&i| hashes[i].clone()).collect();
         let mut answers: HashMap<String, Result<RunResult, String>> = HashMap::new();
         self.read_results(&unique, &mut answers);
-        let mut first: HashSet<&str> = HashSet::new();
-        let misses: Vec<usize> = (0..cases.len())
-            .filter(|&i| !answers.contains_key(&hashes[i]) && first.insert(&hashes[i]))
+        let misses: Vec<usize> = firsts
+            .into_iter()
+            .filter(|&i| !answers.contains_key(&hashes[i]))
             .collect();
         self.solved.fetch_add(misses.len(), Ordering::Relaxed);
-        let runs = misses.iter().map(|&i| cases[i].clone()).collect();
+        let runs = misses
+            .iter()
+            .map(|&i| (cases[i].clone(), hashes[i].clone()))
+            .collect();
         let outcomes = self
             .state
             .pool
@@ -125,7 +143,7 @@ impl CachedEvaluator<'_> {
         for (&i, outcome) in misses.iter().zip(outcomes) {
             let answer = match outcome.blocking_recv() {
                 Ok(Ok((result, stored))) => {
-                    solved.push((hashes[i].clone(), stored));
+                    solved.push((hashes[i].as_str(), stored));
                     Ok(result)
                 }
                 Ok(Err(RunFailure::Cancelled)) => Err(CANCELLED_RUN.into()),
@@ -134,18 +152,14 @@ impl CachedEvaluator<'_> {
             };
             answers.insert(hashes[i].clone(), answer);
         }
-        if let Err(e) = self.runtime.block_on(self.state.store.put_results(&solved)) {
+        let outputs: Vec<_> = solved.iter().map(|(hash, out)| (*hash, out)).collect();
+        if let Err(e) = self
+            .runtime
+            .block_on(self.state.store.put_results(&outputs))
+        {
             tracing::error!(error = %e, "storing evaluations' results failed");
         }
-        hashes
-            .iter()
-            .map(|h| {
-                answers
-                    .get(h)
-                    .cloned()
-                    .unwrap_or_else(|| Err("no outcome".into()))
-            })
-            .collect()
+        in_order(&hashes, &answers)
     }
 
     /// The cache misses queued as batch jobs (those no job computes yet) and waited for.
@@ -202,15 +216,7 @@ impl CachedEvaluator<'_> {
                 }
             }
         }
-        hashes
-            .iter()
-            .map(|h| {
-                answers
-                    .get(h)
-                    .cloned()
-                    .unwrap_or_else(|| Err("no outcome".into()))
-            })
-            .collect()
+        in_order(&hashes, &answers)
     }
 
     /// Answer those of `hashes` whose result is stored.

@@ -83,13 +83,12 @@ impl Store {
     /// Store a run's output under its case hash (the first one stored wins), its frames
     /// one row each, in one transaction.
     pub async fn put_result(&self, case_hash: &str, out: &StoredOutput) -> Result<(), StoreError> {
-        self.put_results(&[(case_hash.to_string(), out.clone())])
-            .await
+        self.put_results(&[(case_hash, out)]).await
     }
 
     /// [`Store::put_result`] of several outputs, all in one transaction (a study's batch
     /// of evaluations: one commit, not one per run).
-    pub async fn put_results(&self, outputs: &[(String, StoredOutput)]) -> Result<(), StoreError> {
+    pub async fn put_results(&self, outputs: &[(&str, &StoredOutput)]) -> Result<(), StoreError> {
         if outputs.is_empty() {
             return Ok(());
         }

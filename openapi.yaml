@@ -761,6 +761,7 @@ components:
             cells_radial: { type: integer, minimum: 1, default: 20, description: "Radial cells across the bore radius; the chamber with the rod keeps the cells outside it (same radial cell size in both chambers)." }
             cell_size: { type: number, exclusiveMinimum: 0, default: 0.01, description: m }
             cfl: { type: number, exclusiveMinimum: 0, maximum: 1, default: 0.8 }
+            eddy_viscosity: { type: number, minimum: 0, maximum: 10, description: "m²/s, axisymmetric model: the kinematic eddy viscosity of both chambers. Absent: each chamber's from its largest port as a round jet's (0.0153 a* d); 0: the inviscid (Euler) model." }
             order: { type: integer, enum: [1, 2], default: 2 }
             frames: { type: integer, minimum: 0, default: 200 }
             rtol: { type: number, minimum: 1.0e-12, maximum: 1.0e-2, default: 1.0e-8 }

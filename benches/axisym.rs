@@ -29,6 +29,7 @@ fn paper_chamber(order: u8) -> Chamber {
     let scheme = Scheme {
         order,
         cell_size: 0.01,
+        eddy_viscosity: 0.0,
     };
     let rest = Primitive {
         rho: 1.2,

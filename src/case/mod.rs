@@ -336,6 +336,11 @@ impl std::str::FromStr for Fidelity {
     }
 }
 
+/// Goes into the canonical hash of every axisymmetric case. Changed when the model's
+/// answers change for an unchanged case, so a store's results of an older model are not
+/// served for it (the lumped model's hashes are unchanged).
+pub const AXISYMMETRIC_MODEL_REVISION: &str = "axisymmetric model 2: the eddy viscosity\n";
+
 /// Numerical settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -351,6 +356,12 @@ pub struct SolverSettings {
     pub cell_size: f64,
     /// Courant number of the axisymmetric scheme (–).
     pub cfl: f64,
+    /// Kinematic eddy viscosity of the axisymmetric chambers (m²/s): the turbulent
+    /// mixing that bounds the jets' recirculation. Absent: each chamber's from its
+    /// largest port as a round jet's (docs/model.md, "The eddy viscosity"); 0: the
+    /// inviscid (Euler) model.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eddy_viscosity: Option<f64>,
     /// Spatial order of the axisymmetric scheme: 1 or 2.
     pub order: u8,
     /// Field snapshots kept by an axisymmetric run.
@@ -369,6 +380,7 @@ impl Default for SolverSettings {
             cells_radial: 20,
             cell_size: 0.01,
             cfl: 0.8,
+            eddy_viscosity: None,
             order: 2,
             frames: 200,
             rtol: 1e-8,
@@ -454,7 +466,12 @@ impl Case {
         copy.name = String::new();
         // Struct serialisation order is fixed by the type, so this is canonical.
         let bytes = serde_json::to_vec(&copy).unwrap_or_default();
-        hex::encode(Sha256::digest(&bytes))
+        let mut hash = Sha256::new();
+        if copy.solver.fidelity == Fidelity::Axisymmetric {
+            hash.update(AXISYMMETRIC_MODEL_REVISION.as_bytes());
+        }
+        hash.update(&bytes);
+        hex::encode(hash.finalize())
     }
 
     /// The number `n·stroke`: total cart travel (m).

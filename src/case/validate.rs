@@ -302,6 +302,14 @@ impl Case {
         if c.finite("solver.cfl", s.cfl) && !(s.cfl > 0.0 && s.cfl <= 1.0) {
             c.fail("solver.cfl", format!("must be in (0, 1], got {}", s.cfl));
         }
+        if let Some(nu) = s.eddy_viscosity {
+            if c.finite("solver.eddy_viscosity", nu) && !(0.0..=MAX_EDDY_VISCOSITY).contains(&nu) {
+                c.fail(
+                    "solver.eddy_viscosity",
+                    format!("must be in [0, {MAX_EDDY_VISCOSITY}] m²/s, got {nu}"),
+                );
+            }
+        }
         if !(s.order == 1 || s.order == 2) {
             c.fail("solver.order", format!("must be 1 or 2, got {}", s.order));
         }
@@ -425,10 +433,19 @@ impl Case {
         let dr = cyl.bore / 2.0 / s.cells_radial.max(1) as f64;
         let dx = dr.min(0.5 * s.cell_size);
         let dt = s.cfl * dx / (2.0 * sound);
-        let updates = cells * s.t_end / dt;
+        // The eddy viscosity's explicit cycles in each step (a cycle costs about what a
+        // step's update does).
+        let (drive_nu, cushion_nu) = crate::solver::axisym::eddy::eddy_viscosities(self);
+        let nu = drive_nu.max(cushion_nu).clamp(0.0, MAX_EDDY_VISCOSITY);
+        let cycles = (nu * dt * 4.0 * (1.0 / (dr * dr) + 1.0 / (s.cell_size * s.cell_size))).ceil();
+        let updates = cells * s.t_end / dt * (1.0 + cycles);
         (cells.is_finite() && updates.is_finite() && cells > 0.0).then_some((cells, updates))
     }
 }
+
+/// Largest `solver.eddy_viscosity` a case may set (m²/s): ten times a round jet's
+/// from a 0.2 m port.
+pub const MAX_EDDY_VISCOSITY: f64 = 10.0;
 
 /// A name (of a case or a study): at most `max` characters.
 pub fn check_name_length(name: &str, max: usize) -> Result<(), String> {

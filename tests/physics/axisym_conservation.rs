@@ -44,6 +44,7 @@ fn uniform_state_stays_uniform_with_the_axisymmetric_source() {
         let scheme = Scheme {
             order,
             cell_size: 0.01,
+            eddy_viscosity: 0.0,
         };
         let mut chamber = Chamber::new(gas, scheme, &geometry, 0.3, state).unwrap();
         let mut t = 0.0;

@@ -102,9 +102,13 @@ fn stopping_damper_agrees_with_the_lumped_model() {
 /// carry it to the opening, and at its peak the cushion is a near-uniform spring as the
 /// lumped chamber is. (With a region the size of the opening the peak was a radially
 /// supersonic squeeze film at 8.3 bar; docs/validation-axisymmetric.md says why that
-/// went.) Measured: film 6.4 mm, radial Mach 0.22, cover 2.41 bar at the axis and
-/// 2.64 bar at the bore, lumped 2.46 bar. Source: the run's own frames and the lumped
-/// model; tolerances are bounds on the measured values.
+/// went.) Checked on every frame within 2% of the peak (frames every 0.5 ms): two, at
+/// 0.4150 and 0.4155 s. Measured: films 6.60 / 3.67 mm, radial Mach 0.20 / 0.38, cover
+/// 2.41 / 2.16 bar at the axis and 2.64 / 2.66 bar at the bore (RV2 still open at the
+/// axis, so the thinner film carries a faster radial outflow), lumped 2.46 bar. (The
+/// inviscid model's two frames are 2.633 / 2.616 bar, so its peak frame is the thicker
+/// film.) Source: the run's own frames and the lumped model; tolerances are bounds on
+/// the measured values.
 #[test]
 fn reference_cushion_peak_spans_the_approach_region() {
     let mut case = on_test_grid(Case::reference());
@@ -113,38 +117,42 @@ fn reference_cushion_peak_spans_the_approach_region() {
     let out = run(&case, &RunHooks::default()).expect("axisymmetric run");
     let frames = out.frames.expect("frames").frames;
     let peak = |f: &catapult::solver::FieldFrame| f.cushion.p.iter().copied().fold(0.0, f64::max);
-    let frame = frames
+    let highest = frames.iter().map(peak).fold(0.0, f64::max);
+    let near_peak: Vec<_> = frames
         .iter()
-        .max_by(|a, b| peak(a).total_cmp(&peak(b)))
-        .expect("a frame");
-    let c = &frame.cushion;
-    let (nr, nz) = (c.r_faces.len() - 1, c.z_faces.len() - 1);
-    let film = c.z_faces[nz] - c.z_faces[0];
+        .filter(|f| peak(f) >= 0.98 * highest)
+        .collect();
+    assert!(!near_peak.is_empty(), "no frame");
     let gamma = case.gas.gamma;
-    let mach = (0..nr * nz)
-        .map(|i| c.u_r[i].abs() / (gamma * c.p[i] / c.rho[i]).sqrt())
-        .fold(0.0, f64::max);
-    let cover = (nz - 1) * nr;
-    let (axis, rim) = (c.p[cover], c.p[cover + nr - 1]);
-    println!(
-        "t {:.4} s: film {:.2} mm, radial Mach {mach:.2}, cover pressure {:.2} bar at the axis, {:.2} bar at the bore",
-        frame.t,
-        film * 1e3,
-        axis / 1e5,
-        rim / 1e5
-    );
-    assert!(
-        frame.piston_position > case.cylinder.stroke,
-        "in the end stop"
-    );
     let rv2 = case.valves.rv2.diameter.expect("RV2 is an orifice");
     let reach = (0.5 + catapult::solver::axisym::ports::APPROACH_REACH) * rv2;
-    assert!(
-        film < reach,
-        "film {film} m vs the region's reach {reach} m"
-    );
-    assert!(mach < 0.5, "radial Mach {mach}");
-    assert!(rim < 1.2 * axis, "bore {rim} Pa vs axis {axis} Pa");
+    for frame in &near_peak {
+        let c = &frame.cushion;
+        let (nr, nz) = (c.r_faces.len() - 1, c.z_faces.len() - 1);
+        let film = c.z_faces[nz] - c.z_faces[0];
+        let mach = (0..nr * nz)
+            .map(|i| c.u_r[i].abs() / (gamma * c.p[i] / c.rho[i]).sqrt())
+            .fold(0.0, f64::max);
+        let cover = (nz - 1) * nr;
+        let (axis, rim) = (c.p[cover], c.p[cover + nr - 1]);
+        println!(
+            "t {:.4} s: film {:.2} mm, radial Mach {mach:.2}, cover pressure {:.2} bar at the axis, {:.2} bar at the bore",
+            frame.t,
+            film * 1e3,
+            axis / 1e5,
+            rim / 1e5
+        );
+        assert!(
+            frame.piston_position > case.cylinder.stroke,
+            "in the end stop"
+        );
+        assert!(
+            film < reach,
+            "film {film} m vs the region's reach {reach} m"
+        );
+        assert!(mach < 0.5, "radial Mach {mach}");
+        assert!(rim < 1.3 * axis, "bore {rim} Pa vs axis {axis} Pa");
+    }
     let lumped = {
         let mut l = case.clone();
         l.solver.fidelity = Fidelity::Lumped;
@@ -153,7 +161,7 @@ fn reference_cushion_peak_spans_the_approach_region() {
             .result
             .metrics
     };
-    let ratio = peak(frame) / lumped.peak_cushion_pressure;
+    let ratio = highest / lumped.peak_cushion_pressure;
     assert!(
         (ratio - 1.0).abs() < 0.15,
         "peak against the lumped: {ratio}"

@@ -31,6 +31,7 @@ fn tube(
     let scheme = Scheme {
         order,
         cell_size: length / cells as f64,
+        eddy_viscosity: 0.0,
     };
     let piston_z = match piston_end {
         PistonEnd::High => length,

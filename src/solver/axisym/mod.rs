@@ -9,6 +9,7 @@
 //! inner wall at r = d/2 in the chamber that holds it, otherwise r = 0 is the axis.
 
 pub mod chamber;
+pub mod eddy;
 pub mod euler;
 pub mod muscl;
 pub mod ports;
@@ -52,6 +53,7 @@ impl AxisymChambers {
         let scheme = Scheme {
             order: s.order,
             cell_size: s.cell_size,
+            eddy_viscosity: 0.0,
         };
         let cyl = &case.cylinder;
         if cyl.heat_transfer_coefficient != 0.0 {
@@ -113,16 +115,23 @@ impl AxisymChambers {
             cover_z: cyl.stroke + cyl.dead_volume_cushion / area(cushion_inner),
             piston_end: PistonEnd::Low,
         };
+        let (drive_nu, cushion_nu) = eddy::eddy_viscosities(case);
         let drive = Chamber::new(
             gas,
-            scheme,
+            Scheme {
+                eddy_viscosity: drive_nu,
+                ..scheme
+            },
             &drive_geometry,
             0.0,
             state(init.drive_pressure, init.drive_temperature),
         )?;
         let cushion = Chamber::new(
             gas,
-            scheme,
+            Scheme {
+                eddy_viscosity: cushion_nu,
+                ..scheme
+            },
             &cushion_geometry,
             0.0,
             state(init.cushion_pressure, init.cushion_temperature),

@@ -168,6 +168,7 @@ mod tests {
                 let scheme = Scheme {
                     order: 1,
                     cell_size,
+                    eddy_viscosity: 0.0,
                 };
                 let chamber = Chamber::new(gas, scheme, &geometry, piston, rest).expect("chamber");
                 let fp = PortFootprint::new(chamber.r_faces(), 0.0, 0.02, 1e-3);

@@ -29,6 +29,7 @@ mod refresh;
 mod remap;
 mod rows;
 mod stepping;
+mod viscous;
 mod walls;
 
 use super::euler::{Conserved, IdealGas};
@@ -91,6 +92,9 @@ pub struct Scheme {
     /// Target axial cell length (m); the grid is remapped when cells leave
     /// [`REMAP_BAND`] × this.
     pub cell_size: f64,
+    /// Kinematic eddy viscosity (m²/s) diffusing the momentum inside each chamber
+    /// (`viscous`); 0: the inviscid (Euler) model.
+    pub eddy_viscosity: f64,
 }
 
 /// A chamber's fixed geometry.
@@ -178,6 +182,9 @@ pub struct Chamber {
     deposits: Vec<(usize, Conserved)>,
     /// The cover's and the piston's axial fluxes of the current sweep, `nr` each.
     wall_flux: Vec<Conserved>,
+    /// The eddy viscosity's velocities and increments (reused storage).
+    viscous_velocity: Vec<[f64; 2]>,
+    viscous_delta: Vec<[f64; 3]>,
     /// The last sweep refreshed every cell fully (states, rates, peak), so
     /// [`Chamber::finish`] need not.
     fresh: bool,

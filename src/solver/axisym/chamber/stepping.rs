@@ -87,6 +87,7 @@ impl Chamber {
                 v1,
             };
             updates += self.substep_retrying(&sub, &shares, 0)?;
+            self.diffuse(sub.t + h, h)?;
         }
         Ok(updates)
     }

@@ -81,8 +81,7 @@ impl Chamber {
             peak_pressure: 0.0,
             deposits: Vec::new(),
             wall_flux: Vec::new(),
-            viscous_velocity: Vec::new(),
-            viscous_delta: Vec::new(),
+            viscous: Default::default(),
             fresh: false,
         };
         let length = chamber.length();

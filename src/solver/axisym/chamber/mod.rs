@@ -182,9 +182,8 @@ pub struct Chamber {
     deposits: Vec<(usize, Conserved)>,
     /// The cover's and the piston's axial fluxes of the current sweep, `nr` each.
     wall_flux: Vec<Conserved>,
-    /// The eddy viscosity's velocities and increments (reused storage).
-    viscous_velocity: Vec<[f64; 2]>,
-    viscous_delta: Vec<[f64; 3]>,
+    /// The eddy viscosity's storage (`viscous`).
+    viscous: viscous::Viscous,
     /// The last sweep refreshed every cell fully (states, rates, peak), so
     /// [`Chamber::finish`] need not.
     fresh: bool,

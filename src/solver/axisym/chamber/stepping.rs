@@ -87,7 +87,6 @@ impl Chamber {
                 v1,
             };
             updates += self.substep_retrying(&sub, &shares, 0)?;
-            self.diffuse(sub.t + h, h)?;
         }
         Ok(updates)
     }
@@ -109,6 +108,9 @@ impl Chamber {
         backup.clone_from(&self.cons);
         let start = (self.piston_z, self.piston_speed, self.axial_first, self.nz);
         let updates = self.cells() as u64;
+        // With an eddy viscosity the sweeps leave the refresh to `finish`, after the
+        // viscous update (which reads the conserved states only).
+        let viscous = self.scheme.eddy_viscosity > 0.0;
         let tried = self
             .split_step(&SplitStep {
                 t: sub.t,
@@ -117,8 +119,9 @@ impl Chamber {
                 piston_speed0: sub.v0,
                 frozen: true,
                 deliveries: shares,
-                finish: Some(sub.v1),
+                finish: (!viscous).then_some(sub.v1),
             })
+            .map(|()| self.diffuse(sub.dt))
             .and_then(|()| self.finish(sub.t + sub.dt, sub.v1));
         match tried {
             Err(failure @ SolverError::NonPhysical { .. }) if depth < MAX_RETRY_DEPTH => {

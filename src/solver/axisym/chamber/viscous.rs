@@ -12,18 +12,18 @@
 
 use super::Chamber;
 use crate::solver::axisym::euler::{AXIAL, RADIAL};
-use crate::solver::SolverError;
 
 /// Largest fraction of the explicit diffusion limit a cycle takes.
 const DIFFUSION_SAFETY: f64 = 0.5;
 
 impl Chamber {
-    /// The eddy viscosity's update over `dt` (s), then the primitives refreshed (at the
-    /// step's end `t`, s). Nothing when the scheme has none.
-    pub(super) fn diffuse(&mut self, t: f64, dt: f64) -> Result<(), SolverError> {
+    /// The eddy viscosity's update of the conserved states over `dt` (s); the
+    /// primitives are left stale (`fresh` cleared) for the caller's refresh, which also
+    /// finds a cell the update left non-physical. Nothing when the scheme has none.
+    pub(super) fn diffuse(&mut self, dt: f64) {
         let nu = self.scheme.eddy_viscosity;
         if nu <= 0.0 || dt <= 0.0 {
-            return Ok(());
+            return;
         }
         let cycles = self.diffusion_cycles(dt, nu);
         let h = dt / cycles as f64;
@@ -31,7 +31,6 @@ impl Chamber {
             self.diffusion_cycle(h, nu);
         }
         self.fresh = false;
-        self.refresh::<true>(t)
     }
 
     /// Cycles for `dt` at `nu` within [`DIFFUSION_SAFETY`] of the explicit limit.
@@ -50,78 +49,128 @@ impl Chamber {
 
     fn diffusion_cycle(&mut self, h: f64, nu: f64) {
         let (nr, nz) = (self.nr, self.nz);
-        let dz = self.dz();
         let n = nr * nz;
-        // Velocities from the conserved states.
-        let mut w = std::mem::take(&mut self.viscous_velocity);
-        w.clear();
-        w.extend(
-            self.cons
-                .iter()
-                .map(|u| [u[AXIAL] / u[0], u[RADIAL] / u[0]]),
-        );
-        let mut delta = std::mem::take(&mut self.viscous_delta);
-        delta.clear();
-        delta.resize(n, [0.0; 3]);
+        let dz = self.dz();
         let two_pi = 2.0 * std::f64::consts::PI;
-        // Radial faces between rings ir and ir + 1 (the bore, the rod and the axis take
-        // no flux).
-        for ir in 0..nr.saturating_sub(1) {
-            let r_f = self.r_faces[ir + 1];
-            let d = self.ring_centroid[ir + 1] - self.ring_centroid[ir];
-            let coef = h * nu * two_pi * r_f / d;
-            let (inv_a, inv_b) = (1.0 / self.ring_area[ir], 1.0 / self.ring_area[ir + 1]);
-            for iz in 0..nz {
-                let (a, b) = (iz * nr + ir, iz * nr + ir + 1);
-                let rho_f = 0.5 * (self.cons[a][0] + self.cons[b][0]);
-                let g = coef * rho_f;
-                face(&mut delta, &w, a, b, g * inv_a, g * inv_b);
+        let mut v = std::mem::take(&mut self.viscous);
+        // Per ring: the coefficient of its radial face to the next ring (0 for the
+        // last: the bore, the rod and the axis take no flux), 1/its area, and the
+        // implicit hoop term's share of the radial momentum.
+        v.face.clear();
+        v.face.extend((0..nr).map(|ir| {
+            if ir + 1 < nr {
+                let d = self.ring_centroid[ir + 1] - self.ring_centroid[ir];
+                h * nu * two_pi * self.r_faces[ir + 1] / d
+            } else {
+                0.0
             }
-        }
-        // Axial faces between rows iz and iz + 1 (the cover and the piston take none).
-        let coef = h * nu / (dz * dz);
-        for iz in 0..nz.saturating_sub(1) {
-            for ir in 0..nr {
-                let (a, b) = (iz * nr + ir, (iz + 1) * nr + ir);
-                let rho_f = 0.5 * (self.cons[a][0] + self.cons[b][0]);
-                let g = coef * rho_f;
-                face(&mut delta, &w, a, b, g, g);
-            }
-        }
-        for (i, (u, d)) in self.cons.iter_mut().zip(&delta).enumerate() {
-            let rc = self.ring_centroid[i % nr];
-            // The hoop term: momentum only, its kinetic energy turns into heat.
-            let hoop = if rc > 0.0 {
+        }));
+        v.inv_area.clear();
+        v.inv_area.extend(self.ring_area.iter().map(|a| 1.0 / a));
+        v.hoop.clear();
+        v.hoop.extend(self.ring_centroid.iter().map(|&rc| {
+            if rc > 0.0 {
                 let k = h * nu / (rc * rc);
                 k / (1.0 + k)
             } else {
                 0.0
-            };
-            u[AXIAL] += d[0];
-            u[RADIAL] += d[1];
-            u[RADIAL] -= hoop * u[RADIAL];
-            u[3] += d[2];
+            }
+        }));
+        // Density and velocities from the conserved states, before any update.
+        v.rho.clear();
+        v.rho.extend(self.cons.iter().map(|u| u[0]));
+        v.uz.clear();
+        v.uz.extend(self.cons.iter().map(|u| u[AXIAL] / u[0]));
+        v.ur.clear();
+        v.ur.extend(self.cons.iter().map(|u| u[RADIAL] / u[0]));
+        // The three fluxes (axial momentum, radial momentum, energy) of the radial faces
+        // of a row, with a zero face before the first ring, and of the axial faces below
+        // and above it (zero at the cover and the piston).
+        for f in v.radial.iter_mut().chain(&mut v.below).chain(&mut v.above) {
+            f.clear();
+            f.resize(nr + 1, 0.0);
         }
-        self.viscous_velocity = w;
-        self.viscous_delta = delta;
+        let axial = h * nu / (dz * dz);
+        let Viscous {
+            face,
+            inv_area,
+            hoop,
+            rho,
+            uz,
+            ur,
+            radial,
+            below,
+            above,
+        } = &mut v;
+        let m = nr - 1;
+        for iz in 0..nz {
+            let row = iz * nr;
+            let cells = row..row + nr;
+            let (rho_c, uz_c, ur_c) = (&rho[cells.clone()], &uz[cells.clone()], &ur[cells]);
+            {
+                // Face ir between rings ir and ir + 1: the sides' slices, all m long.
+                let (ra, rb) = (&rho_c[..m], &rho_c[1..]);
+                let (za, zb) = (&uz_c[..m], &uz_c[1..]);
+                let (wa, wb) = (&ur_c[..m], &ur_c[1..]);
+                let [fz, fr, fe] = radial;
+                let (fz, fr, fe) = (&mut fz[1..nr], &mut fr[1..nr], &mut fe[1..nr]);
+                let c = &face[..m];
+                for i in 0..m {
+                    let g = c[i] * 0.5 * (ra[i] + rb[i]);
+                    let (dzv, drv) = (zb[i] - za[i], wb[i] - wa[i]);
+                    fz[i] = g * dzv;
+                    fr[i] = g * drv;
+                    fe[i] = g * 0.5 * ((za[i] + zb[i]) * dzv + (wa[i] + wb[i]) * drv);
+                }
+            }
+            let [az, ar, ae] = above;
+            let (az, ar, ae) = (&mut az[..nr], &mut ar[..nr], &mut ae[..nr]);
+            if iz + 1 < nz {
+                let next = row + nr..row + 2 * nr;
+                let (rb, zb, wb) = (&rho[next.clone()], &uz[next.clone()], &ur[next]);
+                for i in 0..nr {
+                    let g = axial * 0.5 * (rho_c[i] + rb[i]);
+                    let (dzv, drv) = (zb[i] - uz_c[i], wb[i] - ur_c[i]);
+                    az[i] = g * dzv;
+                    ar[i] = g * drv;
+                    ae[i] = g * 0.5 * ((uz_c[i] + zb[i]) * dzv + (ur_c[i] + wb[i]) * drv);
+                }
+            } else {
+                az.fill(0.0);
+                ar.fill(0.0);
+                ae.fill(0.0);
+            }
+            let [bz, br, be] = &*below;
+            let (bz, br, be) = (&bz[..nr], &br[..nr], &be[..nr]);
+            let [fz, fr, fe] = &*radial;
+            let (fz, fr, fe) = (&fz[..=nr], &fr[..=nr], &fe[..=nr]);
+            let (inv_area, hoop) = (&inv_area[..nr], &hoop[..nr]);
+            for (i, u) in self.cons[row..row + nr].iter_mut().enumerate() {
+                u[AXIAL] += (fz[i + 1] - fz[i]) * inv_area[i] + az[i] - bz[i];
+                // The hoop term: momentum only, its kinetic energy turns into heat.
+                let radial_momentum = u[RADIAL] + (fr[i + 1] - fr[i]) * inv_area[i] + ar[i] - br[i];
+                u[RADIAL] = radial_momentum - hoop[i] * radial_momentum;
+                u[3] += (fe[i + 1] - fe[i]) * inv_area[i] + ae[i] - be[i];
+            }
+            std::mem::swap(below, above);
+        }
+        debug_assert_eq!(rho.len(), n);
+        self.viscous = v;
     }
 }
 
-/// One face's viscous exchange between cells `a` and `b`: `ga`, `gb` the flux
-/// coefficient over each cell's volume (kg/(m³·s) · s per m/s of velocity difference).
-fn face(delta: &mut [[f64; 3]], w: &[[f64; 2]], a: usize, b: usize, ga: f64, gb: f64) {
-    let (wa, wb) = (w[a], w[b]);
-    let (dzv, drv) = (wb[0] - wa[0], wb[1] - wa[1]);
-    // The work through the face: the face velocity times the momentum flux.
-    let work = 0.5 * ((wa[0] + wb[0]) * dzv + (wa[1] + wb[1]) * drv);
-    let da = &mut delta[a];
-    da[0] += ga * dzv;
-    da[1] += ga * drv;
-    da[2] += ga * work;
-    let db = &mut delta[b];
-    db[0] -= gb * dzv;
-    db[1] -= gb * drv;
-    db[2] -= gb * work;
+/// The eddy viscosity's per-cycle storage, reused.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Viscous {
+    face: Vec<f64>,
+    inv_area: Vec<f64>,
+    hoop: Vec<f64>,
+    rho: Vec<f64>,
+    uz: Vec<f64>,
+    ur: Vec<f64>,
+    radial: [Vec<f64>; 3],
+    below: [Vec<f64>; 3],
+    above: [Vec<f64>; 3],
 }
 
 #[cfg(test)]
@@ -241,7 +290,8 @@ mod tests {
                     let steps = 50;
                     for k in 0..steps {
                         let dt = t_end / steps as f64;
-                        c.diffuse((k + 1) as f64 * dt, dt).expect("diffuse");
+                        c.diffuse(dt);
+                        c.refresh::<true>((k + 1) as f64 * dt).expect("physical");
                     }
                     let decay = amplitude(&c, &shape, component) / a0;
                     (decay / (-1.0f64).exp() - 1.0).abs()
@@ -281,7 +331,8 @@ mod tests {
         };
         let (before, p0, k0) = sums(&c);
         for k in 0..20 {
-            c.diffuse(k as f64 * 1e-3, 1e-3).expect("diffuse");
+            c.diffuse(1e-3);
+            c.refresh::<true>(k as f64 * 1e-3).expect("physical");
         }
         let (after, p1, k1) = sums(&c);
         assert_eq!(after.mass, before.mass);

@@ -618,4 +618,26 @@ mod tests {
         let err = c.validate(&Budget::default()).unwrap_err();
         assert!(err.to_string().contains("max_cells"), "{err}");
     }
+
+    /// `solver.eddy_viscosity` in [0, 10] m²/s, named when outside; its explicit cycles
+    /// count in the work estimate (the largest one at 5 mm cells: about 20 cycles a step).
+    #[test]
+    fn eddy_viscosity_is_bounded_and_costs_work() {
+        let mut c = Case::reference();
+        c.solver.fidelity = Fidelity::Axisymmetric;
+        for bad in [-0.1, 10.5] {
+            c.solver.eddy_viscosity = Some(bad);
+            assert_eq!(paths(&c), vec!["solver.eddy_viscosity".to_string()], "{bad}");
+        }
+        c.solver.cell_size = 0.005;
+        c.solver.cells_radial = 40;
+        let work = |nu: Option<f64>| {
+            let mut case = c.clone();
+            case.solver.eddy_viscosity = nu;
+            case.estimated_work().expect("finite").1
+        };
+        let (inviscid, jet, most) = (work(Some(0.0)), work(None), work(Some(10.0)));
+        assert_eq!(jet, 2.0 * inviscid, "one cycle a step at the jet's viscosity");
+        assert!(most > 10.0 * inviscid, "{most} against {inviscid}");
+    }
 }

@@ -627,7 +627,11 @@ mod tests {
         c.solver.fidelity = Fidelity::Axisymmetric;
         for bad in [-0.1, 10.5] {
             c.solver.eddy_viscosity = Some(bad);
-            assert_eq!(paths(&c), vec!["solver.eddy_viscosity".to_string()], "{bad}");
+            assert_eq!(
+                paths(&c),
+                vec!["solver.eddy_viscosity".to_string()],
+                "{bad}"
+            );
         }
         c.solver.cell_size = 0.005;
         c.solver.cells_radial = 40;
@@ -637,7 +641,11 @@ mod tests {
             case.estimated_work().expect("finite").1
         };
         let (inviscid, jet, most) = (work(Some(0.0)), work(None), work(Some(10.0)));
-        assert_eq!(jet, 2.0 * inviscid, "one cycle a step at the jet's viscosity");
+        assert_eq!(
+            jet,
+            2.0 * inviscid,
+            "one cycle a step at the jet's viscosity"
+        );
         assert!(most > 10.0 * inviscid, "{most} against {inviscid}");
     }
 }

@@ -222,6 +222,12 @@ fn coarse_grid_sequence_converges_on_the_lumped_damper() {
     )
     .expect("study");
     println!("{}", study.table());
+    // The study names the eddy viscosities its grids ran with: the case's round jets'.
+    let nu = study.eddy_viscosity.expect("the study's eddy viscosity");
+    let (drive, cushion) = catapult::solver::axisym::eddy::eddy_viscosities(&case);
+    assert_eq!((nu.drive, nu.cushion), (drive, cushion));
+    assert!(drive > 0.1 && cushion > 0.1, "{drive} {cushion}");
+    assert!(study.table().contains("eddy viscosity: drive"));
     let mut lumped = case.clone();
     lumped.solver.fidelity = Fidelity::Lumped;
     let l = run(&lumped, &RunHooks::default())

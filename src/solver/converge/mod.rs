@@ -346,6 +346,17 @@ pub struct Study {
     /// The time-step check the metrics' noise floors come from, if the study ran one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_step_check: Option<TimeStepCheck>,
+    /// The eddy viscosities (m²/s) of the drive and the cushion on every grid
+    /// ([`crate::solver::axisym::eddy::eddy_viscosities`]), when the study ran a case.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eddy_viscosity: Option<EddyViscosity>,
+}
+
+/// A study's eddy viscosities (m²/s).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EddyViscosity {
+    pub drive: f64,
+    pub cushion: f64,
 }
 
 /// Run `case` (at the axisymmetric fidelity) on each grid, coarsest first, and analyse
@@ -363,7 +374,11 @@ pub fn run_study(
         on_run(&run);
         runs.push(run);
     }
-    Ok(analyse_runs(case.name.clone(), runs, metrics))
+    let (drive, cushion) = crate::solver::axisym::eddy::eddy_viscosities(case);
+    Ok(Study {
+        eddy_viscosity: Some(EddyViscosity { drive, cushion }),
+        ..analyse_runs(case.name.clone(), runs, metrics)
+    })
 }
 
 /// One run of `case` on `grid` at the Courant number `cfl`.
@@ -449,6 +464,7 @@ pub fn analyse_runs(case_name: String, runs: Vec<GridRun>, metrics: &[&str]) -> 
         runs,
         metrics,
         time_step_check: None,
+        eddy_viscosity: None,
     }
 }
 
@@ -486,6 +502,13 @@ impl Study {
             "grid convergence of `{}`: r = {}, Fs = {}",
             self.case_name, self.refinement_ratio, self.safety_factor
         );
+        if let Some(nu) = &self.eddy_viscosity {
+            let _ = writeln!(
+                s,
+                "eddy viscosity: drive {:.4} m²/s, cushion {:.4} m²/s",
+                nu.drive, nu.cushion
+            );
+        }
         if let Some(c) = &self.time_step_check {
             let _ = writeln!(
                 s,

@@ -16,8 +16,8 @@
 //! step and its split substeps), `walls` (the cover, the piston, the rod and the bore),
 //! `axial` and `radial` (the two sweeps), `refresh` (primitives, rates and the ports'
 //! deposits after a sweep), `remap` (a new axial cell count), `approach` (the ports'
-//! approach regions), `batch` (the SIMD face batches) and `rows` (the split of rows
-//! between two threads).
+//! approach regions), `viscous` (the eddy viscosity's update after each substep),
+//! `batch` (the SIMD face batches) and `rows` (the split of rows between two threads).
 
 mod accessors;
 mod approach;

@@ -1,8 +1,9 @@
 //! The axisymmetric finite-volume gas model of the power cylinder (the paper's model,
 //! `solver.fidelity = "axisymmetric"`): both chambers on (r, z) grids, Godunov (HLLC)
 //! fluxes, MUSCL–Hancock at order 2, the piston a moving wall, the ports sources and
-//! sinks on the covers. The launcher (mechanics, valves, control, metrics) drives it
-//! through [`FieldChambers`].
+//! sinks on the covers, and an eddy viscosity ([`eddy`]; the paper's model has none).
+//! The launcher (mechanics, valves, control, metrics) drives it through
+//! [`FieldChambers`].
 //!
 //! Coordinates are the cylinder's: the piston is at z = x; the drive chamber spans
 //! z ∈ [−V_d0/A_drive, x], the cushion z ∈ [x, stroke + V_c0/A_cush]. The rod is an

@@ -4,7 +4,8 @@
 //! of the reference case at `fidelity = "axisymmetric"` through `solver::run`.
 //!
 //! `cargo bench --bench axisym` (add `-- --quick` to skip the reference case, `-- --order 1`
-//! for one order only, `-- --serial` or `-- --parallel` for the reference case on one core
+//! for one order only, `-- --inviscid` for the reference case with `solver.eddy_viscosity`
+//! 0 (the paper's inviscid model), `-- --serial` or `-- --parallel` for the reference case on one core
 //! or split across two threads only).
 
 use catapult::case::{Case, Fidelity};
@@ -121,6 +122,10 @@ fn main() {
             let mut case = Case::reference();
             case.solver.fidelity = Fidelity::Axisymmetric;
             case.solver.order = order;
+            let inviscid = args.iter().any(|a| a == "--inviscid");
+            if inviscid {
+                case.solver.eddy_viscosity = Some(0.0);
+            }
             let hooks = RunHooks {
                 parallel,
                 ..Default::default()
@@ -137,8 +142,9 @@ fn main() {
             let s = &out.result.stats;
             let m = &out.result.metrics;
             let threads = if parallel { "2 threads" } else { "one core" };
+            let model = if inviscid { ", inviscid" } else { "" };
             println!(
-                "reference case (axisymmetric, order {order}, {threads}): wall {:.2} s (CPU {cpu:.2} s), {} steps, {:.3e} cell updates, {:.2} M cell updates/s; exit speed {:.3} m/s, peak cushion {:.3} bar",
+                "reference case (axisymmetric, order {order}{model}, {threads}): wall {:.2} s (CPU {cpu:.2} s), {} steps, {:.3e} cell updates, {:.2} M cell updates/s; exit speed {:.3} m/s, peak cushion {:.3} bar",
                 s.wall_time_s,
                 s.steps,
                 s.cell_updates as f64,

@@ -1018,6 +1018,13 @@ components:
             cell_updates: { type: integer }
             wall_time_s: { type: number }
             rhs_evaluations: { type: integer }
+            eddy_viscosity:
+              type: object
+              description: "m²/s, axisymmetric runs only: the eddy viscosity each chamber ran with (solver.eddy_viscosity, or a round jet's from its largest port)."
+              required: [drive, cushion]
+              properties:
+                drive: { type: number }
+                cushion: { type: number }
     Constraints:
       type: object
       required: [impact_speed, bounce_back]

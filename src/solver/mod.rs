@@ -24,8 +24,8 @@ pub mod valves;
 
 pub use budget::RunBudget;
 pub use output::{
-    ChamberField, Constraints, Event, EventKind, FieldFrame, FieldFrames, Metrics, RunOutput,
-    RunResult, Sample, Series, Stats, Verdict,
+    ChamberField, Constraints, EddyViscosity, Event, EventKind, FieldFrame, FieldFrames, Metrics,
+    RunOutput, RunResult, Sample, Series, Stats, Verdict,
 };
 
 use crate::case::{Case, Fidelity};

@@ -164,6 +164,17 @@ pub struct Stats {
     /// Right-hand-side evaluations of the launcher's ODE (rejected steps included).
     #[serde(default)]
     pub rhs_evaluations: u64,
+    /// The axisymmetric chambers' eddy viscosities the run used; none for a lumped run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eddy_viscosity: Option<EddyViscosity>,
+}
+
+/// The drive's and the cushion's eddy viscosities (m²/s) of an axisymmetric run
+/// (`solver::axisym::eddy`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EddyViscosity {
+    pub drive: f64,
+    pub cushion: f64,
 }
 
 /// The result summary of a finished case (docs/case-format.md).

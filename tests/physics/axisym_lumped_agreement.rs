@@ -115,6 +115,12 @@ fn reference_cushion_peak_spans_the_approach_region() {
     case.solver.fidelity = Fidelity::Axisymmetric;
     case.solver.frames = 900; // one every 0.5 ms
     let out = run(&case, &RunHooks::default()).expect("axisymmetric run");
+    // The result names the eddy viscosities the run used (the case's round jets').
+    let (drive, cushion) = catapult::solver::axisym::eddy::eddy_viscosities(&case);
+    assert_eq!(
+        out.result.stats.eddy_viscosity,
+        Some(catapult::solver::EddyViscosity { drive, cushion })
+    );
     let frames = out.frames.expect("frames").frames;
     let peak = |f: &catapult::solver::FieldFrame| f.cushion.p.iter().copied().fold(0.0, f64::max);
     let highest = frames.iter().map(peak).fold(0.0, f64::max);
@@ -156,10 +162,9 @@ fn reference_cushion_peak_spans_the_approach_region() {
     let lumped = {
         let mut l = case.clone();
         l.solver.fidelity = Fidelity::Lumped;
-        run(&l, &RunHooks::default())
-            .expect("lumped run")
-            .result
-            .metrics
+        let result = run(&l, &RunHooks::default()).expect("lumped run").result;
+        assert_eq!(result.stats.eddy_viscosity, None, "a lumped run has none");
+        result.metrics
     };
     let ratio = highest / lumped.peak_cushion_pressure;
     assert!(

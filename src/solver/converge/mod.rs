@@ -35,7 +35,7 @@
 //! ([`GridIndependence`]), with no order, Richardson value or GCI.
 
 use crate::case::{Case, Fidelity};
-use crate::solver::{run, Metrics, RunHooks, SolverError};
+use crate::solver::{run, EddyViscosity, Metrics, RunHooks, SolverError};
 use serde::{Deserialize, Serialize};
 
 /// Roache's safety factor for studies of three or more grids.
@@ -350,13 +350,6 @@ pub struct Study {
     /// ([`crate::solver::axisym::eddy::eddy_viscosities`]), when the study ran a case.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub eddy_viscosity: Option<EddyViscosity>,
-}
-
-/// A study's eddy viscosities (m²/s).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct EddyViscosity {
-    pub drive: f64,
-    pub cushion: f64,
 }
 
 /// Run `case` (at the axisymmetric fidelity) on each grid, coarsest first, and analyse

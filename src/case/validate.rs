@@ -435,8 +435,8 @@ impl Case {
         let dt = s.cfl * dx / (2.0 * sound);
         // The eddy viscosity's explicit cycles in each step (a cycle costs about what a
         // step's update does).
-        let (drive_nu, cushion_nu) = crate::solver::axisym::eddy::eddy_viscosities(self);
-        let nu = drive_nu.max(cushion_nu).clamp(0.0, MAX_EDDY_VISCOSITY);
+        let nu = crate::solver::axisym::eddy::eddy_viscosities(self);
+        let nu = nu.drive.max(nu.cushion).clamp(0.0, MAX_EDDY_VISCOSITY);
         let cycles = (nu * dt * 4.0 * (1.0 / (dr * dr) + 1.0 / (s.cell_size * s.cell_size))).ceil();
         let updates = cells * s.t_end / dt * (1.0 + cycles);
         (cells.is_finite() && updates.is_finite() && cells > 0.0).then_some((cells, updates))

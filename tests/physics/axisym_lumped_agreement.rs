@@ -116,11 +116,8 @@ fn reference_cushion_peak_spans_the_approach_region() {
     case.solver.frames = 900; // one every 0.5 ms
     let out = run(&case, &RunHooks::default()).expect("axisymmetric run");
     // The result names the eddy viscosities the run used (the case's round jets').
-    let (drive, cushion) = catapult::solver::axisym::eddy::eddy_viscosities(&case);
-    assert_eq!(
-        out.result.stats.eddy_viscosity,
-        Some(catapult::solver::EddyViscosity { drive, cushion })
-    );
+    let nu = catapult::solver::axisym::eddy::eddy_viscosities(&case);
+    assert_eq!(out.result.stats.eddy_viscosity, Some(nu));
     let frames = out.frames.expect("frames").frames;
     let peak = |f: &catapult::solver::FieldFrame| f.cushion.p.iter().copied().fold(0.0, f64::max);
     let highest = frames.iter().map(peak).fold(0.0, f64::max);
@@ -229,9 +226,9 @@ fn coarse_grid_sequence_converges_on_the_lumped_damper() {
     println!("{}", study.table());
     // The study names the eddy viscosities its grids ran with: the case's round jets'.
     let nu = study.eddy_viscosity.expect("the study's eddy viscosity");
-    let (drive, cushion) = catapult::solver::axisym::eddy::eddy_viscosities(&case);
-    assert_eq!((nu.drive, nu.cushion), (drive, cushion));
-    assert!(drive > 0.1 && cushion > 0.1, "{drive} {cushion}");
+    let jet = catapult::solver::axisym::eddy::eddy_viscosities(&case);
+    assert_eq!(nu, jet);
+    assert!(jet.drive > 0.1 && jet.cushion > 0.1, "{jet:?}");
     assert!(study.table().contains("eddy viscosity: drive"));
     let mut lumped = case.clone();
     lumped.solver.fidelity = Fidelity::Lumped;

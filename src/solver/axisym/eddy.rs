@@ -9,16 +9,20 @@
 //! ν = 0.028 · 5.8 · 0.094 · a* · d ≈ 0.0153 a* d: 0.24 m²/s in the reference case's
 //! drive (the 50 mm supply) and 0.29 m²/s in its cushion (the 60 mm RV2).
 
-use super::ports::valve_flow_area;
+use super::ports::valve_diameter;
 use crate::case::{Case, Valve};
+use crate::solver::EddyViscosity;
 
 /// ν_T / (a* d) of a round jet: 0.028 · 5.8 · 0.094 (Pope 2000, §5.2).
 pub const JET_EDDY_COEFFICIENT: f64 = 0.028 * 5.8 * 0.094;
 
-/// The (drive, cushion) chambers' eddy viscosities of `case` (m²/s).
-pub fn eddy_viscosities(case: &Case) -> (f64, f64) {
+/// The drive's and the cushion's eddy viscosities of `case` (m²/s).
+pub fn eddy_viscosities(case: &Case) -> EddyViscosity {
     if let Some(nu) = case.solver.eddy_viscosity {
-        return (nu, nu);
+        return EddyViscosity {
+            drive: nu,
+            cushion: nu,
+        };
     }
     let g = &case.gas;
     let critical_speed =
@@ -26,15 +30,16 @@ pub fn eddy_viscosities(case: &Case) -> (f64, f64) {
     let jet = |valves: &[&Valve]| {
         let d = valves
             .iter()
-            .map(|v| {
-                (4.0 * valve_flow_area(v, g.gamma, g.gas_constant) / std::f64::consts::PI).sqrt()
-            })
+            .map(|v| valve_diameter(v, g.gamma, g.gas_constant))
             .fold(0.0, f64::max);
         JET_EDDY_COEFFICIENT * critical_speed * d
     };
     let v = &case.valves;
     // The supply and RV1 are on the drive's cover, RV2 on the cushion's.
-    (jet(&[&v.supply, &v.rv1]), jet(&[&v.rv2]))
+    EddyViscosity {
+        drive: jet(&[&v.supply, &v.rv1]),
+        cushion: jet(&[&v.rv2]),
+    }
 }
 
 #[cfg(test)]
@@ -44,7 +49,7 @@ mod tests {
     #[test]
     fn the_reference_case_takes_a_round_jets_viscosity_from_its_largest_ports() {
         let case = Case::reference();
-        let (drive, cushion) = eddy_viscosities(&case);
+        let EddyViscosity { drive, cushion } = eddy_viscosities(&case);
         // a* at 293.15 K in air: √(2 · 1.4 · 287.05 · 293.15 / 2.4) = 313.3 m/s.
         let a = (2.0 * 1.4 * 287.05 * 293.15 / 2.4_f64).sqrt();
         assert!((a - 313.3).abs() < 0.1);
@@ -58,6 +63,12 @@ mod tests {
         );
         let mut inviscid = case.clone();
         inviscid.solver.eddy_viscosity = Some(0.0);
-        assert_eq!(eddy_viscosities(&inviscid), (0.0, 0.0));
+        assert_eq!(
+            eddy_viscosities(&inviscid),
+            EddyViscosity {
+                drive: 0.0,
+                cushion: 0.0
+            }
+        );
     }
 }

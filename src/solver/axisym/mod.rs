@@ -116,11 +116,11 @@ impl AxisymChambers {
             cover_z: cyl.stroke + cyl.dead_volume_cushion / area(cushion_inner),
             piston_end: PistonEnd::Low,
         };
-        let (drive_nu, cushion_nu) = eddy::eddy_viscosities(case);
+        let nu = eddy::eddy_viscosities(case);
         let drive = Chamber::new(
             gas,
             Scheme {
-                eddy_viscosity: drive_nu,
+                eddy_viscosity: nu.drive,
                 ..scheme
             },
             &drive_geometry,
@@ -130,7 +130,7 @@ impl AxisymChambers {
         let cushion = Chamber::new(
             gas,
             Scheme {
-                eddy_viscosity: cushion_nu,
+                eddy_viscosity: nu.cushion,
                 ..scheme
             },
             &cushion_geometry,

@@ -126,8 +126,7 @@ impl PortFootprint {
     /// The footprint of a case valve on a cover with radial faces `r_faces` (m).
     pub fn of_valve(r_faces: &[f64], valve: &Valve, gamma: f64, gas_constant: f64) -> Self {
         let area = valve_flow_area(valve, gamma, gas_constant);
-        let diameter = (4.0 * area / PI).sqrt();
-        PortFootprint::new(r_faces, valve.port_radius, diameter, area)
+        PortFootprint::new(r_faces, valve.port_radius, diameter_of(area), area)
     }
 
     /// The rings and shares.
@@ -161,6 +160,16 @@ fn tapered_share(a: f64, b: f64, c: f64, half: f64, taper: f64) -> f64 {
             (y - x) / 3.0 * (w(x) * x + 4.0 * w(m) * m + w(y) * y)
         })
         .sum()
+}
+
+/// The diameter (m) of a circle of `area` (m²).
+fn diameter_of(area: f64) -> f64 {
+    (4.0 * area / PI).sqrt()
+}
+
+/// A valve's opening diameter (m): the circle of its flow area ([`valve_flow_area`]).
+pub fn valve_diameter(valve: &Valve, gamma: f64, gas_constant: f64) -> f64 {
+    diameter_of(valve_flow_area(valve, gamma, gas_constant))
 }
 
 /// A valve's flow area (m²): `πd²/4` for an orifice; for ISO 6358 data the orifice

@@ -367,9 +367,8 @@ pub fn run_study(
         on_run(&run);
         runs.push(run);
     }
-    let (drive, cushion) = crate::solver::axisym::eddy::eddy_viscosities(case);
     Ok(Study {
-        eddy_viscosity: Some(EddyViscosity { drive, cushion }),
+        eddy_viscosity: Some(crate::solver::axisym::eddy::eddy_viscosities(case)),
         ..analyse_runs(case.name.clone(), runs, metrics)
     })
 }

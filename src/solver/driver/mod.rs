@@ -13,9 +13,7 @@ use super::coupling::{close_step, LastStep};
 use super::integrate::{locate_root, Dense, Integrator, StepError};
 use super::launcher::{ix, Launcher, Piston, Snapshot, N};
 use super::metrics::{Phase, Recorder};
-use super::output::{
-    Constraints, EddyViscosity, Metrics, RunOutput, RunResult, Sample, Series, Stats, Verdict,
-};
+use super::output::{Constraints, Metrics, RunOutput, RunResult, Sample, Series, Stats, Verdict};
 use super::{RunHooks, SolverError};
 use crate::case::{Case, Fidelity};
 use frames::FrameLog;
@@ -635,10 +633,8 @@ pub fn simulate_launch(
             cell_updates: run.cell_updates,
             rhs_evaluations: it.evaluations,
             wall_time_s: started.elapsed().as_secs_f64(),
-            eddy_viscosity: (case.solver.fidelity == Fidelity::Axisymmetric).then(|| {
-                let (drive, cushion) = crate::solver::axisym::eddy::eddy_viscosities(case);
-                EddyViscosity { drive, cushion }
-            }),
+            eddy_viscosity: (case.solver.fidelity == Fidelity::Axisymmetric)
+                .then(|| crate::solver::axisym::eddy::eddy_viscosities(case)),
         },
     };
     scratch.breakpoints = std::mem::take(&mut run.breakpoints);

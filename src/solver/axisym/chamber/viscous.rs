@@ -49,7 +49,6 @@ impl Chamber {
 
     fn diffusion_cycle(&mut self, h: f64, nu: f64) {
         let (nr, nz) = (self.nr, self.nz);
-        let n = nr * nz;
         let dz = self.dz();
         let two_pi = 2.0 * std::f64::consts::PI;
         let mut v = std::mem::take(&mut self.viscous);
@@ -154,7 +153,6 @@ impl Chamber {
             }
             std::mem::swap(below, above);
         }
-        debug_assert_eq!(rho.len(), n);
         self.viscous = v;
     }
 }

@@ -340,7 +340,7 @@ impl Launcher {
 
     /// The ports' flows at t. The receiver's state (one `powf`) is computed when the
     /// supply is open or `receiver` asks for it; a shut supply does not need it.
-    #[inline]
+    #[inline(always)]
     fn flows(&self, t: f64, y: &[f64; N], ch: &ChamberStates, receiver: bool) -> Flows {
         let g = &self.gas;
         let atm = self.atmosphere;

@@ -182,7 +182,7 @@ impl Mechanics {
         let seal = if self.seal_friction == 0.0 {
             0.0
         } else {
-            self.seal_friction * (v / self.friction_velocity).tanh()
+            self.seal_friction * saturating_tanh(v / self.friction_velocity)
         };
         let resistance = -tackle - seal - self.viscous_friction * v;
         let stop = match mode.contact {
@@ -218,6 +218,19 @@ impl Mechanics {
     }
 }
 
+/// tanh(x), with ±1 for |x| ≥ 22 without the call: there tanh(x) is 1 − 2/(e^(2|x|) + 1),
+/// within 2⁻⁶² of 1, and the C library returns exactly ±1 from |x| ≥ 22 on (so the
+/// value is the library's to the bit: `saturating_tanh_is_the_library_tanh`). A piston
+/// faster than 22 friction velocities (0.22 m/s on the reference case) skips the call.
+#[inline]
+fn saturating_tanh(x: f64) -> f64 {
+    if x.abs() >= 22.0 {
+        1f64.copysign(x)
+    } else {
+        x.tanh()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -229,6 +242,18 @@ mod tests {
             contact: None,
             forward: true,
         }
+    }
+
+    #[test]
+    fn saturating_tanh_is_the_library_tanh() {
+        let mut x = 1e-3_f64;
+        while x < 1e3 {
+            for v in [x, -x, 22.0, -22.0, 21.999_999_999_999_996, f64::INFINITY] {
+                assert_eq!(saturating_tanh(v).to_bits(), v.tanh().to_bits(), "{v}");
+            }
+            x *= 1.001;
+        }
+        assert!(saturating_tanh(f64::NAN).is_nan());
     }
 
     #[test]

@@ -176,7 +176,7 @@ impl Orifice {
     }
 
     /// [`Orifice::mass_flow`] with the nozzle's power r^(1/γ) from `power` (exponent 1/γ).
-    #[inline]
+    #[inline(always)]
     pub fn mass_flow_with(
         &self,
         gas: &GasProps,
@@ -201,7 +201,7 @@ impl Orifice {
     /// The turbulent law at `ratio`; `edge` says `ratio` is the laminar-zone edge (whose
     /// ψ is precomputed).
     #[allow(clippy::too_many_arguments)]
-    #[inline]
+    #[inline(always)]
     fn turbulent_flow(
         &self,
         gas: &GasProps,
@@ -243,7 +243,7 @@ impl Orifice {
 
     /// [`Orifice::exchange`] with the nozzle's power from `power` (exponent 1/γ).
     #[allow(clippy::too_many_arguments)]
-    #[inline]
+    #[inline(always)]
     pub fn exchange_with(
         &self,
         gas: &GasProps,
@@ -264,13 +264,55 @@ impl Orifice {
 
 /// A valve's actuator: the open fraction starts moving `delay` after a command and moves
 /// at 1/`stroke_time` toward the last commanded target.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Actuator {
     delay: f64,
     stroke_time: f64,
     initial: f64,
     /// (time the motion starts = command time + delay, target), in command order.
     moves: Vec<(f64, f64)>,
+    /// The stretch of time the last [`Actuator::fraction`] fell in (see [`Segment`]).
+    segment: std::cell::Cell<Segment>,
+}
+
+/// The actuators compare by their settings and commands, not by what they cached.
+impl PartialEq for Actuator {
+    fn eq(&self, other: &Actuator) -> bool {
+        (self.delay, self.stroke_time, self.initial)
+            == (other.delay, other.stroke_time, other.initial)
+            && self.moves == other.moves
+    }
+}
+
+/// A stretch (lo, hi] of time between two move starts, over which the open fraction is
+/// one move's `approach(from, target, t − start)` (or the constant `from` before the first
+/// move): the moves before it are folded into `from` once, so a right-hand side's
+/// fraction costs one division, and none once the move has reached its target (from
+/// `settled` on: the fraction of a move only grows toward its target, and once it
+/// equals it, it stays). The same operations as the fold over every move, so the same
+/// value to the bit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Segment {
+    lo: f64,
+    hi: f64,
+    moving: bool,
+    start: f64,
+    from: f64,
+    target: f64,
+    settled: f64,
+}
+
+impl Segment {
+    /// A segment no time falls in.
+    const NONE: Segment = Segment {
+        lo: f64::NAN,
+        hi: f64::NAN,
+        moving: false,
+        start: 0.0,
+        from: 0.0,
+        target: 0.0,
+        settled: f64::INFINITY,
+    };
 }
 
 impl Actuator {
@@ -280,6 +322,7 @@ impl Actuator {
             stroke_time: valve.stroke_time,
             initial,
             moves: Vec::with_capacity(4),
+            segment: std::cell::Cell::new(Segment::NONE),
         }
     }
 
@@ -291,18 +334,67 @@ impl Actuator {
     /// Command the valve at time `t` toward `target` (0 closed, 1 open).
     pub fn command(&mut self, t: f64, target: f64) {
         self.moves.push((t + self.delay, target));
+        self.segment.set(Segment::NONE);
     }
 
     /// Open fraction at `t`.
     #[inline]
     pub fn fraction(&self, t: f64) -> f64 {
+        let s = self.segment.get();
+        if !(t > s.lo && t <= s.hi) {
+            return self.locate(t);
+        }
+        if !s.moving {
+            return s.from;
+        }
+        if t >= s.settled {
+            return s.target;
+        }
+        let f = self.approach(s.from, s.target, t - s.start);
+        if f == s.target {
+            self.segment.set(Segment { settled: t, ..s });
+        }
+        f
+    }
+
+    /// [`Actuator::fraction`] by folding the moves up to `t`, keeping the segment `t` is
+    /// in.
+    #[cold]
+    fn locate(&self, t: f64) -> f64 {
         let mut f = self.initial;
+        let mut segment = Segment {
+            lo: f64::NEG_INFINITY,
+            hi: self.moves.first().map_or(f64::INFINITY, |m| m.0),
+            from: f,
+            ..Segment::NONE
+        };
         for (i, &(start, target)) in self.moves.iter().enumerate() {
             if t <= start {
                 break;
             }
-            let end = self.moves.get(i + 1).map_or(t, |m| m.0.min(t));
-            f = self.approach(f, target, end - start);
+            let next = self.moves.get(i + 1).map(|m| m.0);
+            match next {
+                Some(next) if t > next => f = self.approach(f, target, next - start),
+                _ => {
+                    segment = Segment {
+                        lo: start,
+                        hi: next.unwrap_or(f64::INFINITY),
+                        moving: true,
+                        start,
+                        from: f,
+                        target,
+                        settled: f64::INFINITY,
+                    };
+                    f = self.approach(f, target, t - start);
+                    if f == target {
+                        segment.settled = t;
+                    }
+                }
+            }
+        }
+        // A NaN time falls in no segment; its fraction is the fold's.
+        if !t.is_nan() {
+            self.segment.set(segment);
         }
         f
     }
@@ -466,6 +558,51 @@ mod tests {
         assert_eq!(bp.len(), 4);
         for (g, w) in bp.iter().zip(want) {
             assert!((g - w).abs() < 1e-12, "{bp:?}");
+        }
+    }
+
+    /// The open fraction by the fold over every move (what [`Actuator::fraction`] computed
+    /// before it kept its segment): the cached one agrees with it to the bit, at times
+    /// that go forward, jump back and land on the move starts, across commands.
+    #[test]
+    fn actuator_segment_is_the_fold_to_the_bit() {
+        fn fold(a: &Actuator, t: f64) -> f64 {
+            let mut f = a.initial;
+            for (i, &(start, target)) in a.moves.iter().enumerate() {
+                if t <= start {
+                    break;
+                }
+                let end = a.moves.get(i + 1).map_or(t, |m| m.0.min(t));
+                f = a.approach(f, target, end - start);
+            }
+            f
+        }
+        for stroke_time in [0.005, 0.0, 0.0137] {
+            let mut a = Actuator::new(
+                &Valve {
+                    stroke_time,
+                    ..valve(0.01)
+                },
+                1.0,
+            );
+            let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+            let mut t = 0.0;
+            for i in 0..4000 {
+                if i % 700 == 350 {
+                    a.command(t, if a.moves.len() % 2 == 0 { 0.0 } else { 1.0 });
+                }
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                let u = (seed >> 11) as f64 / (1u64 << 53) as f64;
+                t = match i % 9 {
+                    0 => t - 0.01 * u,
+                    1 => a.moves.last().map_or(t, |m| m.0),
+                    _ => t + 2e-4 * u,
+                };
+                let (got, want) = (a.fraction(t), fold(&a, t));
+                assert_eq!(got.to_bits(), want.to_bits(), "t {t}, {:?}", a.moves);
+            }
         }
     }
 

@@ -359,15 +359,17 @@ impl<'a> Run<'a> {
                 },
             })?;
             // The states at the step's midpoint and end serve the event search, and the
-            // metrics too when no event cuts the step short.
+            // metrics too when no event cuts the step short: only the states the event
+            // functions, the metrics and the physical check read ([`ix::DYNAMIC`]), but
+            // the whole state at an event, which the integrator restarts from.
             let (t0, t1) = (dense.t0, dense.t1());
             let (mut ym, mut y) = ([0.0; N], [0.0; N]);
-            dense.at(0.5 * (t0 + t1), &mut ym);
-            dense.at(t1, &mut y);
+            dense.at_first(0.5 * (t0 + t1), ix::DYNAMIC, &mut ym);
+            dense.at_first(t1, ix::DYNAMIC, &mut y);
             let event = self.earliest_event(dense, &y0, &ym, &y);
             let end = event.unwrap_or(t1);
             if end != t1 {
-                dense.at(0.5 * (t0 + end), &mut ym);
+                dense.at_first(0.5 * (t0 + end), ix::DYNAMIC, &mut ym);
                 dense.at(end, &mut y);
             }
             let phase = self.phase();

@@ -108,6 +108,12 @@ impl<const N: usize> Dense<N> {
         r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])))
     }
 
+    /// The state at the step's start, `t0` (the interpolant's first row: that state
+    /// itself, not a value formed from it).
+    pub fn start(&self) -> &[f64; N] {
+        &self.r[0]
+    }
+
     pub fn t1(&self) -> f64 {
         self.t0 + self.h
     }

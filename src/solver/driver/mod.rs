@@ -347,7 +347,6 @@ impl<'a> Run<'a> {
             if let Some(reach) = self.reach {
                 it.tol.max_step = self.reach_limit(&reach, &it.y, it.derivative());
             }
-            let y0 = it.y;
             let dense = it.step(&self.launcher, until).map_err(|e| match e {
                 StepError::Underflow { t, h } => SolverError::StepUnderflow { t, dt: h },
                 StepError::NonFinite { t } => SolverError::NonPhysical {
@@ -366,7 +365,7 @@ impl<'a> Run<'a> {
             let (mut ym, mut y) = ([0.0; N], [0.0; N]);
             dense.at_first(0.5 * (t0 + t1), ix::DYNAMIC, &mut ym);
             dense.at_first(t1, ix::DYNAMIC, &mut y);
-            let event = self.earliest_event(dense, &y0, &ym, &y);
+            let event = self.earliest_event(dense, dense.start(), &ym, &y);
             let end = event.unwrap_or(t1);
             if end != t1 {
                 dense.at_first(0.5 * (t0 + end), ix::DYNAMIC, &mut ym);

@@ -24,8 +24,8 @@ for _ in $(seq "$rounds"); do
   done
 done
 for bin in "$@"; do
-  # shellcheck disable=SC2086
   printf '%s: ' "$bin"
+  # shellcheck disable=SC2086 # the rates split into one per line
   printf '%s\n' ${rates[$bin]} | sort -n | awk '{a[NR] = $1} END {
     printf "median %d, lowest %d, highest %d runs per CPU second (%d rounds)\n", a[int((NR + 1) / 2)], a[1], a[NR], NR }'
 done

@@ -291,7 +291,7 @@ impl PartialEq for Actuator {
 /// `settled` on: the fraction of a move only grows toward its target, and once it
 /// equals it, it stays). The same operations as the fold over every move, so the same
 /// value to the bit.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 struct Segment {
     lo: f64,
     hi: f64,

@@ -13,7 +13,8 @@
 //! --binary PATH]` (`--rtol K`: the in-process runs of the reference case at rtol 1e-K;
 //! `--binary PATH`: the processes of another `catapult` build, e.g. the static one of
 //! `cargo build-static`, instead of the bench's own; `--profile`: the metrics-only loop
-//! alone, for `perf record`).
+//! alone, for `perf record`; `--sweep`: the sweep study alone, with a digest of its
+//! evaluations to compare two builds' answers).
 //!
 //! `cargo bench --bench lumped -- --score [--detail] [--family]` prints what the
 //! converged-values test checks: each oracle case's worst error at the default tolerance
@@ -33,6 +34,7 @@
 use catapult::case::{Budget, Case};
 use catapult::optimise::{run_study, LocalEvaluator, Study, StudyHooks};
 use catapult::solver::{self, batch, RunResult};
+use sha2::{Digest, Sha256};
 use std::hint::black_box;
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -393,6 +395,42 @@ fn scenario_batches(reference: &Case, runs: usize) {
     }
 }
 
+/// The sweep study of `--samples` (default 4000) on the local evaluator (`--threads`, 0 =
+/// one per core): its rate, and a digest of every evaluation (the JSON of the study's
+/// evaluations through SHA-256), so two builds can be checked to give the same answers.
+fn sweep_study(mut study: Study) {
+    let samples = arg("--samples").unwrap_or(4000);
+    study.samples = Some(samples);
+    study.max_evaluations = samples;
+    let threads = arg("--threads").unwrap_or(0);
+    let evaluator = LocalEvaluator::new(threads).expect("thread pool");
+    let mut result = None;
+    let t = measure(|| {
+        result = Some(run_study(&study, &evaluator, &StudyHooks::default()).expect("sweep"));
+    });
+    let evaluations = result.iter().flat_map(|r| &r.evaluations);
+    let failed = evaluations.clone().filter(|e| e.error.is_some()).count();
+    let json = serde_json::to_vec(&evaluations.collect::<Vec<_>>()).expect("evaluations");
+    let digest: String = Sha256::digest(&json)
+        .iter()
+        .take(8)
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    report(
+        &format!(
+            "sweep study ({samples} LHS samples, {failed} failed, {} threads, evaluations {digest})",
+            if threads == 0 {
+                rayon::current_num_threads()
+            } else {
+                threads
+            }
+        ),
+        samples,
+        "evaluations",
+        t,
+    );
+}
+
 fn main() {
     if std::env::args().any(|a| a == "--trace") {
         trace();
@@ -416,6 +454,13 @@ fn main() {
         case.solver.rtol = 10f64.powi(-(k.min(14) as i32));
     }
     let runs = arg("--runs").unwrap_or(3000);
+    if std::env::args().any(|a| a == "--sweep") {
+        // `--sweep`: the sweep study alone (its rate and its evaluations' digest).
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-sweep.json");
+        let text = std::fs::read_to_string(path).expect("examples/study-sweep.json");
+        sweep_study(Study::from_json(&text, &Budget::default()).expect("valid study"));
+        return;
+    }
     if std::env::args().any(|a| a == "--profile") {
         // `--profile`: the metrics-only loop alone, for `perf record`.
         let mut workspace = batch::Workspace::default();
@@ -484,7 +529,7 @@ fn main() {
 
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-sweep.json");
     let text = std::fs::read_to_string(path).expect("examples/study-sweep.json");
-    let mut study = Study::from_json(&text, &Budget::default()).expect("valid study");
+    let study = Study::from_json(&text, &Budget::default()).expect("valid study");
     let k = 20_000;
     let (wall, cpu) = measure(|| {
         for _ in 0..k {
@@ -509,33 +554,7 @@ fn main() {
         wall / k as f64 * 1e6
     );
 
-    let samples = arg("--samples").unwrap_or(4000);
-    study.samples = Some(samples);
-    study.max_evaluations = samples;
-    let threads = arg("--threads").unwrap_or(0);
-    let evaluator = LocalEvaluator::new(threads).expect("thread pool");
-    let mut result = None;
-    let t = measure(|| {
-        result = Some(run_study(&study, &evaluator, &StudyHooks::default()).expect("sweep"));
-    });
-    let failed = result
-        .iter()
-        .flat_map(|r| &r.evaluations)
-        .filter(|e| e.error.is_some())
-        .count();
-    report(
-        &format!(
-            "sweep study ({samples} LHS samples, {failed} failed, {} threads)",
-            if threads == 0 {
-                rayon::current_num_threads()
-            } else {
-                threads
-            }
-        ),
-        samples,
-        "evaluations",
-        t,
-    );
+    sweep_study(study);
 
     let processes = arg("--processes").unwrap_or(300);
     // `--binary PATH`: time another build of `catapult` (e.g. the static one of

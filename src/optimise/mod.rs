@@ -211,13 +211,26 @@ pub struct StudyResult {
 }
 
 /// Runs cases for a study. Implementations may cache by canonical hash and run a batch in
-/// parallel; results come back in the order of `cases`.
+/// parallel; results come back in the order of `cases`, each result's `case_hash` its
+/// case's canonical hash (the study's evaluations take it from there: [`case_hash_of`]).
 pub trait Evaluator: Sync {
     fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>>;
 
     /// How many cases this evaluator has solved (cache misses), if it counts them.
     fn solver_runs(&self) -> Option<usize> {
         None
+    }
+}
+
+/// The canonical hash of `case`, whose run is `run`: the result's own (the evaluator
+/// computed it, in parallel), or computed here for a failed run.
+pub(crate) fn case_hash_of(case: &Case, run: &Result<RunResult, String>) -> String {
+    match run {
+        Ok(result) => {
+            debug_assert_eq!(result.case_hash, case.canonical_hash(), "{}", case.name);
+            result.case_hash.clone()
+        }
+        Err(_) => case.canonical_hash(),
     }
 }
 

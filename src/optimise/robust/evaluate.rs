@@ -265,15 +265,18 @@ pub fn scenario_runs(
         .iter()
         .zip(cases)
         .map(|(s, c)| {
-            let (metrics, error) = match results.next() {
-                Some(Ok(r)) => (Some(r.metrics), None),
-                Some(Err(e)) => (None, Some(e)),
-                None => (None, Some("the evaluator returned no result".into())),
+            let run = results
+                .next()
+                .unwrap_or_else(|| Err("the evaluator returned no result".into()));
+            let case_hash = case_hash_of(c, &run);
+            let (metrics, error) = match run {
+                Ok(r) => (Some(r.metrics), None),
+                Err(e) => (None, Some(e)),
             };
             ScenarioRun {
                 kind: s.kind,
                 values: s.values.clone(),
-                case_hash: c.canonical_hash(),
+                case_hash,
                 metrics,
                 error,
             }

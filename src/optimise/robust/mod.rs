@@ -16,7 +16,7 @@
 //! values and [`Robustness::scenario_cases`] expands a case into its scenario cases,
 //! nominal first. [`Spread`] summarises the scenarios' metrics.
 
-use super::{ConstraintSpec, Evaluator};
+use super::{case_hash_of, ConstraintSpec, Evaluator};
 use crate::case::{Budget, Case, FieldError, StudyPath};
 use crate::solver::{Metrics, RunResult};
 use serde::{Deserialize, Serialize};

@@ -5,8 +5,8 @@
 use super::problem::{Bounds, Problem, Score, Stop};
 use super::robust::{self, RobustObjective, Robustness, ScenarioRun, Spread};
 use super::{
-    search, BestDesign, ConstraintSpec, Evaluation, Evaluator, GradientOptions, Method,
-    NelderMeadOptions, Sense, Strategy, Study, StudyError, StudyHooks, StudyResult,
+    case_hash_of, search, BestDesign, ConstraintSpec, Evaluation, Evaluator, GradientOptions,
+    Method, NelderMeadOptions, Sense, Strategy, Study, StudyError, StudyHooks, StudyResult,
 };
 use crate::case::{Budget, Case, CaseError, FieldError, StudyPath, ValidationErrors};
 use crate::solver::{Metrics, RunResult};
@@ -229,8 +229,12 @@ impl Problem for CaseProblem<'_> {
                         self.assess_robust(r, design, runs)
                     }
                     (Ok(cases), None) => {
-                        let hash = cases.first().map(Case::canonical_hash).unwrap_or_default();
-                        self.assess(design, hash, next_run())
+                        let run = next_run();
+                        let hash = cases
+                            .first()
+                            .map(|case| case_hash_of(case, &run))
+                            .unwrap_or_default();
+                        self.assess(design, hash, run)
                     }
                     (Err(e), _) => self.assess(design, String::new(), Err(e)),
                 };

@@ -275,6 +275,22 @@ impl Study {
 
     /// [`Study::design_case`] against `budget`.
     pub fn design_case_with(&self, values: &[f64], budget: &Budget) -> Result<Case, String> {
+        let named = |case: Case| Case {
+            name: format!("{}-design", self.name),
+            ..case
+        };
+        // The variables set on the struct itself, when they are all plain numeric fields
+        // (the same case as through the JSON form below, without its round trip).
+        let changes = self
+            .variables
+            .iter()
+            .zip(values)
+            .map(|(v, &x)| (v.path.as_str(), x));
+        if let Some(design) = self.case.with_numbers_typed(changes, budget) {
+            return design
+                .map(named)
+                .map_err(|e| format!("invalid design: {e}"));
+        }
         let mut doc = serde_json::to_value(&self.case).map_err(|e| e.to_string())?;
         for (v, &x) in self.variables.iter().zip(values) {
             let pointer = format!("/{}", v.path.replace('.', "/"));
@@ -287,10 +303,7 @@ impl Study {
         }
         Case::from_value(doc, budget)
             .map_err(|e| format!("invalid design: {e}"))
-            .map(|mut case| {
-                case.name = format!("{}-design", self.name);
-                case
-            })
+            .map(named)
     }
 }
 

@@ -554,6 +554,35 @@ fn main() {
         wall / k as f64 * 1e6
     );
 
+    // A robust design's cases: the design's, then its scenarios' (the robust example's
+    // nominal point and four corners over RV2's delay and the supply pressure).
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-robust.json");
+    let text = std::fs::read_to_string(path).expect("examples/study-robust.json");
+    let robust = Study::from_json(&text, &Budget::default()).expect("valid study");
+    let tolerances = robust.robustness.clone().expect("a robust study");
+    let values: Vec<f64> = robust
+        .variables
+        .iter()
+        .map(|v| (v.lower + v.upper) / 2.0)
+        .collect();
+    let k = 2_000;
+    let mut scenarios = 0;
+    let (wall, cpu) = measure(|| {
+        for _ in 0..k {
+            let design = robust.design_case(black_box(&values)).expect("design");
+            let cases = tolerances
+                .scenario_cases(&design, &Budget::default())
+                .expect("scenarios");
+            scenarios = cases.len();
+            black_box(cases);
+        }
+    });
+    println!(
+        "per-design overheads: a robust design's {scenarios} scenario cases {:.1} µs CPU ({:.1} wall)",
+        cpu / k as f64 * 1e6,
+        wall / k as f64 * 1e6
+    );
+
     sweep_study(study);
 
     let processes = arg("--processes").unwrap_or(300);

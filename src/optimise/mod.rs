@@ -212,7 +212,7 @@ pub struct StudyResult {
 
 /// Runs cases for a study. Implementations may cache by canonical hash and run a batch in
 /// parallel; results come back in the order of `cases`, each result's `case_hash` its
-/// case's canonical hash (the study's evaluations take it from there: [`case_hash_of`]).
+/// case's canonical hash (a study's evaluations take their hash from there).
 pub trait Evaluator: Sync {
     fn evaluate(&self, cases: &[Case]) -> Vec<Result<RunResult, String>>;
 

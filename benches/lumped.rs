@@ -395,6 +395,27 @@ fn scenario_batches(reference: &Case, runs: usize) {
     }
 }
 
+/// `examples/NAME.json`, a study.
+fn example_study(name: &str) -> Study {
+    let path = format!("{}/examples/{name}.json", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("an example study");
+    Study::from_json(&text, &Budget::default()).expect("valid study")
+}
+
+/// What `f`, one design's work beside its solve, costs: `k` calls, per call.
+fn per_design(what: &str, k: usize, mut f: impl FnMut()) {
+    let (wall, cpu) = measure(|| {
+        for _ in 0..k {
+            f();
+        }
+    });
+    println!(
+        "per-design overheads: {what} {:.1} µs CPU ({:.1} wall)",
+        cpu / k as f64 * 1e6,
+        wall / k as f64 * 1e6
+    );
+}
+
 /// The sweep study of `--samples` (default 4000) on the local evaluator (`--threads`, 0 =
 /// one per core): its rate, and a digest of every evaluation (the JSON of the study's
 /// evaluations through SHA-256), so two builds can be checked to give the same answers.
@@ -456,9 +477,7 @@ fn main() {
     let runs = arg("--runs").unwrap_or(3000);
     if std::env::args().any(|a| a == "--sweep") {
         // `--sweep`: the sweep study alone (its rate and its evaluations' digest).
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-sweep.json");
-        let text = std::fs::read_to_string(path).expect("examples/study-sweep.json");
-        sweep_study(Study::from_json(&text, &Budget::default()).expect("valid study"));
+        sweep_study(example_study("study-sweep"));
         return;
     }
     if std::env::args().any(|a| a == "--profile") {
@@ -527,60 +546,39 @@ fn main() {
         wall / k as f64 * 1e6
     );
 
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-sweep.json");
-    let text = std::fs::read_to_string(path).expect("examples/study-sweep.json");
-    let study = Study::from_json(&text, &Budget::default()).expect("valid study");
-    let k = 20_000;
-    let (wall, cpu) = measure(|| {
-        for _ in 0..k {
-            black_box(black_box(&case).canonical_hash());
-        }
+    let study = example_study("study-sweep");
+    per_design("Case::canonical_hash", 20_000, || {
+        black_box(black_box(&case).canonical_hash());
     });
-    println!(
-        "per-design overheads: Case::canonical_hash {:.1} µs CPU ({:.1} wall)",
-        cpu / k as f64 * 1e6,
-        wall / k as f64 * 1e6
-    );
-    let k = 5_000;
     let values = [0.72, 0.03, 0.06];
-    let (wall, cpu) = measure(|| {
-        for _ in 0..k {
-            black_box(study.design_case(black_box(&values)).expect("design"));
-        }
+    per_design("Study::design_case", 5_000, || {
+        black_box(study.design_case(black_box(&values)).expect("design"));
     });
-    println!(
-        "per-design overheads: Study::design_case {:.1} µs CPU ({:.1} wall)",
-        cpu / k as f64 * 1e6,
-        wall / k as f64 * 1e6
-    );
 
     // A robust design's cases: the design's, then its scenarios' (the robust example's
     // nominal point and four corners over RV2's delay and the supply pressure).
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/study-robust.json");
-    let text = std::fs::read_to_string(path).expect("examples/study-robust.json");
-    let robust = Study::from_json(&text, &Budget::default()).expect("valid study");
+    let robust = example_study("study-robust");
     let tolerances = robust.robustness.clone().expect("a robust study");
     let values: Vec<f64> = robust
         .variables
         .iter()
         .map(|v| (v.lower + v.upper) / 2.0)
         .collect();
-    let k = 2_000;
-    let mut scenarios = 0;
-    let (wall, cpu) = measure(|| {
-        for _ in 0..k {
-            let design = robust.design_case(black_box(&values)).expect("design");
-            let cases = tolerances
-                .scenario_cases(&design, &Budget::default())
-                .expect("scenarios");
-            scenarios = cases.len();
-            black_box(cases);
-        }
-    });
-    println!(
-        "per-design overheads: a robust design's {scenarios} scenario cases {:.1} µs CPU ({:.1} wall)",
-        cpu / k as f64 * 1e6,
-        wall / k as f64 * 1e6
+    let scenario_cases = || {
+        let design = robust.design_case(black_box(&values)).expect("design");
+        tolerances
+            .scenario_cases(&design, &Budget::default())
+            .expect("scenarios")
+    };
+    per_design(
+        &format!(
+            "a robust design's {} scenario cases",
+            scenario_cases().len()
+        ),
+        2_000,
+        || {
+            black_box(scenario_cases());
+        },
     );
 
     sweep_study(study);

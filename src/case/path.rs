@@ -42,6 +42,18 @@ fn pointer(path: &str) -> String {
     })
 }
 
+/// The error of setting `path` to `value` when the case it gives is invalid.
+fn invalid_case(path: &str, value: f64, e: CaseError) -> PathError {
+    PathError::Invalid {
+        path: path.into(),
+        value,
+        reason: match e {
+            CaseError::Syntax(s) => s,
+            CaseError::Invalid(errs) => errs.to_string(),
+        },
+    }
+}
+
 /// A numeric field of a case, in place: a number, or an optional number (null while
 /// unset).
 enum Slot<'a> {
@@ -187,21 +199,11 @@ impl Case {
     /// A copy of the case with the numeric field at `path` set to `value`, validated
     /// against `budget`.
     pub fn with_number(&self, path: &str, value: f64, budget: &Budget) -> Result<Case, PathError> {
-        let invalid = |reason: String| PathError::Invalid {
-            path: path.into(),
-            value,
-            reason,
-        };
-        let mut case = self.clone();
-        if !case.set_typed(path, value) {
-            return self.with_number_json(path, value, budget);
+        match self.with_numbers_typed([(path, value)], budget) {
+            Some(case) => case.map_err(|e| invalid_case(path, value, e)),
+            // Not a typed path, or not a finite value: the JSON form says which error.
+            None => self.with_number_json(path, value, budget),
         }
-        if !value.is_finite() {
-            return Err(invalid("not a finite number".into()));
-        }
-        case.fill_defaults();
-        case.validate(budget).map_err(|e| invalid(e.to_string()))?;
-        Ok(case)
     }
 
     /// A copy with every `(path, value)` set, then defaults filled and validated once:
@@ -252,14 +254,7 @@ impl Case {
                 value,
                 reason: "not a finite number".into(),
             })?;
-        Case::from_value(doc, budget).map_err(|e| PathError::Invalid {
-            path: path.into(),
-            value,
-            reason: match e {
-                CaseError::Syntax(s) => s,
-                CaseError::Invalid(errs) => errs.to_string(),
-            },
-        })
+        Case::from_value(doc, budget).map_err(|e| invalid_case(path, value, e))
     }
 }
 

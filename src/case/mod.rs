@@ -8,7 +8,7 @@ mod path;
 mod run_budget;
 mod validate;
 
-pub use path::{PathError, StudyPath};
+pub use path::{PathError, SetError, StudyPath};
 pub use run_budget::{RunBudget, FRAME_CELL_BYTES, SERIES_ROW_BYTES};
 pub use validate::{check_name_length, Budget, FieldError, ValidationErrors, MAX_NAME_CHARS};
 

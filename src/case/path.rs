@@ -199,16 +199,24 @@ impl Case {
     /// A copy of the case with the numeric field at `path` set to `value`, validated
     /// against `budget`.
     pub fn with_number(&self, path: &str, value: f64, budget: &Budget) -> Result<Case, PathError> {
-        match self.with_numbers_typed([(path, value)], budget) {
-            Some(case) => case.map_err(|e| invalid_case(path, value, e)),
-            // Not a typed path, or not a finite value: the JSON form says which error.
-            None => self.with_number_json(path, value, budget),
+        self.with_numbers(&[(path, value)], budget)
+            .map_err(|e| e.for_one(path, value))
+    }
+
+    /// A copy with every `(path, value)` set, then defaults filled and the case validated
+    /// once against `budget`: a design's variables or a scenario's parameters, of which
+    /// only the whole set need give a valid case (a braking length and RV2's re-open
+    /// length below it may move together past each other's old value).
+    pub fn with_numbers(&self, changes: &[(&str, f64)], budget: &Budget) -> Result<Case, SetError> {
+        match self.with_numbers_typed(changes.iter().copied(), budget) {
+            Some(case) => case.map_err(SetError::Invalid),
+            // Not all typed paths, or a value not finite: the JSON form says which error.
+            None => self.with_numbers_json(changes, budget),
         }
     }
 
-    /// A copy with every `(path, value)` set, then defaults filled and validated once:
-    /// `None` when a path is not a typed numeric field or a value is not finite (the
-    /// caller's JSON form then says what is wrong).
+    /// [`Case::with_numbers`] on the struct's own fields: `None` when a path is not a
+    /// typed numeric field or a value is not finite.
     pub(crate) fn with_numbers_typed<'p>(
         &self,
         changes: impl IntoIterator<Item = (&'p str, f64)>,
@@ -239,22 +247,53 @@ impl Case {
         true
     }
 
-    fn with_number_json(&self, path: &str, value: f64, budget: &Budget) -> Result<Case, PathError> {
-        let mut doc = serde_json::to_value(self).map_err(|_| PathError::Unknown(path.into()))?;
-        let slot = doc
-            .pointer_mut(&pointer(path))
-            .ok_or_else(|| PathError::Unknown(path.into()))?;
-        if !(slot.is_number() || slot.is_null()) {
-            return Err(PathError::NotNumeric(path.into()));
+    /// [`Case::with_numbers`] through the JSON form, the definition of a path.
+    fn with_numbers_json(
+        &self,
+        changes: &[(&str, f64)],
+        budget: &Budget,
+    ) -> Result<Case, SetError> {
+        let unknown = |path: &str| SetError::Path(PathError::Unknown(path.into()));
+        let mut doc = serde_json::to_value(self).map_err(|_| unknown(""))?;
+        for &(path, value) in changes {
+            let slot = doc
+                .pointer_mut(&pointer(path))
+                .ok_or_else(|| unknown(path))?;
+            if !(slot.is_number() || slot.is_null()) {
+                return Err(SetError::Path(PathError::NotNumeric(path.into())));
+            }
+            *slot = serde_json::Number::from_f64(value)
+                .map(serde_json::Value::Number)
+                .ok_or_else(|| {
+                    SetError::Path(PathError::Invalid {
+                        path: path.into(),
+                        value,
+                        reason: "not a finite number".into(),
+                    })
+                })?;
         }
-        *slot = serde_json::Number::from_f64(value)
-            .map(serde_json::Value::Number)
-            .ok_or_else(|| PathError::Invalid {
-                path: path.into(),
-                value,
-                reason: "not a finite number".into(),
-            })?;
-        Case::from_value(doc, budget).map_err(|e| invalid_case(path, value, e))
+        Case::from_value(doc, budget).map_err(SetError::Invalid)
+    }
+}
+
+/// Why [`Case::with_numbers`] gave no case.
+#[derive(Debug, thiserror::Error)]
+pub enum SetError {
+    /// A path names no numeric field, or a value is not a finite number.
+    #[error(transparent)]
+    Path(PathError),
+    /// Every field was set, and the case they give is invalid.
+    #[error("{0}")]
+    Invalid(CaseError),
+}
+
+impl SetError {
+    /// The error of setting the one field `path` to `value`.
+    fn for_one(self, path: &str, value: f64) -> PathError {
+        match self {
+            SetError::Path(e) => e,
+            SetError::Invalid(e) => invalid_case(path, value, e),
+        }
     }
 }
 
@@ -372,7 +411,9 @@ mod tests {
                 let x = read.clone().unwrap_or(1.0);
                 for value in [x * 1.1 + 1e-3, -x - 1.0, 0.0, 1e30, f64::NAN, f64::INFINITY] {
                     let typed = case.with_number(path, value, &budget);
-                    let json = case.with_number_json(path, value, &budget);
+                    let json = case
+                        .with_numbers_json(&[(path, value)], &budget)
+                        .map_err(|e| e.for_one(path, value));
                     match (&typed, &json) {
                         (Ok(a), Ok(b)) => {
                             assert_eq!(a, b, "{path} = {value}");
@@ -415,6 +456,14 @@ mod tests {
                     (Ok(a), Ok(b)) => assert_eq!(a, b),
                     (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
                     _ => panic!("{values:?}: {typed:?} against {json:?}"),
+                }
+                // The JSON form of the set, validated once, is the same case or error.
+                let changes: Vec<(&str, f64)> = paths.iter().copied().zip(values).collect();
+                let set = case.with_numbers_json(&changes, &budget);
+                match (&typed, &set) {
+                    (Ok(a), Ok(b)) => assert_eq!(a, b),
+                    (Err(a), Err(SetError::Invalid(b))) => assert_eq!(a.to_string(), b.to_string()),
+                    _ => panic!("{values:?}: {typed:?} against {set:?}"),
                 }
             }
             assert!(case

@@ -17,7 +17,7 @@
 //! nominal first. [`Spread`] summarises the scenarios' metrics.
 
 use super::{case_hash_of, ConstraintSpec, Evaluator};
-use crate::case::{Budget, Case, FieldError, StudyPath};
+use crate::case::{Budget, Case, FieldError, SetError, StudyPath};
 use crate::solver::{Metrics, RunResult};
 use serde::{Deserialize, Serialize};
 
@@ -216,14 +216,25 @@ impl Robustness {
         if scenario.kind == ScenarioKind::Nominal {
             return Ok(case.clone());
         }
-        let mut out = case.clone();
-        for (p, &x) in self.parameters.iter().zip(&scenario.values) {
-            out = out
-                .with_number(&p.path, x, budget)
-                .map_err(|e| e.to_string())?;
-        }
-        out.name = case.name.clone();
-        Ok(out)
+        // Every parameter set, then the case validated once: only the scenario as a
+        // whole need be a valid case.
+        let changes: Vec<(&str, f64)> = self
+            .parameters
+            .iter()
+            .zip(&scenario.values)
+            .map(|(p, &x)| (p.path.as_str(), x))
+            .collect();
+        case.with_numbers(&changes, budget).map_err(|e| match e {
+            SetError::Invalid(e) => {
+                let values: Vec<String> =
+                    changes.iter().map(|(p, x)| format!("{p} = {x}")).collect();
+                format!(
+                    "the scenario {} gives an invalid case: {e}",
+                    values.join(", ")
+                )
+            }
+            e => e.to_string(),
+        })
     }
 
     /// The same block with every range scaled about `nominal` by `factor` (the price
@@ -377,6 +388,60 @@ mod tests {
             .collect();
         assert_eq!(r.scenarios(&[0.5; 5]).len(), 11);
         assert_eq!(r.scenario_count(), 11);
+    }
+
+    /// A scenario is its values, not a sequence of edits: the braking length and RV2's
+    /// re-open length below it may both move past the other's old value, though the case
+    /// half-way (the braking length set, the re-open length not yet) is invalid.
+    #[test]
+    fn a_scenario_is_validated_as_a_whole() {
+        let mut case = Case::reference();
+        case.control.braking_length = 1.0;
+        case.control.rv2_reopen = crate::case::Rv2Reopen::Position {
+            braking_length: 0.8,
+        };
+        let r = block(serde_json::json!({
+            "parameters": [
+                {"path": "control.braking_length", "lower": 0.7, "upper": 1.3},
+                {"path": "control.rv2_reopen.braking_length", "lower": 0.5, "upper": 1.1}
+            ]
+        }))
+        .unwrap();
+        let budget = Budget::default();
+        let low = Scenario {
+            kind: ScenarioKind::Corner,
+            values: vec![0.7, 0.5],
+        };
+        // Half-way, the case is invalid (0.8 is not below 0.7) ...
+        assert!(case
+            .with_number("control.braking_length", 0.7, &budget)
+            .is_err());
+        // ... and the scenario's case is the case with both values.
+        let moved = r.apply(&case, &low, &budget).unwrap();
+        assert_eq!(moved.control.braking_length, 0.7);
+        assert_eq!(
+            moved.control.rv2_reopen,
+            crate::case::Rv2Reopen::Position {
+                braking_length: 0.5
+            }
+        );
+        let mut expected = case.clone();
+        expected.control.braking_length = 0.7;
+        expected.control.rv2_reopen = crate::case::Rv2Reopen::Position {
+            braking_length: 0.5,
+        };
+        assert_eq!(moved.canonical_hash(), expected.canonical_hash());
+        // A scenario whose whole is invalid names its values and the field.
+        let crossed = Scenario {
+            kind: ScenarioKind::Corner,
+            values: vec![0.7, 1.1],
+        };
+        let e = r.apply(&case, &crossed, &budget).unwrap_err();
+        assert!(
+            e.contains("control.braking_length = 0.7, control.rv2_reopen.braking_length = 1.1")
+                && e.contains("must be below control.braking_length = 0.7"),
+            "{e}"
+        );
     }
 
     #[test]

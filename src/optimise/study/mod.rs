@@ -8,7 +8,7 @@ use super::{
     case_hash_of, search, BestDesign, ConstraintSpec, Evaluation, Evaluator, GradientOptions,
     Method, NelderMeadOptions, Sense, Strategy, Study, StudyError, StudyHooks, StudyResult,
 };
-use crate::case::{Budget, Case, CaseError, FieldError, StudyPath, ValidationErrors};
+use crate::case::{Budget, Case, CaseError, FieldError, SetError, StudyPath, ValidationErrors};
 use crate::solver::{Metrics, RunResult};
 use std::sync::Mutex;
 

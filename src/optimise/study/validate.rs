@@ -279,31 +279,17 @@ impl Study {
             name: format!("{}-design", self.name),
             ..case
         };
-        // The variables set on the struct itself, when they are all plain numeric fields
-        // (the same case as through the JSON form below, without its round trip).
-        let changes = self
+        let changes: Vec<(&str, f64)> = self
             .variables
             .iter()
             .zip(values)
-            .map(|(v, &x)| (v.path.as_str(), x));
-        if let Some(design) = self.case.with_numbers_typed(changes, budget) {
-            return design
-                .map(named)
-                .map_err(|e| format!("invalid design: {e}"));
+            .map(|(v, &x)| (v.path.as_str(), x))
+            .collect();
+        match self.case.with_numbers(&changes, budget) {
+            Ok(case) => Ok(named(case)),
+            Err(SetError::Invalid(e)) => Err(format!("invalid design: {e}")),
+            Err(e) => Err(e.to_string()),
         }
-        let mut doc = serde_json::to_value(&self.case).map_err(|e| e.to_string())?;
-        for (v, &x) in self.variables.iter().zip(values) {
-            let pointer = format!("/{}", v.path.replace('.', "/"));
-            let slot = doc
-                .pointer_mut(&pointer)
-                .ok_or_else(|| format!("`{}` is not a field of the case", v.path))?;
-            *slot = serde_json::Number::from_f64(x)
-                .map(serde_json::Value::Number)
-                .ok_or_else(|| format!("{} = {x} is not a finite number", v.path))?;
-        }
-        Case::from_value(doc, budget)
-            .map_err(|e| format!("invalid design: {e}"))
-            .map(named)
     }
 }
 

@@ -1,5 +1,5 @@
-//! The batch commands: `catapult run` (one case) and `catapult optimise` (a study
-//! without a server).
+//! The batch commands: `catapult run` (one case, or many in one process) and `catapult
+//! optimise` (a study without a server).
 
 use super::error::{CliError, CliResult};
 use super::input::{valid_case, valid_study};
@@ -7,16 +7,23 @@ use super::progress::StudyProgress;
 use anyhow::Context;
 use catapult::case::Fidelity;
 use catapult::optimise::{run_study, LocalEvaluator, StudyError, StudyHooks};
-use catapult::solver::batch::{run_with, Workspace};
-use catapult::solver::{RunHooks, RunOutput};
+use catapult::solver::batch::{run_all, run_with, Workspace};
+use catapult::solver::{RunHooks, RunOutput, RunResult};
 use clap::Args;
-use std::path::PathBuf;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 
 // The arguments of `catapult run` (documented on `Command::Run`).
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// Case document (JSON); `-` reads stdin.
-    pub case: PathBuf,
+    /// Case documents (JSON); `-` reads stdin. With more than one, the cases run in this
+    /// one process on every core (`--threads`), and each prints one JSON line in the
+    /// order given: `{"file", "result"}`, or `{"file", "error"}` for a case that is
+    /// invalid or whose run failed; the exit status is then 2 if a case was invalid, 1 if
+    /// a run failed.
+    #[arg(required = true, num_args = 1..)]
+    pub cases: Vec<PathBuf>,
     /// Override `solver.fidelity`.
     #[arg(long)]
     pub fidelity: Option<Fidelity>,
@@ -30,6 +37,9 @@ pub struct RunArgs {
     /// every scenario is run and judged against the case's limits; prints the check.
     #[arg(long, conflicts_with_all = ["series", "frames"])]
     pub robustness: Option<PathBuf>,
+    /// Solver threads for several cases (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
 }
 
 // The arguments of `catapult optimise`.
@@ -46,11 +56,15 @@ pub struct OptimiseArgs {
 }
 
 /// `catapult run CASE`: the result JSON on stdout, the series and the frames to files.
+/// `catapult run CASE CASE…`: [`run_many`].
 pub fn run(args: RunArgs) -> CliResult {
+    let [path] = args.cases.as_slice() else {
+        return run_many(&args);
+    };
     if let Some(robustness) = &args.robustness {
-        return super::studies::check_robustness(&args.case, args.fidelity, robustness);
+        return super::studies::check_robustness(path, args.fidelity, robustness);
     }
-    let case = valid_case(&args.case, args.fidelity)?;
+    let case = valid_case(path, args.fidelity)?;
     // A single run: the field model may split its sweeps across two threads.
     let hooks = RunHooks {
         parallel: true,
@@ -82,6 +96,102 @@ pub fn run(args: RunArgs) -> CliResult {
     }
     println!("{}", serde_json::to_string_pretty(&output.result)?);
     Ok(())
+}
+
+/// Cases loaded, validated and run at a time by [`run_many`]: their lines are printed as
+/// each chunk ends, so memory stays bounded whatever the number of cases.
+const CHUNK: usize = 256;
+
+/// One line of [`run_many`]'s output.
+#[derive(Serialize)]
+struct Line<'a> {
+    file: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    result: Option<&'a RunResult>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
+}
+
+/// `catapult run CASE CASE…`: every case in this process, metrics only, through the
+/// batch entry point (one workspace per solver thread, each launch run once), one JSON
+/// line per case in the order given. A bad case or a failed run is its own line and
+/// does not stop the others.
+fn run_many(args: &RunArgs) -> CliResult {
+    let n = args.cases.len();
+    for (flag, given) in [
+        ("--series", args.series.is_some()),
+        ("--frames", args.frames.is_some()),
+        ("--robustness", args.robustness.is_some()),
+    ] {
+        if given {
+            return Err(CliError::Invalid(format!(
+                "{flag} takes one case; {n} were given"
+            )));
+        }
+    }
+    if args.cases.iter().filter(|p| p.as_os_str() == "-").count() > 1 {
+        return Err(CliError::Invalid(
+            "`-` (stdin) can be given once".to_string(),
+        ));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()
+        .context("starting the solver threads")?;
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    let (mut invalid, mut failed) = (0, 0);
+    for chunk in args.cases.chunks(CHUNK) {
+        let mut cases = Vec::with_capacity(chunk.len());
+        let loaded: Vec<Result<usize, String>> = chunk
+            .iter()
+            .map(|path| {
+                valid_case(path, args.fidelity).map(|case| {
+                    cases.push(case);
+                    cases.len() - 1
+                })
+            })
+            .map(|r| r.map_err(|e| e.to_string()))
+            .collect();
+        let results = pool.install(|| run_all(&cases));
+        for (path, loaded) in chunk.iter().zip(loaded) {
+            let line = match loaded {
+                Err(error) => {
+                    invalid += 1;
+                    failure(path, error)
+                }
+                Ok(i) => match &results[i] {
+                    Ok(result) => Line {
+                        file: path.display().to_string(),
+                        result: Some(result),
+                        error: None,
+                    },
+                    Err(e) => {
+                        failed += 1;
+                        failure(path, format!("run failed: {e}"))
+                    }
+                },
+            };
+            serde_json::to_writer(&mut out, &line)?;
+            out.write_all(b"\n").context("writing the results")?;
+        }
+        out.flush().context("writing the results")?;
+    }
+    let summary = format!("{n} cases: {invalid} invalid, {failed} failed");
+    if invalid > 0 {
+        Err(CliError::Invalid(summary))
+    } else if failed > 0 {
+        Err(CliError::Failed(summary))
+    } else {
+        Ok(())
+    }
+}
+
+fn failure(path: &Path, error: String) -> Line<'static> {
+    Line {
+        file: path.display().to_string(),
+        result: None,
+        error: Some(error),
+    }
 }
 
 /// `catapult optimise STUDY`: progress on stderr, the study result JSON on stdout.

@@ -143,6 +143,78 @@ fn bad_case_exits_non_zero_naming_every_field() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("malformed JSON"));
 }
 
+/// The result JSON without its wall time (the one field two runs of a case may differ in).
+fn without_wall_time(mut result: serde_json::Value) -> serde_json::Value {
+    result["stats"]
+        .as_object_mut()
+        .expect("stats")
+        .remove("wall_time_s");
+    result
+}
+
+/// `catapult run A B C`: the cases in one process, one JSON line each in the order given,
+/// each result the one a process of its own prints; a bad case is its own line naming
+/// its fields, the others still run, and the exit status says a case was invalid.
+#[test]
+fn several_cases_run_in_one_process_as_json_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.json");
+    let mut doc: serde_json::Value =
+        serde_json::from_str(catapult::case::REFERENCE_CASE_JSON).unwrap();
+    doc["valves"]["rv1"]["diameter"] = serde_json::json!(-0.03);
+    std::fs::write(&bad, doc.to_string()).unwrap();
+    let damper = format!(
+        "{}/examples/damper-issue-14.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let files = [reference_path(), bad.display().to_string(), damper.clone()];
+    let out = catapult()
+        .arg("run")
+        .args(&files)
+        .args(["--fidelity", "lumped", "--threads", "2"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "a case was invalid");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("3 cases: 1 invalid, 0 failed"), "{stderr}");
+    let lines: Vec<serde_json::Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    for (line, file) in lines.iter().zip(&files) {
+        assert_eq!(line["file"], file.as_str());
+    }
+    let error = lines[1]["error"].as_str().unwrap();
+    assert!(error.contains("valves.rv1.diameter"), "{error}");
+    assert!(lines[1].get("result").is_none());
+    for (line, file) in [(&lines[0], &files[0]), (&lines[2], &damper)] {
+        assert!(line.get("error").is_none(), "{line}");
+        let alone = catapult()
+            .args(["run", file, "--fidelity", "lumped"])
+            .output()
+            .unwrap();
+        assert_eq!(
+            without_wall_time(line["result"].clone()),
+            without_wall_time(result_of(alone)),
+            "{file}"
+        );
+    }
+    assert_eq!(lines[0]["result"]["fidelity"], "lumped");
+    assert_eq!(lines[2]["result"]["fidelity"], "lumped");
+
+    // The flags of one run's files take one case.
+    let out = catapult()
+        .args(["run", &files[0], &files[2], "--series"])
+        .arg(dir.path().join("s.csv"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--series takes one case"));
+    assert!(out.stdout.is_empty());
+}
+
 /// `converge --max-run-seconds` is each grid's wall-clock budget: 0 is refused naming the
 /// flag, and a budget shorter than the coarsest grid's run stops the study naming it.
 #[test]

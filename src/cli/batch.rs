@@ -150,7 +150,7 @@ fn run_many(args: &RunArgs) -> CliResult {
                     cases.len() - 1
                 })
             })
-            .map(|r| r.map_err(|e| e.to_string()))
+            .map(|r| r.map_err(with_causes))
             .collect();
         let results = pool.install(|| run_all(&cases));
         for (path, loaded) in chunk.iter().zip(loaded) {
@@ -183,6 +183,14 @@ fn run_many(args: &RunArgs) -> CliResult {
         Err(CliError::Failed(summary))
     } else {
         Ok(())
+    }
+}
+
+/// The error's message with its causes (a file that cannot be read: why).
+fn with_causes(e: CliError) -> String {
+    match e {
+        CliError::Other(e) => format!("{e:#}"),
+        e => e.to_string(),
     }
 }
 

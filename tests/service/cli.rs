@@ -213,6 +213,20 @@ fn several_cases_run_in_one_process_as_json_lines() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--series takes one case"));
     assert!(out.stdout.is_empty());
+
+    // A file that cannot be read is its line, with the reason.
+    let missing = dir.path().join("missing.json");
+    let out = catapult()
+        .arg("run")
+        .arg(&files[0])
+        .arg(&missing)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let last: serde_json::Value = serde_json::from_str(text.lines().nth(1).unwrap()).unwrap();
+    let error = last["error"].as_str().unwrap();
+    assert!(error.contains("No such file"), "{error}");
 }
 
 /// `converge --max-run-seconds` is each grid's wall-clock budget: 0 is refused naming the

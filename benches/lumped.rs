@@ -7,7 +7,8 @@
 //!   case (`Study::design_case`: a serde round trip and validation);
 //! - a sweep study (the example's Latin hypercube over three damper variables, 4000
 //!   samples by default) on the local evaluator, both cores;
-//! - `catapult run examples/reference.json` as whole processes, in a loop.
+//! - `catapult run examples/reference.json` as whole processes, in a loop; then as many
+//!   variants of it as processes, and as one `catapult run` of them all.
 //!
 //! `cargo bench --bench lumped [-- --runs N --samples N --processes N --threads N --rtol K
 //! --binary PATH]` (`--rtol K`: the in-process runs of the reference case at rtol 1e-K;
@@ -610,5 +611,64 @@ fn main() {
             wall.elapsed().as_secs_f64(),
             rusage_cpu(libc::RUSAGE_CHILDREN) - children,
         ),
+    );
+    several_cases(binary, processes);
+}
+
+/// `n` variants of the reference case (RV2's diameter 30 mm + 0.1 mm steps, so no two
+/// share a launch), run as `n` processes of `binary` and then as one `binary run` of
+/// them all.
+fn several_cases(binary: &str, n: usize) {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let files: Vec<std::path::PathBuf> = (0..n)
+        .map(|i| {
+            let mut case = Case::reference();
+            case.name = format!("variant-{i}");
+            case.valves.rv2.diameter = Some(0.03 + 1e-4 * i as f64);
+            let path = dir.path().join(format!("{i:05}.json"));
+            std::fs::write(&path, serde_json::to_vec(&case).expect("case JSON"))
+                .expect("writing a case");
+            path
+        })
+        .collect();
+    let timed = |what: &str, f: &mut dyn FnMut()| {
+        let (wall, children) = (Instant::now(), rusage_cpu(libc::RUSAGE_CHILDREN));
+        f();
+        report(
+            what,
+            n,
+            "runs",
+            (
+                wall.elapsed().as_secs_f64(),
+                rusage_cpu(libc::RUSAGE_CHILDREN) - children,
+            ),
+        );
+    };
+    timed(
+        &format!("{n} variants of the reference case as {n} processes"),
+        &mut || {
+            for file in &files {
+                let status = Command::new(binary)
+                    .arg("run")
+                    .arg(file)
+                    .stdout(Stdio::null())
+                    .status()
+                    .expect("spawn catapult");
+                assert!(status.success());
+            }
+        },
+    );
+    timed(
+        &format!("the same {n} variants as one `catapult run` of them all (2 threads)"),
+        &mut || {
+            let status = Command::new(binary)
+                .arg("run")
+                .args(&files)
+                .args(["--threads", "2"])
+                .stdout(Stdio::null())
+                .status()
+                .expect("spawn catapult");
+            assert!(status.success());
+        },
     );
 }

@@ -20,8 +20,8 @@ pub struct RunArgs {
     /// Case documents (JSON); `-` reads stdin. With more than one, the cases run in this
     /// one process on every core (`--threads`), and each prints one JSON line in the
     /// order given: `{"file", "result"}`, or `{"file", "error"}` for a case that is
-    /// invalid or whose run failed; the exit status is then 2 if a case was invalid, 1 if
-    /// a run failed.
+    /// invalid, cannot be read or whose run failed; the exit status is then 2 if a case
+    /// was invalid, else 1.
     #[arg(required = true, num_args = 1..)]
     pub cases: Vec<PathBuf>,
     /// Override `solver.fidelity`.
@@ -142,7 +142,7 @@ fn run_many(args: &RunArgs) -> CliResult {
     let (mut invalid, mut failed) = (0, 0);
     for chunk in args.cases.chunks(CHUNK) {
         let mut cases = Vec::with_capacity(chunk.len());
-        let loaded: Vec<Result<usize, String>> = chunk
+        let loaded: Vec<Result<usize, CliError>> = chunk
             .iter()
             .map(|path| {
                 valid_case(path, args.fidelity).map(|case| {
@@ -150,14 +150,18 @@ fn run_many(args: &RunArgs) -> CliResult {
                     cases.len() - 1
                 })
             })
-            .map(|r| r.map_err(with_causes))
             .collect();
         let results = pool.install(|| run_all(&cases));
         for (path, loaded) in chunk.iter().zip(loaded) {
             let line = match loaded {
+                // Bad input (exit status 2), or a file that cannot be read (1), as for
+                // one case.
                 Err(error) => {
-                    invalid += 1;
-                    failure(path, error)
+                    match error {
+                        CliError::Invalid(_) => invalid += 1,
+                        _ => failed += 1,
+                    }
+                    failure(path, with_causes(error))
                 }
                 Ok(i) => match &results[i] {
                     Ok(result) => Line {

@@ -214,7 +214,8 @@ fn several_cases_run_in_one_process_as_json_lines() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--series takes one case"));
     assert!(out.stdout.is_empty());
 
-    // A file that cannot be read is its line, with the reason.
+    // A file that cannot be read is its line, with the reason; the exit status is 1, as
+    // for one such file.
     let missing = dir.path().join("missing.json");
     let out = catapult()
         .arg("run")
@@ -222,7 +223,9 @@ fn several_cases_run_in_one_process_as_json_lines() {
         .arg(&missing)
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("2 cases: 0 invalid, 1 failed"), "{stderr}");
     let text = String::from_utf8(out.stdout).unwrap();
     let last: serde_json::Value = serde_json::from_str(text.lines().nth(1).unwrap()).unwrap();
     let error = last["error"].as_str().unwrap();

@@ -594,25 +594,42 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .map_or(env!("CARGO_BIN_EXE_catapult"), String::as_str);
     let reference = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/reference.json");
-    let (wall, children) = (Instant::now(), rusage_cpu(libc::RUSAGE_CHILDREN));
-    for _ in 0..processes {
-        let status = Command::new(binary)
-            .args(["run", reference])
-            .stdout(Stdio::null())
-            .status()
-            .expect("spawn catapult");
-        assert!(status.success());
-    }
-    report(
+    processes_timed(
         &format!("`{binary} run examples/reference.json` as whole processes (CPU of the children)"),
         processes,
+        || {
+            for _ in 0..processes {
+                catapult_run(binary, &[reference]);
+            }
+        },
+    );
+    several_cases(binary, processes);
+}
+
+/// Report `f`'s `n` runs of `catapult` processes: wall time and the children's CPU.
+fn processes_timed(what: &str, n: usize, f: impl FnOnce()) {
+    let (wall, children) = (Instant::now(), rusage_cpu(libc::RUSAGE_CHILDREN));
+    f();
+    report(
+        what,
+        n,
         "runs",
         (
             wall.elapsed().as_secs_f64(),
             rusage_cpu(libc::RUSAGE_CHILDREN) - children,
         ),
     );
-    several_cases(binary, processes);
+}
+
+/// One `binary run ARGS…` process, its output discarded; it must succeed.
+fn catapult_run<S: AsRef<std::ffi::OsStr>>(binary: &str, args: &[S]) {
+    let status = Command::new(binary)
+        .arg("run")
+        .args(args)
+        .stdout(Stdio::null())
+        .status()
+        .expect("spawn catapult");
+    assert!(status.success());
 }
 
 /// `n` variants of the reference case (RV2's diameter 30 mm + 0.1 mm steps, so no two
@@ -620,7 +637,7 @@ fn main() {
 /// them all.
 fn several_cases(binary: &str, n: usize) {
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let files: Vec<std::path::PathBuf> = (0..n)
+    let files: Vec<std::ffi::OsString> = (0..n)
         .map(|i| {
             let mut case = Case::reference();
             case.name = format!("variant-{i}");
@@ -628,47 +645,23 @@ fn several_cases(binary: &str, n: usize) {
             let path = dir.path().join(format!("{i:05}.json"));
             std::fs::write(&path, serde_json::to_vec(&case).expect("case JSON"))
                 .expect("writing a case");
-            path
+            path.into_os_string()
         })
         .collect();
-    let timed = |what: &str, f: &mut dyn FnMut()| {
-        let (wall, children) = (Instant::now(), rusage_cpu(libc::RUSAGE_CHILDREN));
-        f();
-        report(
-            what,
-            n,
-            "runs",
-            (
-                wall.elapsed().as_secs_f64(),
-                rusage_cpu(libc::RUSAGE_CHILDREN) - children,
-            ),
-        );
-    };
-    timed(
+    processes_timed(
         &format!("{n} variants of the reference case as {n} processes"),
-        &mut || {
+        n,
+        || {
             for file in &files {
-                let status = Command::new(binary)
-                    .arg("run")
-                    .arg(file)
-                    .stdout(Stdio::null())
-                    .status()
-                    .expect("spawn catapult");
-                assert!(status.success());
+                catapult_run(binary, std::slice::from_ref(file));
             }
         },
     );
-    timed(
+    let mut all = files.clone();
+    all.extend(["--threads".into(), "2".into()]);
+    processes_timed(
         &format!("the same {n} variants as one `catapult run` of them all (2 threads)"),
-        &mut || {
-            let status = Command::new(binary)
-                .arg("run")
-                .args(&files)
-                .args(["--threads", "2"])
-                .stdout(Stdio::null())
-                .status()
-                .expect("spawn catapult");
-            assert!(status.success());
-        },
+        n,
+        || catapult_run(binary, &all),
     );
 }

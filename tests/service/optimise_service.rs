@@ -97,6 +97,23 @@ async fn robustness_errors_are_422_naming_the_field() {
         vec!["robustness.scenarios.lhs", "constraints[0].metric"],
         "{body}"
     );
+    // Each end valid alone, one corner not (braking at 0.75 m with RV2 re-opening 0.9 m
+    // before the end): refused when submitted, naming that scenario.
+    let mut case = reference();
+    case["control"]["braking_length"] = json!(1.0);
+    case["control"]["rv2_reopen"] = json!({"trigger": "position", "braking_length": 0.7});
+    let crossed = json!({"case": case, "robustness": {"parameters": [
+        {"path": "control.braking_length", "lower": 0.75, "upper": 1.3},
+        {"path": "control.rv2_reopen.braking_length", "lower": 0.5, "upper": 0.9}
+    ]}});
+    let (code, body) = server.post_json("/api/v1/robustness", &crossed).await;
+    assert_eq!(code, 422, "{body}");
+    assert_eq!(error_paths(&body), vec!["robustness.parameters"], "{body}");
+    assert!(
+        body.to_string()
+            .contains("control.braking_length = 0.75, control.rv2_reopen.braking_length = 0.9"),
+        "{body}"
+    );
     server.stop().await;
 }
 

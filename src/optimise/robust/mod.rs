@@ -444,6 +444,68 @@ mod tests {
         );
     }
 
+    /// Each end valid on its own, one corner not: the block is refused when it is
+    /// submitted, naming that scenario, not design by design once the study runs.
+    #[test]
+    fn a_block_with_an_invalid_scenario_is_refused() {
+        let mut case = Case::reference();
+        case.control.braking_length = 1.0;
+        case.control.rv2_reopen = crate::case::Rv2Reopen::Position {
+            braking_length: 0.7,
+        };
+        let budget = Budget::default();
+        let mut r = block(serde_json::json!({
+            "parameters": [
+                {"path": "control.braking_length", "lower": 0.75, "upper": 1.3},
+                {"path": "control.rv2_reopen.braking_length", "lower": 0.5, "upper": 0.9}
+            ]
+        }))
+        .unwrap();
+        for (path, x) in [
+            ("control.braking_length", 0.75),
+            ("control.rv2_reopen.braking_length", 0.9),
+        ] {
+            assert!(case.with_number(path, x, &budget).is_ok(), "{path} = {x}");
+        }
+        let errors = r.validate("robustness", &case, &[], &budget);
+        assert_eq!(errors.len(), 1, "{errors:?}");
+        assert_eq!(errors[0].path, "robustness.parameters");
+        assert!(
+            errors[0]
+                .message
+                .contains("control.braking_length = 0.75, control.rv2_reopen.braking_length = 0.9"),
+            "{}",
+            errors[0].message
+        );
+        // Latin hypercube points are checked too (five parameters: no corners, and the
+        // crossing lies inside the box).
+        r.parameters[1].upper = 0.74;
+        assert!(r.validate("robustness", &case, &[], &budget).is_empty());
+        r.parameters[1].upper = 0.9;
+        r.parameters.extend(
+            [
+                "valves.rv1.delay",
+                "valves.supply.delay",
+                "valves.rv2.delay",
+            ]
+            .map(|path| Uncertain {
+                path: path.into(),
+                lower: 0.0135,
+                upper: 0.0165,
+            }),
+        );
+        r.scenarios = Scenarios::Lhs {
+            samples: 64,
+            seed: 3,
+        };
+        let errors = r.validate("robustness", &case, &[], &budget);
+        assert_eq!(errors.len(), 1, "{errors:?}");
+        assert!(
+            errors[0].message.contains("gives an invalid case"),
+            "{errors:?}"
+        );
+    }
+
     #[test]
     fn validation_names_each_offending_field() {
         let case = issue_case();

@@ -1,5 +1,6 @@
 //! Checking a `robustness` block against its case: every offending field named by its
-//! path (`robustness.parameters[1].upper`).
+//! path (`robustness.parameters[1].upper`), then every scenario the block runs on the case
+//! checked as a whole (`robustness.parameters`, naming the scenario's values).
 
 use super::*;
 
@@ -85,6 +86,24 @@ impl Robustness {
                 format!("must be in [1, {MAX_LHS_SCENARIOS}], got {samples}"),
             ),
             _ => {}
+        }
+        // Each range end was valid on its own; the scenarios the block runs must be valid
+        // as wholes too (two ends that are each valid may not be together: a braking length
+        // at its lower end and RV2's re-open length at its upper). The first invalid
+        // scenario is named, with its values and the case field it breaks.
+        if errors.is_empty() {
+            if let Ok(nominal) = self.nominal(case) {
+                if let Some(e) = self
+                    .scenarios(&nominal)
+                    .iter()
+                    .find_map(|s| self.apply(case, s, budget).err())
+                {
+                    errors.push(FieldError {
+                        path: format!("{prefix}.parameters"),
+                        message: e,
+                    });
+                }
+            }
         }
         errors
     }

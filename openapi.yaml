@@ -813,6 +813,17 @@ components:
               lower: { type: number }
               upper: { type: number }
               initial: { type: [number, "null"] }
+              values:
+                type: array
+                minItems: 1
+                maxItems: 256
+                items: { type: number }
+                description: >-
+                  Catalogue values (a valve maker's diameters), strictly ascending, inside
+                  [lower, upper]; at most 4 variables have them. The search runs over the
+                  whole range with half of max_evaluations, then the other variables are
+                  tuned for each combination of the catalogue values bracketing its best;
+                  the study's best takes catalogue values.
         objective:
           type: object
           additionalProperties: false
@@ -1205,4 +1216,11 @@ components:
             - { $ref: "#/components/schemas/Evaluation" }
             - { type: "null" }
         message: { type: string }
+        off_catalogue:
+          oneOf:
+            - { $ref: "#/components/schemas/Evaluation" }
+            - { type: "null" }
+          description: >-
+            With catalogue variables: the search's own best design, off the catalogue
+            values (the best design's values bracket it).
         solver_runs: { type: integer, minimum: 0, description: "Cases solved for this run of the study (result-cache misses)." }

@@ -65,7 +65,8 @@ impl<'a> StudyProgress<'a> {
     pub fn evaluated(&self, e: &Evaluation) {
         let bar = &self.bar;
         bar.inc(1);
-        if let Some(v) = self.best.improve(e) {
+        let counts = self.study.on_catalogue(&e.variables);
+        if let Some(v) = counts.then(|| self.best.improve(e)).flatten() {
             bar.set_message(format!(
                 "best feasible {} = {v:.4}",
                 self.study.objective.metric

@@ -53,6 +53,12 @@ pub struct Variable {
     /// Start value; defaults to the case's own value.
     #[serde(default)]
     pub initial: Option<f64>,
+    /// The values a built design can take (a valve catalogue's diameters), ascending,
+    /// inside `[lower, upper]`. The search runs over the whole range; the study then
+    /// takes the catalogue values that bracket its best design and tunes the other
+    /// variables for each combination of them (`study::catalog`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub values: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -208,6 +214,10 @@ pub struct StudyResult {
     /// recomputes nothing it has.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solver_runs: Option<usize>,
+    /// With catalogue variables: the search's own best design, off the catalogue (what
+    /// the catalogue costs is the difference between it and `best`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub off_catalogue: Option<Evaluation>,
 }
 
 /// Runs cases for a study. Implementations may cache by canonical hash and run a batch in

@@ -385,6 +385,8 @@ struct StudyProgress {
     max_evaluations: usize,
     done: AtomicUsize,
     best: Mutex<Option<Evaluation>>,
+    /// The study itself: only a design on its catalogue values can be its best.
+    study: Study,
     runtime: Handle,
 }
 
@@ -434,7 +436,8 @@ impl StudyProgress {
     }
 
     fn improve_best(&self, evaluation: &Evaluation) -> bool {
-        let Some(objective) = evaluation.objective.filter(|_| evaluation.feasible) else {
+        let counts = evaluation.feasible && self.study.on_catalogue(&evaluation.variables);
+        let Some(objective) = evaluation.objective.filter(|_| counts) else {
             return false;
         };
         let Ok(mut best) = self.best.lock() else {
@@ -525,6 +528,7 @@ async fn run(state: &Arc<ServiceState>, job: ClaimedJob) {
         max_evaluations: study.max_evaluations,
         done: AtomicUsize::new(0),
         best: Mutex::new(None),
+        study: study.clone(),
         runtime: Handle::current(),
     });
     progress.announce(JobStatus::Running);

@@ -320,6 +320,7 @@ fn a_design_that_never_launches_is_never_feasible() {
         lower: 1e-5,
         upper: 0.05,
         initial: None,
+        values: None,
     }];
     study.objective = catapult::optimise::Objective {
         metric: "air_used".into(),

@@ -2,7 +2,7 @@
 //! reference case, the cache and restart, failures, verification, cancel, and the study
 //! document's field errors.
 
-use catapult::case::Case;
+use catapult::case::{Budget, Case};
 use catapult::optimise::{
     run_study, Evaluation, Evaluator, LocalEvaluator, Method, Study, StudyError, StudyHooks,
 };
@@ -335,4 +335,87 @@ fn nelder_mead_finds_a_feasible_design_when_rv2_reopens_after_a_delay() {
         best.case.control.rv2_reopen, study.case.control.rv2_reopen,
         "the case reproduces the study's control"
     );
+}
+
+/// Catalogue values: the study's best takes catalogue values (the ones bracketing the
+/// search's own best, reported as `off_catalogue`), and its free variables are tuned for
+/// them: a dense sweep of the braking length × RV2's re-open time at each of the two
+/// bracketing RV2 diameters (the brute-force reference) finds no feasible design more
+/// than 0.5% better.
+#[test]
+fn catalogue_variables_give_a_best_on_the_catalogue_tuned_for_it() {
+    let mut study = example("rv2-reopen-time");
+    study.variables.retain(|v| v.path != "valves.rv1.diameter");
+    assert_eq!(study.variables[1].path, "valves.rv2.diameter");
+    let catalogue = vec![0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09, 0.1];
+    study.variables[1].values = Some(catalogue.clone());
+    study.max_evaluations = 300;
+    let study = Study::from_value(serde_json::to_value(&study).unwrap(), &Budget::default())
+        .expect("valid study");
+    let result = run_study(&study, &evaluator(), &StudyHooks::default()).unwrap();
+    assert!(result.evaluations.len() <= 300);
+    let off = result
+        .off_catalogue
+        .as_ref()
+        .expect("the search's own best");
+    let best = result
+        .best
+        .as_ref()
+        .expect("a feasible design on the catalogue");
+    let d = best.evaluation.variables[1];
+    assert!(catalogue.contains(&d), "{d}");
+    let below = catalogue.iter().rev().find(|&&c| c <= off.variables[1]);
+    let above = catalogue.iter().find(|&&c| c >= off.variables[1]);
+    assert!(
+        Some(&d) == below || Some(&d) == above,
+        "{d} against {off:?}"
+    );
+    assert_eq!(best.case.valves.rv2.diameter, Some(d));
+    assert!(
+        result.message.contains("on the catalogue values"),
+        "{}",
+        result.message
+    );
+    // The brute-force reference: 40 × 40 braking lengths × re-open times at each
+    // bracketing diameter.
+    let axis = |k: usize, i: usize| {
+        let v = &study.variables[k];
+        v.lower + (v.upper - v.lower) * i as f64 / 39.0
+    };
+    let mut designs = Vec::new();
+    for &diameter in [below, above].iter().flatten() {
+        for i in 0..40 {
+            for j in 0..40 {
+                designs.push(vec![axis(0, i), *diameter, axis(2, j)]);
+            }
+        }
+    }
+    let cases: Vec<Case> = designs
+        .iter()
+        .map(|x| study.design_case(x).unwrap())
+        .collect();
+    let mut reference = f64::NEG_INFINITY;
+    for run in evaluator().evaluate(&cases).into_iter().flatten() {
+        let metric = |name: &str| run.metrics.get(name).unwrap_or(f64::NAN);
+        if metric("impact_speed") <= 1.1 && metric("bounce_back") <= 0.005 {
+            reference = reference.max(metric("uav_exit_speed"));
+        }
+    }
+    assert!(reference.is_finite(), "the sweep finds a feasible design");
+    let found = best.evaluation.objective.unwrap();
+    assert!(
+        found >= reference * 0.995,
+        "tuned {found} against the sweep's {reference}"
+    );
+    // Bad catalogues are named.
+    let good = serde_json::to_value(&study).unwrap();
+    let mut v = good.clone();
+    v["variables"][1]["values"] = serde_json::json!([0.03, 0.02]);
+    assert_eq!(field_errors(v), vec!["variables[1].values"]);
+    let mut v = good.clone();
+    v["variables"][1]["values"] = serde_json::json!([0.03, 0.2]);
+    assert_eq!(field_errors(v), vec!["variables[1].values"]);
+    let mut v = good;
+    v["max_evaluations"] = serde_json::json!(3);
+    assert_eq!(field_errors(v), vec!["max_evaluations"]);
 }

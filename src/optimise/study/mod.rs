@@ -2,7 +2,7 @@
 //! summarising the search as a [`StudyResult`]. Reading and checking the document, and
 //! building the case of a design, are in `validate`.
 
-use super::problem::{Bounds, Problem, Score, Stop};
+use super::problem::{best_of, Bounds, Problem, Score, Scored, Stop};
 use super::robust::{self, RobustObjective, Robustness, ScenarioRun, Spread};
 use super::{
     case_hash_of, search, BestDesign, ConstraintSpec, Evaluation, Evaluator, GradientOptions,
@@ -12,6 +12,7 @@ use crate::case::{Budget, Case, CaseError, FieldError, SetError, StudyPath, Vali
 use crate::solver::{Metrics, RunResult};
 use std::sync::Mutex;
 
+pub mod catalog;
 mod validate;
 
 /// A study as a problem: designs become cases, cases go to the evaluator.
@@ -26,6 +27,11 @@ struct CaseProblem<'a> {
 }
 
 impl<'a> CaseProblem<'a> {
+    /// The evaluations recorded so far.
+    fn evaluations(&self) -> std::sync::MutexGuard<'_, Vec<Evaluation>> {
+        self.evaluations.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     fn new(
         study: &'a Study,
         evaluator: &'a dyn Evaluator,
@@ -284,24 +290,55 @@ pub(super) fn run(
         .map_err(StudyError::Invalid)?;
     let runs_before = evaluator.solver_runs();
     let problem = CaseProblem::new(study, evaluator, *hooks)?;
-    let outcome = search(
-        &problem,
-        &study.strategy(),
-        study.max_evaluations,
-        hooks.cancel,
-    )
-    .map_err(StudyError::Optimiser)?;
-    let best = outcome.best_index();
+    let searched = study.search_evaluations();
+    let outcome = search(&problem, &study.strategy(), searched, hooks.cancel)
+        .map_err(StudyError::Optimiser)?;
+    let mut best = outcome.best_index();
+    let mut cancelled = outcome.stopped == Some(Stop::Cancelled);
+    // Catalogue variables: tune each bracketing combination around the search's best,
+    // and take the best of those (every evaluation from `tuned` on is on the catalogue).
+    let mut off_catalogue = None;
+    let tuned = problem.evaluations().len();
+    if let (Some(i), false, true) = (best, cancelled, searched < study.max_evaluations) {
+        let design = outcome.scored[i].design.clone();
+        cancelled = catalog::tune(
+            &problem,
+            &design,
+            study.max_evaluations - searched,
+            hooks.cancel,
+        )?;
+        let evaluations = problem.evaluations();
+        off_catalogue = evaluations.get(i).cloned();
+        let on: Vec<Scored> = evaluations[tuned..]
+            .iter()
+            .map(|e| Scored {
+                design: e.variables.clone(),
+                score: problem.score_of(e),
+            })
+            .collect();
+        best = best_of(&on).and_then(|b| on.iter().position(|s| std::ptr::eq(s, b)));
+        best = best.map(|b| b + tuned);
+    }
     let evaluations = problem
         .evaluations
         .into_inner()
         .unwrap_or_else(|e| e.into_inner());
-    if outcome.stopped == Some(Stop::Cancelled) {
+    if cancelled {
         return Err(StudyError::Cancelled {
             evaluations: evaluations.len(),
         });
     }
     let mut result = summarise(study, evaluator, evaluations, best, outcome.stopped);
+    if let Some(off) = off_catalogue {
+        result.message = format!(
+            "{} (on the catalogue values; the search's own best, off them: {} = {}{})",
+            result.message,
+            study.objective.metric,
+            off.objective.unwrap_or(f64::NAN),
+            if off.feasible { "" } else { ", infeasible" }
+        );
+        result.off_catalogue = Some(off);
+    }
     result.solver_runs = evaluator
         .solver_runs()
         .map(|n| n.saturating_sub(runs_before.unwrap_or(0)));
@@ -336,6 +373,7 @@ fn summarise(
                 closest: None,
                 message,
                 solver_runs: None,
+                off_catalogue: None,
             }
         }
         closest => StudyResult {
@@ -351,6 +389,7 @@ fn summarise(
             best: None,
             closest,
             solver_runs: None,
+            off_catalogue: None,
         },
     }
 }

@@ -65,6 +65,11 @@ impl Study {
                 );
                 continue;
             }
+            if let Some(values) = &v.values {
+                if let Err(message) = catalog::check_values(values, v.lower, v.upper) {
+                    fail(at("values"), message);
+                }
+            }
             if let Err(e) = StudyPath::parse(&case, &v.path) {
                 fail(at("path"), e.to_string());
                 continue;
@@ -120,14 +125,33 @@ impl Study {
         if self.max_evaluations == 0 {
             fail("max_evaluations".into(), "must be ≥ 1".into());
         }
+        let catalogued = self.variables.iter().filter(|v| v.values.is_some()).count();
+        if catalogued > catalog::MAX_VARIABLES {
+            fail(
+                "variables".into(),
+                format!(
+                    "at most {} variables may take catalogue values, got {catalogued}",
+                    catalog::MAX_VARIABLES
+                ),
+            );
+        } else if catalogued > 0 && self.max_evaluations < 2 * (1 << catalogued) {
+            fail(
+                "max_evaluations".into(),
+                format!(
+                    "must be ≥ {} with {catalogued} catalogue variables (half the budget \
+                     searches, half tunes each of the {} bracketing combinations), got {}",
+                    2 * (1 << catalogued),
+                    1 << catalogued,
+                    self.max_evaluations
+                ),
+            );
+        }
+        let search = self.search_evaluations();
         if let Some(n) = self.samples {
-            if n == 0 || n > self.max_evaluations {
+            if n == 0 || n > search {
                 fail(
                     "samples".into(),
-                    format!(
-                        "must be in [1, max_evaluations = {}], got {n}",
-                        self.max_evaluations
-                    ),
+                    format!("must be in [1, {search}] (the search's evaluations), got {n}"),
                 );
             }
         }
@@ -173,13 +197,10 @@ impl Study {
             ("nelder_mead.start_samples", nm.start_samples),
             ("gradient.start_samples", g.start_samples),
         ] {
-            if n >= self.max_evaluations {
+            if n >= search {
                 fail(
                     path.into(),
-                    format!(
-                        "must be < max_evaluations = {}, got {n}",
-                        self.max_evaluations
-                    ),
+                    format!("must be < {search} (the search's evaluations), got {n}"),
                 );
             }
         }
@@ -211,7 +232,7 @@ impl Study {
             }),
             Method::Sweep => Strategy::Sweep {
                 kind: self.sweep,
-                samples: self.samples.unwrap_or(self.max_evaluations),
+                samples: self.samples.unwrap_or(self.search_evaluations()),
                 seed: self.seed,
             },
         }

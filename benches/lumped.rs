@@ -470,7 +470,17 @@ fn main() {
         converge();
         return;
     }
-    let mut case = Case::reference();
+    // `--case FILE` runs that case (say a feasible design, whose rest on the cushion
+    // cover is the stiff phase) instead of the reference.
+    let args: Vec<String> = std::env::args().collect();
+    let mut case = match args.iter().position(|a| a == "--case") {
+        Some(i) => {
+            let path = args.get(i + 1).expect("--case FILE");
+            let text = std::fs::read_to_string(path).expect("a readable case file");
+            Case::from_json(&text).expect("a valid case")
+        }
+        None => Case::reference(),
+    };
     // `--rtol K` runs the reference case at rtol 1e-K instead of its own.
     if let Some(k) = arg("--rtol") {
         case.solver.rtol = 10f64.powi(-(k.min(14) as i32));
@@ -489,7 +499,19 @@ fn main() {
                 black_box(batch::run_metrics(black_box(&case), &mut workspace).expect("run"));
             }
         });
-        report("reference case, metrics only", runs, "runs", t);
+        report(
+            &format!(
+                "{}, metrics only",
+                if args.iter().any(|a| a == "--case") {
+                    "the --case"
+                } else {
+                    "reference case"
+                }
+            ),
+            runs,
+            "runs",
+            t,
+        );
         return;
     }
 

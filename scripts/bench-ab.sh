@@ -7,7 +7,8 @@
 # its path; copy it aside before building the other side). Every round runs each binary's
 # `--profile --runs RUNS` loop once, in turn, so a shared machine's slow minutes fall on
 # both sides; the script prints each binary's median, lowest and highest runs per CPU
-# second over the rounds.
+# second over the rounds. BENCH_ARGS adds arguments to every run (say
+# `BENCH_ARGS="--case examples/FILE.json"` for a case other than the reference).
 set -euo pipefail
 if [ $# -lt 3 ]; then
   echo "usage: $0 ROUNDS RUNS BIN..." >&2
@@ -19,7 +20,8 @@ shift 2
 declare -A rates
 for _ in $(seq "$rounds"); do
   for bin in "$@"; do
-    rate=$("$bin" --profile --runs "$runs" | grep -o '[0-9]* runs per CPU second' | cut -d' ' -f1)
+    # shellcheck disable=SC2086 # BENCH_ARGS splits into its words
+    rate=$("$bin" --profile --runs "$runs" ${BENCH_ARGS:-} | grep -o '[0-9]* runs per CPU second' | cut -d' ' -f1)
     rates[$bin]="${rates[$bin]:-} $rate"
   done
 done

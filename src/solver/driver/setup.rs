@@ -52,6 +52,7 @@ pub(super) fn start<'a>(
     let mut it = Integrator::new(&run.launcher, 0.0, y, tol);
     if lumped {
         it.keep_step_memory();
+        it.allow_stiff(ix::DYNAMIC);
         run.contact_weights(&mut it);
     }
     let s0 = run.launcher.piston(&y);

@@ -8,6 +8,12 @@
 
 #![allow(clippy::needless_range_loop)] // stage loops index several arrays at once
 
+mod rosenbrock;
+
+use rosenbrock::Stiff;
+#[cfg(doc)]
+use rosenbrock::{STIFF_GAIN, STIFF_H_RHO, STIFF_STEPS};
+
 /// A first-order system y' = f(t, y) of fixed size.
 pub trait System<const N: usize> {
     fn rhs(&self, t: f64, y: &[f64; N], dy: &mut [f64; N]);
@@ -151,6 +157,8 @@ pub struct Integrator<const N: usize> {
     /// The last accepted step's continuous extension, written in place (returning its
     /// 700 bytes by value cost a copy a step: 1.4% of a run).
     dense: Dense<N>,
+    /// The stiff mode (see [`Integrator::allow_stiff`]).
+    stiff: Stiff<N>,
 }
 
 impl<const N: usize> Integrator<N> {
@@ -178,6 +186,7 @@ impl<const N: usize> Integrator<N> {
                 h: 0.0,
                 r: [[0.0; N]; 5],
             },
+            stiff: Stiff::new(),
         };
         me.restart(sys, t, y);
         me
@@ -195,6 +204,24 @@ impl<const N: usize> Integrator<N> {
         self.memory = true;
     }
 
+    /// Let the integrator switch to a stiff solver where the explicit pair's steps are
+    /// held by its stability, not its accuracy: after [`STIFF_STEPS`] accepted steps in a
+    /// row with h·ρ > [`STIFF_H_RHO`], it takes the linearly implicit Rosenbrock W-method
+    /// ROS34PW2 (Rang & Angermann: order 3, an order-2 error estimate, L-stable) with a
+    /// finite-difference Jacobian of the first `dynamic` components, until its steps no
+    /// longer beat the explicit one by [`STIFF_GAIN`]. The piston at
+    /// rest on a cover with RV2 open is such a phase: the cushion's few hundred
+    /// millilitres relax to the atmosphere through the open valve at ~2·10⁴ s⁻¹.
+    pub fn allow_stiff(&mut self, dynamic: usize) {
+        self.stiff.allowed = true;
+        self.stiff.dynamic = dynamic.min(N);
+    }
+
+    /// Accepted steps taken in the stiff mode.
+    pub fn stiff_steps(&self) -> u64 {
+        self.stiff.steps
+    }
+
     /// Restart from a new state (after a discontinuity): re-evaluate the derivative and
     /// guess a fresh initial step (or, with [`Integrator::keep_step_memory`], take the
     /// last accepted one).
@@ -204,6 +231,9 @@ impl<const N: usize> Integrator<N> {
         sys.rhs(t, &self.y, &mut self.dy);
         self.evaluations += 1;
         self.last_rejected = false;
+        // The right-hand side may have changed its form (a contact, a valve): a new
+        // Jacobian, and a fresh count toward the stiff mode.
+        self.stiff.restart();
         self.h = if self.memory && self.last_h > 0.0 {
             self.last_h
         } else {
@@ -259,6 +289,9 @@ impl<const N: usize> Integrator<N> {
     /// Take one accepted step, not past `t_stop`. Returns the step's continuous extension;
     /// `self.t`, `self.y` are then at its end.
     pub fn step<S: System<N>>(&mut self, sys: &S, t_stop: f64) -> Result<&Dense<N>, StepError> {
+        if self.stiff.active {
+            return self.rosenbrock_step(sys, t_stop);
+        }
         let mut k2 = [0.0; N];
         let mut k3 = [0.0; N];
         let mut k4 = [0.0; N];
@@ -361,6 +394,9 @@ impl<const N: usize> Integrator<N> {
                             + D5 * k5[i]
                             + D6 * k6[i]
                             + D7 * k7[i]);
+                }
+                if self.stiff.allowed {
+                    self.stiff.observe(h, &k6, &k7, &ys, &y_new);
                 }
                 self.t = t_new;
                 self.y = y_new;

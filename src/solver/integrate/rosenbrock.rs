@@ -43,7 +43,7 @@ pub(super) struct Stiff<const N: usize> {
 /// Dormand–Prince stability boundary (≈ 3.3 on the negative real axis).
 pub(super) const STIFF_H_RHO: f64 = 3.0;
 /// Consecutive such steps before the stiff mode takes over.
-pub(super) const STIFF_STEPS: u32 = 10;
+pub(super) const STIFF_STEPS: u32 = 20;
 /// A stiff stretch this short did not pay for its Jacobian.
 const STIFF_SHORT: u32 = 5;
 /// The most explicit steps in a row the stiff mode waits for.

@@ -286,6 +286,24 @@ impl<const N: usize> Integrator<N> {
             .max(self.tol.min_step)
     }
 
+    /// The next trial step toward `t_stop`, and whether it lands on it: the controller's
+    /// step within `max_step`, halved rather than leave a sliver of a last step before
+    /// the stop.
+    fn trial_step(&self, t_stop: f64) -> Result<(f64, bool), StepError> {
+        let remaining = t_stop - self.t;
+        let mut h = self.h.min(self.tol.max_step);
+        let lands = h >= remaining * (1.0 - 1e-12);
+        if lands {
+            h = remaining;
+        } else if h > 0.5 * remaining {
+            h = 0.5 * remaining;
+        }
+        if h < self.tol.min_step && !lands {
+            return Err(StepError::Underflow { t: self.t, h });
+        }
+        Ok((h, lands))
+    }
+
     /// Take one accepted step, not past `t_stop`. Returns the step's continuous extension;
     /// `self.t`, `self.y` are then at its end.
     pub fn step<S: System<N>>(&mut self, sys: &S, t_stop: f64) -> Result<&Dense<N>, StepError> {
@@ -301,18 +319,7 @@ impl<const N: usize> Integrator<N> {
         let mut ys = [0.0; N];
         let mut y_new = [0.0; N];
         loop {
-            let remaining = t_stop - self.t;
-            let mut h = self.h.min(self.tol.max_step);
-            let lands = h >= remaining * (1.0 - 1e-12);
-            if lands {
-                h = remaining;
-            } else if h > 0.5 * remaining {
-                // Avoid a sliver of a last step before a stop.
-                h = 0.5 * remaining;
-            }
-            if h < self.tol.min_step && !lands {
-                return Err(StepError::Underflow { t: self.t, h });
-            }
+            let (h, lands) = self.trial_step(t_stop)?;
             let (t, y, k1) = (self.t, &self.y, &self.dy);
             for i in 0..N {
                 ys[i] = y[i] + h * A21 * k1[i];
@@ -359,26 +366,11 @@ impl<const N: usize> Integrator<N> {
             }
             let err = (err / N as f64).sqrt();
             if !finite || !err.is_finite() {
-                // Retry smaller; a NaN that persists at tiny steps is the model's.
-                self.h = h * 0.1;
-                if self.h < self.tol.min_step {
-                    return Err(StepError::NonFinite { t });
-                }
+                self.retry_smaller(t, h)?;
                 continue;
             }
-            let factor = if err == 0.0 {
-                5.0
-            } else {
-                (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
-            };
+            let factor = step_factor(err, 0.2);
             if err <= 1.0 {
-                let factor = if self.memory && self.last_rejected {
-                    factor.min(1.0)
-                } else {
-                    factor
-                };
-                self.last_rejected = false;
-                self.last_h = h;
                 let r = &mut self.dense.r;
                 for i in 0..N {
                     let dy = y_new[i] - y[i];
@@ -398,19 +390,67 @@ impl<const N: usize> Integrator<N> {
                 if self.stiff.allowed {
                     self.stiff.observe(h, &k6, &k7, &ys, &y_new);
                 }
-                self.t = t_new;
-                self.y = y_new;
-                self.dy = k7;
-                self.h = h * factor;
-                self.steps += 1;
-                self.dense.t0 = t;
-                self.dense.h = h;
+                self.accept(t, h, factor, t_new, y_new, k7);
                 return Ok(&self.dense);
             }
-            self.rejected += 1;
-            self.last_rejected = true;
-            self.h = h * factor.min(1.0);
+            self.reject(h, factor);
         }
+    }
+
+    /// After a step whose state or error is not finite: retry at a tenth of it; a NaN
+    /// that persists at tiny steps is the model's.
+    fn retry_smaller(&mut self, t: f64, h: f64) -> Result<(), StepError> {
+        self.h = h * 0.1;
+        if self.h < self.tol.min_step {
+            return Err(StepError::NonFinite { t });
+        }
+        Ok(())
+    }
+
+    /// Book an accepted step of size `h` from `t` to (`t_new`, `y_new`), whose
+    /// derivative there is `dy_new` (the continuous extension's coefficients already
+    /// written): the next step is h·`factor`, not grown right after a rejection under
+    /// [`Integrator::keep_step_memory`].
+    fn accept(
+        &mut self,
+        t: f64,
+        h: f64,
+        factor: f64,
+        t_new: f64,
+        y_new: [f64; N],
+        dy_new: [f64; N],
+    ) {
+        let factor = if self.memory && self.last_rejected {
+            factor.min(1.0)
+        } else {
+            factor
+        };
+        self.last_rejected = false;
+        self.last_h = h;
+        self.t = t_new;
+        self.y = y_new;
+        self.dy = dy_new;
+        self.h = h * factor;
+        self.steps += 1;
+        self.dense.t0 = t;
+        self.dense.h = h;
+    }
+
+    /// Book a rejected step of size `h`: retry at h·`factor`, never larger.
+    fn reject(&mut self, h: f64, factor: f64) {
+        self.rejected += 1;
+        self.last_rejected = true;
+        self.h = h * factor.min(1.0);
+    }
+}
+
+/// The step controller's factor for an error norm `err` whose estimate is of local
+/// order h^(1/`exponent`): 0.9·err^(−`exponent`), within [0.2, 5].
+fn step_factor(err: f64, exponent: f64) -> f64 {
+    if err == 0.0 {
+        5.0
+    } else {
+        (0.9 * err.powf(-exponent)).clamp(0.2, 5.0)
     }
 }
 

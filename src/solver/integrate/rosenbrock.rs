@@ -155,17 +155,7 @@ impl<const N: usize> Integrator<N> {
         let mut k = [[0.0; N]; 4];
         let (mut ys, mut fs, mut y_new, mut f_new) = ([0.0; N], [0.0; N], [0.0; N], [0.0; N]);
         loop {
-            let remaining = t_stop - self.t;
-            let mut h = self.h.min(self.tol.max_step);
-            let lands = h >= remaining * (1.0 - 1e-12);
-            if lands {
-                h = remaining;
-            } else if h > 0.5 * remaining {
-                h = 0.5 * remaining;
-            }
-            if h < self.tol.min_step && !lands {
-                return Err(StepError::Underflow { t: self.t, h });
-            }
+            let (h, lands) = self.trial_step(t_stop)?;
             if self.stiff.age.is_none() {
                 self.jacobian(sys);
             }
@@ -248,26 +238,12 @@ impl<const N: usize> Integrator<N> {
             self.evaluations += 4;
             let err = (err / N as f64).sqrt();
             if !finite || !err.is_finite() {
-                self.h = h * 0.1;
                 self.stiff.age = None;
-                if self.h < self.tol.min_step {
-                    return Err(StepError::NonFinite { t });
-                }
+                self.retry_smaller(t, h)?;
                 continue;
             }
-            let factor = if err == 0.0 {
-                5.0
-            } else {
-                (0.9 * err.powf(-1.0 / 3.0)).clamp(0.2, 5.0)
-            };
+            let factor = step_factor(err, 1.0 / 3.0);
             if err <= 1.0 {
-                let factor = if self.memory && self.last_rejected {
-                    factor.min(1.0)
-                } else {
-                    factor
-                };
-                self.last_rejected = false;
-                self.last_h = h;
                 let f0 = &self.dy;
                 let r = &mut self.dense.r;
                 for i in 0..N {
@@ -279,14 +255,8 @@ impl<const N: usize> Integrator<N> {
                     r[3][i] = dy - h * f_new[i] - bspl;
                     r[4][i] = 0.0;
                 }
-                self.t = t_new;
-                self.y = y_new;
-                self.dy = f_new;
-                self.h = h * factor;
-                self.steps += 1;
+                self.accept(t, h, factor, t_new, y_new, f_new);
                 self.stiff.steps += 1;
-                self.dense.t0 = t;
-                self.dense.h = h;
                 let age = self.stiff.age.map_or(0, |a| a + 1);
                 self.stiff.age = (age < JACOBIAN_REUSE).then_some(age);
                 self.stiff.stretch += 1;
@@ -301,9 +271,7 @@ impl<const N: usize> Integrator<N> {
                 }
                 return Ok(&self.dense);
             }
-            self.rejected += 1;
-            self.last_rejected = true;
-            self.h = h * factor.min(1.0);
+            self.reject(h, factor);
             if self.stiff.age != Some(0) {
                 self.stiff.age = None;
             }

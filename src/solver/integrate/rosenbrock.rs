@@ -20,7 +20,8 @@ pub(super) struct Stiff<const N: usize> {
     pub(super) active: bool,
     /// Consecutive accepted explicit steps at the stability boundary.
     count: u32,
-    /// ∂f_i/∂y_j of the dynamic block, and the steps it has served (`None`: to form).
+    /// ∂f_i/∂y_j, every row i and the dynamic columns j, and the steps it has served
+    /// (`None`: to form).
     jac: [[f64; N]; N],
     age: Option<u32>,
     /// The explicit step when the stiff mode took over.

@@ -11,8 +11,6 @@
 mod rosenbrock;
 
 use rosenbrock::Stiff;
-#[cfg(doc)]
-use rosenbrock::{STIFF_GAIN, STIFF_H_RHO, STIFF_STEPS};
 
 /// A first-order system y' = f(t, y) of fixed size.
 pub trait System<const N: usize> {
@@ -205,11 +203,11 @@ impl<const N: usize> Integrator<N> {
     }
 
     /// Let the integrator switch to a stiff solver where the explicit pair's steps are
-    /// held by its stability, not its accuracy: after [`STIFF_STEPS`] accepted steps in a
-    /// row with h·ρ > [`STIFF_H_RHO`], it takes the linearly implicit Rosenbrock W-method
+    /// held by its stability, not its accuracy: after twenty accepted steps in a
+    /// row with h·ρ > 3, it takes the linearly implicit Rosenbrock W-method
     /// ROS34PW2 (Rang & Angermann: order 3, an order-2 error estimate, L-stable) with a
     /// finite-difference Jacobian of the first `dynamic` components, until its steps no
-    /// longer beat the explicit one by [`STIFF_GAIN`]. The piston at
+    /// longer beat the explicit one (the thresholds are `rosenbrock.rs`'s). The piston at
     /// rest on a cover with RV2 open is such a phase: the cushion's few hundred
     /// millilitres relax to the atmosphere through the open valve at ~2·10⁴ s⁻¹.
     pub fn allow_stiff(&mut self, dynamic: usize) {

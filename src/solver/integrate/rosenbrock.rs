@@ -42,9 +42,9 @@ pub(super) struct Stiff<const N: usize> {
 /// An explicit step whose h·ρ (the step times the Jacobian's spectral radius estimated
 /// from the last two stages, Hairer's test in DOPRI5) exceeds this sits on the
 /// Dormand–Prince stability boundary (≈ 3.3 on the negative real axis).
-pub(super) const STIFF_H_RHO: f64 = 3.0;
+const STIFF_H_RHO: f64 = 3.0;
 /// Consecutive such steps before the stiff mode takes over.
-pub(super) const STIFF_STEPS: u32 = 20;
+const STIFF_STEPS: u32 = 20;
 /// A stiff stretch this short did not pay for its Jacobian.
 const STIFF_SHORT: u32 = 5;
 /// The most explicit steps in a row the stiff mode waits for.
@@ -55,7 +55,7 @@ const JACOBIAN_REUSE: u32 = 20;
 /// The stiff mode hands back to the explicit pair when its next step is less than this
 /// many times the explicit step it replaced (a ROS34PW2 step costs four right-hand
 /// sides and four solves against Dormand–Prince's six, but is of order 3, not 5).
-pub(super) const STIFF_GAIN: f64 = 1.0;
+const STIFF_GAIN: f64 = 1.0;
 
 impl<const N: usize> Stiff<N> {
     pub(super) fn new() -> Self {

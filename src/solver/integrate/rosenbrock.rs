@@ -20,8 +20,10 @@ pub(super) struct Stiff<const N: usize> {
     pub(super) active: bool,
     /// Consecutive accepted explicit steps at the stability boundary.
     count: u32,
-    /// ∂f_i/∂y_j, every row i and the dynamic columns j, and the steps it has served
-    /// (`None`: to form).
+    /// ∂f_i/∂y_j, every row i and the dynamic columns j, stored by column (`jac[j][i]`:
+    /// the products with it then run down whole columns, every row's sum in its own
+    /// accumulator, instead of one dependent chain of sums a row), and the steps it has
+    /// served (`None`: to form).
     jac: [[f64; N]; N],
     age: Option<u32>,
     /// The explicit step when the stiff mode took over.
@@ -136,7 +138,7 @@ impl<const N: usize> Integrator<N> {
             // keeps W block lower-triangular and the linear invariants (the mass books
             // against the chambers) exact, as the explicit pair keeps them.
             for i in 0..N {
-                self.stiff.jac[i][j] = (fp[i] - self.dy[i]) / delta;
+                self.stiff.jac[j][i] = (fp[i] - self.dy[i]) / delta;
             }
         }
         self.evaluations += n as u64;
@@ -163,7 +165,7 @@ impl<const N: usize> Integrator<N> {
             let mut w = Lu::<N>::new(n);
             for i in 0..n {
                 for j in 0..n {
-                    w.a[i][j] = -h * ROS_GAMMA * self.stiff.jac[i][j];
+                    w.a[i][j] = -h * ROS_GAMMA * self.stiff.jac[j][i];
                 }
                 w.a[i][i] += 1.0;
             }
@@ -193,27 +195,30 @@ impl<const N: usize> Integrator<N> {
                         g[c] += ROS_G[stage][j] * k[j][c];
                     }
                 }
+                // J g, every row's sum over the columns in column order (as a row's
+                // own loop would add them, so the same bits), the rows side by side.
+                let mut jg = [0.0; N];
+                for c in 0..n {
+                    let (column, gc) = (&self.stiff.jac[c], g[c]);
+                    for r in 0..N {
+                        jg[r] += column[r] * gc;
+                    }
+                }
                 let mut rhs = [0.0; N];
                 for r in 0..N {
-                    rhs[r] = h * fs[r];
-                }
-                for r in 0..N {
-                    let jac = &self.stiff.jac[r];
-                    let mut jg = 0.0;
-                    for c in 0..n {
-                        jg += jac[c] * g[c];
-                    }
-                    rhs[r] += h * jg;
+                    rhs[r] = h * fs[r] + h * jg[r];
                 }
                 w.solve(&mut rhs);
                 // W's quadrature rows, [−hγ J_qd, I]: forward substitution.
-                for r in n..N {
-                    let jac = &self.stiff.jac[r];
-                    let mut jx = 0.0;
-                    for c in 0..n {
-                        jx += jac[c] * rhs[c];
+                let mut jx = [0.0; N];
+                for c in 0..n {
+                    let (column, xc) = (&self.stiff.jac[c], rhs[c]);
+                    for r in n..N {
+                        jx[r] += column[r] * xc;
                     }
-                    rhs[r] += h * ROS_GAMMA * jx;
+                }
+                for r in n..N {
+                    rhs[r] += h * ROS_GAMMA * jx[r];
                 }
                 k[stage] = rhs;
             }
@@ -381,11 +386,14 @@ impl<const N: usize> Lu<N> {
                 b[i] -= self.a[i][k] * b[k];
             }
         }
+        // Each unknown's sum kept in a register (the same subtractions in the same
+        // order: the same bits), not stored and reloaded at every term.
         for k in (0..n).rev() {
+            let mut x = b[k];
             for j in k + 1..n {
-                b[k] -= self.a[k][j] * b[j];
+                x -= self.a[k][j] * b[j];
             }
-            b[k] /= self.a[k][k];
+            b[k] = x / self.a[k][k];
         }
     }
 }

@@ -201,17 +201,23 @@ impl Store {
         } else {
             None
         };
-        let pool = if memory {
-            SqlitePoolOptions::new()
-                .max_connections(1)
-                .min_connections(1)
-                .idle_timeout(None)
-                .max_lifetime(None)
-        } else {
-            SqlitePoolOptions::new().max_connections(8)
-        }
-        .connect_with(options)
-        .await?;
+        let pool_options = || {
+            if memory {
+                SqlitePoolOptions::new()
+                    .max_connections(1)
+                    .min_connections(1)
+                    .idle_timeout(None)
+                    .max_lifetime(None)
+            } else {
+                SqlitePoolOptions::new().max_connections(8)
+            }
+        };
+        // Processes opening a new file together: a connection's set-up (the switch to
+        // WAL) can find the file locked by another's, and SQLite answers that at once
+        // rather than through the busy timeout (seen as a worker that exited at start,
+        // one start in about two hundred on a loaded machine). Try again, as the queue's
+        // statements do.
+        let pool = dialect::retry_busy(|| pool_options().connect_with(options.clone())).await?;
         // SQLite's migrator takes no lock: processes starting together on a new file may
         // race to apply the same migration, and the loser's transaction (rolled back)
         // fails. Run again, it finds the migration applied.
